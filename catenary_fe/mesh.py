@@ -1,0 +1,90 @@
+"""Mesh and DOF numbering of the planar catenary.
+
+Nodes are equally spaced along the whole line (``x = j*h``); both wires share the node
+positions, and each node carries four DOFs in the order ``[w_m, theta_m, w_c, theta_c]``
+(vertical displacement, upward, and rotation of messenger then contact wire). Ordering nodes
+along the line with both wires interleaved keeps the half-bandwidth at 7 (droppers join DOFs
+of one node only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .params import CatenaryParams
+
+DOF_PER_NODE = 4
+W_M, TH_M, W_C, TH_C = 0, 1, 2, 3
+_TOL = 1e-9
+
+
+def check_geometry(cat: CatenaryParams) -> list[str]:
+    """Problems with the geometry, each naming its key (empty list when all is well)."""
+    p: list[str] = []
+    x = np.asarray(cat.dropper_x_m, dtype=float)
+    if len(x) == 0:
+        p.append("catenary.dropper_x_m: at least one dropper is needed")
+        return p
+    if np.any(np.diff(x) <= 0):
+        p.append(f"catenary.dropper_x_m: positions must be strictly increasing, got {[float(v) for v in x]}")
+    if x[0] <= 0 or x[-1] >= cat.span_m:
+        p.append(f"catenary.dropper_x_m: positions must lie inside the span (0, "
+                 f"{cat.span_m:g}) m, got {[float(v) for v in x]}")
+    h = cat.element_length_m
+    n_el = cat.span_m / h
+    if abs(n_el - round(n_el)) > _TOL * max(n_el, 1) or round(n_el) < 1:
+        p.append(f"catenary.element_length_m: {h:g} m does not divide the span "
+                 f"{cat.span_m:g} m into whole elements")
+    else:
+        k = x / h
+        off = [float(xi) for xi, ki in zip(x, k) if abs(ki - round(ki)) > 1e-6]
+        if off:
+            p.append(f"catenary.element_length_m: {h:g} m puts no node at the droppers at "
+                     f"{off} m (choose a length that divides every dropper position)")
+    return p
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """Node positions and the DOF map of the line."""
+
+    element_length_m: float
+    n_elements: int  # per wire, whole line
+    span_m: float
+    n_spans: int
+    dropper_nodes: np.ndarray  # node index of every dropper of the line (sorted)
+    dropper_span: np.ndarray  # 0-based span index of every dropper
+    dropper_in_span: np.ndarray  # 0-based index of the dropper within its span
+    support_nodes: np.ndarray  # node index of every support (n_spans + 1)
+
+    @property
+    def n_nodes(self) -> int:
+        return self.n_elements + 1
+
+    @property
+    def n_dof(self) -> int:
+        return self.n_nodes * DOF_PER_NODE
+
+    @property
+    def x_m(self) -> np.ndarray:
+        return np.arange(self.n_nodes) * self.element_length_m
+
+    def dof(self, node, which: int):
+        """Global DOF index (or array) of ``which`` (W_M, TH_M, W_C, TH_C) at node(s)."""
+        return np.asarray(node) * DOF_PER_NODE + which
+
+
+def build_mesh(cat: CatenaryParams) -> Mesh:
+    """The mesh of ``cat`` (geometry assumed checked by :func:`check_geometry`)."""
+    h = cat.element_length_m
+    per_span = int(round(cat.span_m / h))
+    n_el = per_span * cat.n_spans
+    local = np.rint(np.asarray(cat.dropper_x_m) / h).astype(int)
+    spans = np.repeat(np.arange(cat.n_spans), len(local))
+    nodes = spans * per_span + np.tile(local, cat.n_spans)
+    return Mesh(element_length_m=h, n_elements=n_el, span_m=cat.span_m, n_spans=cat.n_spans,
+                dropper_nodes=nodes, dropper_span=spans,
+                dropper_in_span=np.tile(np.arange(len(local)), cat.n_spans),
+                support_nodes=np.arange(cat.n_spans + 1) * per_span)

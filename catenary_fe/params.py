@@ -1,0 +1,111 @@
+"""Parameters of the catenary, as frozen dataclasses with units in their names.
+
+Each field carries metadata used by the scenario loader and the scenario reference
+(``docs/scenario.md`` is generated from these): ``unit``, ``doc`` and ``check``
+(``"positive"``, ``"nonnegative"`` or ``None``). A field without a default is required.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import MISSING, dataclass, field
+
+G_STANDARD = 9.81  # m/s^2, the paper's value
+
+
+def _f(default=MISSING, *, unit: str = "", doc: str = "", check: str | None = None,
+       default_factory=MISSING):
+    """A dataclass field with the metadata the scenario loader reads; no default = required."""
+    return field(default=default, default_factory=default_factory,
+                 metadata={"unit": unit, "doc": doc, "check": check})
+
+
+@dataclass(frozen=True)
+class WireParams:
+    """One tensioned wire (messenger or contact wire), modelled as a tensioned beam."""
+
+    tension_N: float = _f(unit="N", doc="Axial tension (initial axial force of the beam).",
+                          check="positive")
+    mass_per_length_kg_m: float = _f(unit="kg/m", doc="Mass per unit length.", check="positive")
+    area_mm2: float = _f(unit="mm^2", doc="Cross-section area; sets EI = E*A^2/(4*pi) for a round "
+                         "solid section unless bending_stiffness_N_m2 is given.", check="positive")
+    youngs_modulus_GPa: float = _f(unit="GPa", doc="Young's modulus.", check="positive")
+    bending_stiffness_N_m2: float = _f(0.0, unit="N*m^2", doc="EI override; 0 means from area "
+                                       "and modulus.", check="nonnegative")
+    damping_mass_1_s: float = _f(0.0, unit="1/s", doc="Rayleigh mass-proportional damping "
+                                 "factor alpha (C = alpha*M + beta*K). The paper's 'damping' "
+                                 "column is read as this.", check="nonnegative")
+    damping_stiffness_s: float = _f(0.0, unit="s", doc="Rayleigh stiffness-proportional damping "
+                                    "factor beta.", check="nonnegative")
+
+    @property
+    def bending_stiffness(self) -> float:
+        """EI in N*m^2 (round solid section I = A^2/(4*pi) unless overridden)."""
+        if self.bending_stiffness_N_m2 > 0:
+            return self.bending_stiffness_N_m2
+        area_m2 = self.area_mm2 * 1e-6
+        return self.youngs_modulus_GPa * 1e9 * area_m2**2 / (4 * math.pi)
+
+
+@dataclass(frozen=True)
+class CatenaryParams:
+    """A simple stitchless catenary of identical spans (SPEC sections 1 and 2)."""
+
+    span_m: float = _f(unit="m", doc="Span length between two supports.", check="positive")
+    dropper_x_m: tuple[float, ...] = _f(unit="m", doc="Dropper positions from the span's first "
+                                        "support, strictly increasing, inside (0, span_m).")
+    encumbrance_m: float = _f(unit="m", doc="Messenger-to-contact-wire height at the support.",
+                              check="positive")
+    messenger: WireParams = _f(doc="Messenger wire.")
+    contact_wire: WireParams = _f(doc="Contact wire.")
+    n_spans: int = _f(10, unit="-", doc="Number of spans in the FE model.", check="positive")
+    presag_design_m: float = _f(0.0, unit="m", doc="Design presag of the contact wire at "
+                                "mid-span, between the first and last droppers (S/2000 = 0.025 "
+                                "m in the paper). 0 = level contact wire.", check="nonnegative")
+    dropper_weight_N: float = _f(0.0, unit="N", doc="Weight of one dropper (the paper's w_d); "
+                                 "added to each dropper's load and, as mass, half to each wire.",
+                                 check="nonnegative")
+    dropper_stiffness_N_m: float = _f(50_000.0, unit="N/m", doc="Axial stiffness of a dropper "
+                                      "(tension only).", check="positive")
+    messenger_support_stiffness_N_m: float = _f(1.0e7, unit="N/m", doc="Vertical ground spring "
+                                                "holding the messenger at each support (the "
+                                                "paper gives no value; stiff).", check="positive")
+    registration_arm_stiffness_N_m: float = _f(213.0, unit="N/m", doc="Vertical ground spring "
+                                               "of the registration arm holding the contact wire "
+                                               "at each support.", check="nonnegative")
+    end_anchor_stiffness_N_m: float = _f(1.0e7, unit="N/m", doc="Vertical spring holding both "
+                                         "wires at the two ends of the line (anchoring).",
+                                         check="nonnegative")
+    stagger_m: float = _f(0.2, unit="m", doc="Lateral offset of the contact wire at the "
+                          "registration arms, alternating +/- from support to support.",
+                          check="nonnegative")
+    element_length_m: float = _f(0.05, unit="m", doc="Beam element length; must divide the span "
+                                 "and put a node at every dropper.", check="positive")
+    gravity_m_s2: float = _f(G_STANDARD, unit="m/s^2", doc="Gravitational acceleration.",
+                             check="positive")
+    dropper_length_correction: str = _f("none", unit="-", doc="'none': lengths from the design "
+                                        "formulas (the paper); 'stretch': shortened by the static "
+                                        "stretch F_i/k_d; 'iterate': corrected against the FE "
+                                        "static solution until the presag meets the design.",
+                                        check="choice:none,stretch,iterate")
+
+    @property
+    def n_droppers(self) -> int:
+        return len(self.dropper_x_m)
+
+    @property
+    def length_m(self) -> float:
+        return self.span_m * self.n_spans
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """Penalty contact between the pan head and the contact wire."""
+
+    stiffness_N_m: float = _f(50_000.0, unit="N/m", doc="Penalty contact stiffness.",
+                              check="positive")
+    damping_N_s_m: float = _f(0.0, unit="N*s/m", doc="Penalty contact damping (acts only while "
+                              "in contact).", check="nonnegative")
+    collector_half_width_m: float = _f(0.6, unit="m", doc="Half-length of the collector strip: "
+                                       "the lateral contact position must stay within it.",
+                                       check="positive")

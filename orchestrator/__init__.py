@@ -1,0 +1,1 @@
+"""FMI master, scenarios, results, statistics and the `pcsim` command line."""

@@ -1,0 +1,98 @@
+"""`pcsim`: the command line. Thin: each subcommand lives in a ``cmd_*`` module that registers
+its parser and returns a result dict; this module prints it (``--json`` or a table) and turns
+project errors into one clear message per problem and a non-zero exit code."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from importlib.metadata import PackageNotFoundError, version
+
+from catenary_fe.errors import InputError, PcsimError
+
+# Each module has register(subparsers) adding parsers whose default `func(args) -> dict`.
+COMMAND_MODULES = [
+    "orchestrator.cmd_catenary",
+    "orchestrator.cmd_pantograph",
+    "orchestrator.cmd_run",
+]
+
+
+def _version() -> str:
+    try:
+        return version("pcsim")
+    except PackageNotFoundError:  # running from a source tree
+        return "0+unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="pcsim",
+        description="Open pantograph-catenary simulator: FE catenary, FMI 2.0 pantograph "
+        "co-simulation, EN 50119 / UIC 799 statistics.",
+    )
+    parser.add_argument("--version", action="version", version=f"pcsim {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            mod = importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name == name:  # a command module not written yet
+                continue
+            raise
+        mod.register(sub)
+    return parser
+
+
+def emit(result: dict, args) -> None:
+    """Print a command's result: JSON for machines, the command's own table for people."""
+    if getattr(args, "json", False):
+        json.dump(result, sys.stdout, indent=2, default=_json_default)
+        sys.stdout.write("\n")
+    else:
+        table = getattr(args, "table", None)
+        sys.stdout.write(table(result) if table else json.dumps(result, indent=2,
+                                                                 default=_json_default))
+        sys.stdout.write("\n")
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        result = args.func(args)
+    except InputError as exc:
+        for p in exc.problems:
+            print(f"pcsim: error: {p}", file=sys.stderr)
+        return exc.exit_code
+    except PcsimError as exc:
+        print(f"pcsim: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("pcsim: interrupted", file=sys.stderr)
+        return 130
+    if result is not None:
+        try:
+            emit(result, args)
+        except BrokenPipeError:  # output piped into head & co.
+            sys.stderr.close()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

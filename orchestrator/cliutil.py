@@ -1,0 +1,36 @@
+"""Shared pieces of the subcommands: scenario argument, common options, tables."""
+
+from __future__ import annotations
+
+import argparse
+
+from .scenario import Scenario, load_scenario
+
+
+def add_scenario_args(p: argparse.ArgumentParser, *, element_length: bool = True) -> None:
+    """SCENARIO positional (optional: the built-in paper scenario) and --json."""
+    p.add_argument("scenario", nargs="?", default=None, metavar="SCENARIO",
+                   help="scenario TOML file (default: the built-in scenarios/paper.toml)")
+    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    if element_length:
+        p.add_argument("--element-length", type=float, default=None, metavar="M",
+                       help="override catenary.element_length_m (m)")
+
+
+def scenario_from_args(args) -> Scenario:
+    sc = load_scenario(args.scenario)
+    h = getattr(args, "element_length", None)
+    if h is not None:
+        sc = sc.with_overrides(element_length_m=h)
+    return sc
+
+
+def format_table(headers: list[str], rows: list[list], floatfmt: str = "{:.4f}") -> str:
+    """A plain aligned text table."""
+    cells = [[floatfmt.format(c) if isinstance(c, float) else str(c) for c in r] for r in rows]
+    widths = [max(len(h), *(len(r[i]) for r in cells)) if cells else len(h)
+              for i, h in enumerate(headers)]
+    line = "  ".join(h.rjust(w) for h, w in zip(headers, widths))
+    out = [line, "-" * len(line)]
+    out += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells]
+    return "\n".join(out)

@@ -1,0 +1,376 @@
+"""Scenario files: one TOML file describes one study.
+
+The schema is the set of frozen dataclasses below (and those of ``catenary_fe.params``); each
+field's metadata gives its unit, meaning and check, and ``docs/scenario.md`` is generated from
+it (``pcsim scenario-doc``), so the reference cannot drift from the code.
+
+Loading collects every problem (unknown or misspelt key with a suggestion, missing key, wrong
+type, out-of-range value, inconsistent geometry) and raises one :class:`InputError` naming the
+file and the dotted key of each.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+import typing
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from catenary_fe.errors import InputError
+from catenary_fe.mesh import check_geometry
+from catenary_fe.params import CatenaryParams, ContactParams, _f
+
+
+@dataclass(frozen=True)
+class FmuMapping:
+    """How the master's interface maps onto the FMU's variable names.
+
+    A scale says how many SI units one FMU unit is: a force in kN has ``*_scale = 1000``,
+    a displacement in mm ``0.001``. An empty name means the FMU has no such variable.
+    """
+
+    contact_force: str = _f("contact_force", unit="-", doc="FMU input: contact force on the "
+                            "head, compressive positive (pushes the head down).")
+    contact_force_scale: float = _f(1.0, unit="N per FMU unit", doc="Scale of the contact "
+                                    "force input.", check="positive")
+    head_displacement: str = _f("head_displacement", unit="-", doc="FMU output: vertical "
+                                "position of the head, upward positive.")
+    head_displacement_scale: float = _f(1.0, unit="m per FMU unit", doc="Scale of the head "
+                                        "displacement output.", check="positive")
+    head_velocity: str = _f("head_velocity", unit="-", doc="FMU output: vertical velocity of "
+                            "the head, upward positive.")
+    head_velocity_scale: float = _f(1.0, unit="m/s per FMU unit", doc="Scale of the head "
+                                    "velocity output.", check="positive")
+    static_force: str = _f("static_force", unit="-", doc="FMU parameter receiving the static "
+                           "uplift force ('' = the FMU has none).")
+    static_force_scale: float = _f(1.0, unit="N per FMU unit", doc="Scale of the static force "
+                                   "parameter.", check="positive")
+    initial_position: str = _f("head_initial_position", unit="-", doc="FMU parameter: head "
+                               "position at t0; the FMU starts in static equilibrium there "
+                               "('' = none).")
+    initial_position_scale: float = _f(1.0, unit="m per FMU unit", doc="Scale of the initial "
+                                       "position parameter.", check="positive")
+
+
+@dataclass(frozen=True)
+class PantographSection:
+    """Which pantograph FMU to use and how to set it up."""
+
+    fmu: str = _f("builtin:Pantograph3DOF", unit="-", doc="'builtin:Pantograph3DOF' (built "
+                  "into fmus/ on first use) or a path to an FMI 2.0 co-simulation FMU, relative "
+                  "to the scenario file.")
+    static_force_N: float = _f(145.0, unit="N", doc="Static uplift force on the lower frame.",
+                               check="positive")
+    parameters: dict[str, float] = _f(default_factory=dict, unit="FMU units", doc="FMU parameters set by name before "
+                                      "initialisation, e.g. m1 = 6.0.")
+    mapping: FmuMapping = _f(FmuMapping(), doc="Interface mapping onto the FMU's variables.")
+
+
+@dataclass(frozen=True)
+class SimulationSection:
+    """Time integration, coupling and the run procedure."""
+
+    speed_kmh: float = _f(305.0, unit="km/h", doc="Running speed after the ramp.",
+                          check="positive")
+    time_step_s: float = _f(1.0e-3, unit="s", doc="Time step of the FE catenary stepper.",
+                            check="positive")
+    macro_step_s: float = _f(1.0e-3, unit="s", doc="Co-simulation macro step H (a whole "
+                             "multiple of time_step_s).", check="positive")
+    scheme: str = _f("gauss-seidel", unit="-", doc="Coupling scheme: 'gauss-seidel' "
+                     "(sequential: catenary first with the extrapolated head motion, then the "
+                     "FMU with the resulting force), 'jacobi' (parallel) or 'iterative' (repeat "
+                     "the step with states restored until the interface converges).",
+                     check="choice:gauss-seidel,jacobi,iterative")
+    extrapolation_order: int = _f(1, unit="-", doc="Order (0, 1, 2) of the polynomial "
+                                  "extrapolation of the exchanged signals.",
+                                  check="choice:0,1,2")
+    max_iterations: int = _f(20, unit="-", doc="Iterative scheme: most repetitions of a step.",
+                             check="positive")
+    tolerance_N: float = _f(1.0e-3, unit="N", doc="Iterative scheme: convergence tolerance on "
+                            "the contact force.", check="positive")
+    hht_alpha: float = _f(0.0, unit="-", doc="HHT-alpha parameter in [-1/3, 0]; 0 is Newmark's "
+                          "average acceleration (no numerical damping).")
+    settle_s: float = _f(0.5, unit="s", doc="Standstill with the pantograph raised before the "
+                         "run (step 3 of the paper's procedure).", check="nonnegative")
+    ramp_s: float = _f(0.5, unit="s", doc="Time to reach full speed (linear ramp).",
+                       check="nonnegative")
+    start_position_m: float = _f(0.0, unit="m", doc="Pantograph position at the start.",
+                                 check="nonnegative")
+    eval_first_span: int = _f(3, unit="-", doc="First span (1-based) of the evaluation window.",
+                              check="positive")
+    eval_last_span: int = _f(8, unit="-", doc="Last span (1-based, inclusive) of the evaluation "
+                             "window; the run ends when the pantograph leaves it.",
+                             check="positive")
+
+
+@dataclass(frozen=True)
+class OutputSection:
+    """What a run writes and how statistics are taken."""
+
+    directory: str = _f("runs", unit="-", doc="Parent folder of run folders (relative to the "
+                        "working directory).")
+    lowpass_hz: float = _f(20.0, unit="Hz", doc="Zero-phase low-pass cut-off applied before "
+                           "the statistics (0 = none).", check="nonnegative")
+    plots: bool = _f(True, unit="-", doc="Write PNG plots into the run folder.")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One study. ``source`` is the file it came from (for messages and relative paths)."""
+
+    catenary: CatenaryParams = _f(doc="The catenary.")
+    contact: ContactParams = _f(ContactParams(), doc="Pan-head / wire contact.")
+    pantograph: PantographSection = _f(PantographSection(), doc="The pantograph FMU.")
+    simulation: SimulationSection = _f(SimulationSection(), doc="Simulation settings.")
+    output: OutputSection = _f(OutputSection(), doc="Output settings.")
+    name: str = _f("scenario", unit="-", doc="Short name of the study (used in run folders).")
+    description: str = _f("", unit="-", doc="Free text.")
+    source: str = field(default="<memory>", metadata={"internal": True})
+
+    def with_overrides(self, **catenary_overrides: Any) -> "Scenario":
+        """A copy with some catenary fields replaced, validated like a file."""
+        cat = replace(self.catenary, **catenary_overrides)
+        problems = [f"{self.source}: {p}" for p in check_geometry(cat)]
+        if problems:
+            raise InputError(problems)
+        return replace(self, catenary=cat)
+
+
+# --------------------------------------------------------------------------- loading
+
+def _type_name(tp) -> str:
+    origin = typing.get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is str:
+        return "a string"
+    if tp is bool:
+        return "true or false"
+    if origin is tuple:
+        return "an array of numbers"
+    if origin is dict:
+        return "a table of numbers"
+    if is_dataclass(tp):
+        return "a table"
+    return str(tp)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _convert(value, tp, key: str, errors: list[str]):
+    """Convert a TOML value to the field type, or record a problem and return MISSING."""
+    origin = typing.get_origin(tp)
+    if is_dataclass(tp):
+        if not isinstance(value, dict):
+            errors.append(f"{key}: expected a table, got {value!r}")
+            return MISSING
+        return _build(tp, value, key, errors)
+    if tp is float:
+        if _is_number(value) and math.isfinite(value):
+            return float(value)
+    elif tp is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif tp is bool:
+        if isinstance(value, bool):
+            return value
+    elif tp is str:
+        if isinstance(value, str):
+            return value
+    elif origin is tuple:
+        if isinstance(value, list) and value and all(_is_number(v) for v in value):
+            return tuple(float(v) for v in value)
+    elif origin is dict:
+        if isinstance(value, dict):
+            bad = [k for k, v in value.items() if not _is_number(v)]
+            if bad:
+                errors.append(f"{key}.{bad[0]}: expected a number, got {value[bad[0]]!r}")
+                return MISSING
+            return {k: float(v) for k, v in value.items()}
+    errors.append(f"{key}: expected {_type_name(tp)}, got {value!r}")
+    return MISSING
+
+
+def _check(value, check: str | None, key: str, errors: list[str]) -> None:
+    if check is None or value is MISSING:
+        return
+    if check == "positive" and not value > 0:
+        errors.append(f"{key}: must be > 0, got {value!r}")
+    elif check == "nonnegative" and not value >= 0:
+        errors.append(f"{key}: must be >= 0, got {value!r}")
+    elif check.startswith("choice:"):
+        choices = check.split(":", 1)[1].split(",")
+        if str(value) not in choices:
+            errors.append(f"{key}: must be one of {', '.join(choices)}; got {value!r}")
+
+
+def _build(cls, table: dict, prefix: str, errors: list[str]):
+    hints = typing.get_type_hints(cls)
+    flds = {f.name: f for f in fields(cls) if not f.metadata.get("internal")}
+    for k in table:
+        if k not in flds:
+            near = difflib.get_close_matches(k, flds, n=1, cutoff=0.6)
+            hint = f"; did you mean '{near[0]}'?" if near else \
+                f"; valid keys: {', '.join(sorted(flds))}"
+            errors.append(f"{prefix + '.' if prefix else ''}{k}: unknown key{hint}")
+    kwargs = {}
+    n_err = len(errors)
+    for name, f in flds.items():
+        key = f"{prefix}.{name}" if prefix else name
+        if name in table:
+            v = _convert(table[name], hints[name], key, errors)
+            _check(v, f.metadata.get("check"), key, errors)
+            if v is not MISSING:
+                kwargs[name] = v
+        elif f.default is MISSING and f.default_factory is MISSING:
+            errors.append(f"{key}: required key is missing ({f.metadata.get('doc', '')})")
+    if len(errors) > n_err:
+        return MISSING
+    return cls(**kwargs)
+
+
+def _check_cross(sc: Scenario) -> list[str]:
+    """Checks across fields and sections, each naming its dotted key."""
+    p = [f"catenary.{m}" if not m.startswith("catenary") else m
+         for m in check_geometry(sc.catenary)]
+    sim = sc.simulation
+    ratio = sim.macro_step_s / sim.time_step_s
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        p.append(f"simulation.macro_step_s: must be a whole multiple of simulation.time_step_s "
+                 f"({sim.time_step_s:g} s), got {sim.macro_step_s:g} s")
+    if not -1.0 / 3.0 <= sim.hht_alpha <= 0.0:
+        p.append(f"simulation.hht_alpha: must be in [-1/3, 0], got {sim.hht_alpha}")
+    n = sc.catenary.n_spans
+    if not 1 <= sim.eval_first_span <= sim.eval_last_span <= n:
+        p.append(f"simulation.eval_first_span/eval_last_span: need 1 <= first <= last <= "
+                 f"catenary.n_spans ({n}), got {sim.eval_first_span}..{sim.eval_last_span}")
+    elif sim.start_position_m >= (sim.eval_first_span - 1) * sc.catenary.span_m:
+        p.append(f"simulation.start_position_m: must lie before the evaluation window, which "
+                 f"starts at {(sim.eval_first_span - 1) * sc.catenary.span_m:g} m")
+    return p
+
+
+def _geometry_of_raw(raw) -> list[str]:
+    """Geometry checks on a catenary table that failed elsewhere, so all problems show at once."""
+    from types import SimpleNamespace
+
+    default_h = next(f.default for f in fields(CatenaryParams) if f.name == "element_length_m")
+    try:
+        ns = SimpleNamespace(span_m=float(raw["span_m"]),
+                             dropper_x_m=tuple(float(v) for v in raw["dropper_x_m"]),
+                             element_length_m=float(raw.get("element_length_m", default_h)))
+    except (KeyError, TypeError, ValueError):
+        return []
+    if ns.span_m <= 0 or ns.element_length_m <= 0:
+        return []
+    return check_geometry(ns)
+
+
+def parse_scenario(data: dict, source: str = "<memory>") -> Scenario:
+    """Build a validated :class:`Scenario` from a parsed TOML table."""
+    errors: list[str] = []
+    sc = _build(Scenario, data, "", errors)
+    if sc is not MISSING:
+        errors.extend(_check_cross(sc))
+    else:
+        errors.extend(_geometry_of_raw(data.get("catenary")))
+    if errors:
+        raise InputError([f"{source}: {e}" for e in errors])
+    return replace(sc, source=source)
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Load and validate a scenario file; ``None`` gives the built-in paper scenario."""
+    if path is None:
+        text = resources.files("orchestrator").joinpath("data/paper.toml").read_text()
+        src = "builtin:paper.toml"
+    else:
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as exc:
+            raise InputError(f"{p}: cannot read scenario file ({exc.strerror})") from None
+        src = str(p)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{src}: not valid TOML: {exc}") from None
+    return parse_scenario(data, src)
+
+
+def resolve_relative(sc: Scenario, rel: str) -> Path:
+    """A path given in the scenario, relative to the scenario file's folder."""
+    p = Path(rel)
+    if p.is_absolute() or sc.source.startswith("builtin:") or sc.source == "<memory>":
+        return p
+    return Path(sc.source).parent / p
+
+
+# --------------------------------------------------------------------------- reference
+
+def schema_markdown() -> str:
+    """The scenario reference (docs/scenario.md), generated from the dataclasses."""
+    out = ["# Scenario file reference", "",
+           "Generated by `pcsim scenario-doc` from the code (`orchestrator/scenario.py`, "
+           "`catenary_fe/params.py`); do not edit by hand. A test checks that this file is up "
+           "to date.", "",
+           "A scenario is a TOML file. Units are in the key names or in the table; all values "
+           "are SI except where the name says otherwise (`_kmh`, `_mm2`, `_GPa`). Unknown keys "
+           "are errors. `scenarios/paper.toml` is the reference study.", ""]
+
+    def walk(cls, prefix: str):
+        hints = typing.get_type_hints(cls)
+        rows, subs = [], []
+        for f in fields(cls):
+            if f.metadata.get("internal"):
+                continue
+            tp = hints[f.name]
+            if is_dataclass(tp):
+                subs.append((tp, f"{prefix}.{f.name}" if prefix else f.name, f))
+                continue
+            if f.default is not MISSING:
+                d = f.default
+                default = ("`" + ("true" if d is True else "false" if d is False
+                                  else repr(d) if isinstance(d, str) else f"{d:g}"
+                                  if isinstance(d, float) else str(d)) + "`")
+            elif f.default_factory is not MISSING:
+                default = "`{}`"
+            else:
+                default = "**required**"
+            check = f.metadata.get("check") or ""
+            if check.startswith("choice:"):
+                check = "one of " + ", ".join(check.split(":", 1)[1].split(","))
+            elif check:
+                check = "> 0" if check == "positive" else ">= 0"
+            doc = f.metadata.get("doc", "") + (f" ({check})" if check else "")
+            rows.append(f"| `{f.name}` | {f.metadata.get('unit', '')} | {default} | {doc} |")
+        if rows:
+            out.append(f"## `[{prefix}]`" if prefix else "## Top level")
+            out.append("")
+            out.append((cls.__doc__ or "").strip().split("\n\n")[0].replace("\n", " "))
+            out.append("")
+            out.append("| key | unit | default | meaning |")
+            out.append("|---|---|---|---|")
+            out.extend(rows)
+            out.append("")
+        for tp, pre, _ in subs:
+            walk(tp, pre)
+
+    walk(Scenario, "")
+    out.append("## Checks across keys")
+    out.append("")
+    out.append("- `catenary.dropper_x_m` strictly increasing, inside (0, `span_m`).")
+    out.append("- `catenary.element_length_m` divides `span_m` and puts a node at every dropper.")
+    out.append("- `simulation.macro_step_s` a whole multiple of `simulation.time_step_s`.")
+    out.append("- `1 <= eval_first_span <= eval_last_span <= n_spans`; the start position "
+               "lies before the evaluation window.")
+    out.append("")
+    return "\n".join(out)
