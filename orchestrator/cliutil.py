@@ -21,7 +21,13 @@ def scenario_from_args(args) -> Scenario:
     sc = load_scenario(args.scenario)
     h = getattr(args, "element_length", None)
     if h is not None:
-        sc = sc.with_overrides(element_length_m=h)
+        from catenary_fe.errors import InputError
+
+        try:
+            sc = sc.with_overrides(element_length_m=h)
+        except InputError as exc:
+            raise InputError([f"--element-length {h:g}: {p.split(': ', 2)[-1]}"
+                              for p in exc.problems]) from None
     return sc
 
 

@@ -19,6 +19,8 @@ def register(sub) -> None:
                        "(this is docs/scenario.md).")
     p.set_defaults(func=cmd_scenario_doc)
 
+    register_static(sub)
+
 
 def cmd_droppers(args) -> dict:
     sc = scenario_from_args(args)
@@ -48,3 +50,72 @@ def cmd_scenario_doc(args) -> None:
     from .scenario import schema_markdown
 
     print(schema_markdown(), end="")
+
+
+def register_static(sub) -> None:
+    p = sub.add_parser("static", help="static equilibrium of the FE catenary under gravity",
+                       description="Static equilibrium under gravity with tension-only "
+                       "droppers; reports the presag of the middle span against the design.")
+    add_scenario_args(p)
+    p.add_argument("--dropper-lengths", choices=["none", "stretch", "iterate"], default=None,
+                   help="override catenary.dropper_length_correction")
+    p.set_defaults(func=cmd_static, table=table_static)
+
+
+def cmd_static(args) -> dict:
+    import numpy as np
+
+    from catenary_fe.static import span_presag, static_catenary
+
+    sc = scenario_from_args(args)
+    if args.dropper_lengths:
+        sc = sc.with_overrides(dropper_length_correction=args.dropper_lengths)
+    cat = sc.catenary
+    model, st, info = static_catenary(cat)
+    mid = cat.n_spans // 2
+    pres = span_presag(model, st.u, mid)
+    design = design_droppers(cat)
+    d_max = float(np.max(design.presag_m))
+    in_mid = model.mesh.dropper_span == mid
+    ref = cat.presag_design_m
+
+    def pct(a, b):
+        return 100.0 * (a - b) / b if b > 0 else None
+
+    return {
+        "presag_max_m": pres["presag_max_m"],
+        "presag_design_m": ref,
+        "presag_error_pct": pct(pres["presag_max_m"], ref),
+        "presag_design_at_droppers_m": d_max,
+        "presag_error_at_droppers_pct": pct(pres["presag_max_m"], d_max),
+        "presag_span_max_m": pres["presag_span_max_m"],
+        "presag_at_droppers_m": pres["presag_at_droppers_m"],
+        "design_presag_at_droppers_m": design.presag_m.tolist(),
+        "contact_wire_at_support_m": pres["contact_wire_at_support_m"],
+        "span_evaluated": mid + 1,
+        "n_dof": model.n_dof,
+        "element_length_m": cat.element_length_m,
+        "dropper_length_correction": info["mode"],
+        "dropper_lengths_m": model.dropper_length_m[in_mid].tolist(),
+        "dropper_forces_N": st.dropper_force_N[in_mid].tolist(),
+        "design_dropper_loads_N": design.load_N.tolist(),
+        "slack_droppers": int(np.sum(~st.active)),
+        "active_set_iterations": st.iterations,
+    }
+
+
+def table_static(r: dict) -> str:
+    rows = [[i + 1, r["dropper_lengths_m"][i], r["dropper_forces_N"][i],
+             r["design_dropper_loads_N"][i], r["presag_at_droppers_m"][i] * 1e3,
+             r["design_presag_at_droppers_m"][i] * 1e3] for i in range(len(r["dropper_forces_N"]))]
+    t = format_table(["dropper", "length m", "FE force N", "design N", "presag mm",
+                      "design mm"], rows)
+    e = r["presag_error_pct"]
+    return (f"span {r['span_evaluated']}, {r['n_dof']} DOF, element {r['element_length_m']:g} m, "
+            f"dropper lengths: {r['dropper_length_correction']}\n{t}\n"
+            f"max presag at droppers {r['presag_max_m'] * 1e3:.2f} mm (design "
+            f"{r['presag_design_m'] * 1e3:.2f} mm at mid-span, "
+            f"{r['presag_design_at_droppers_m'] * 1e3:.2f} mm at the droppers)"
+            + (f", error {e:+.2f} %" if e is not None else "")
+            + f"\nmax depth between droppers {r['presag_span_max_m'] * 1e3:.2f} mm; "
+            f"slack droppers {r['slack_droppers']}")

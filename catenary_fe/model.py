@@ -1,0 +1,187 @@
+"""Assembly of the planar FE catenary: two tensioned beams joined by tension-only droppers.
+
+Coordinates: ``u`` holds vertical displacements (upward) and rotations from two straight
+reference lines: the messenger at height ``E`` (the encumbrance) and the contact wire at
+height 0, both at the support level. A dropper between messenger node m and contact node c
+is stretched by ``s = (E + u_m) - u_c - l`` and carries ``k_d * s`` while ``s > 0``.
+
+Everything here is assembled once; the matrices are scipy CSR (for products) and the
+constant parts are plain arrays, so the solvers never rebuild them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .design import design_droppers
+from .elements import bending_stiffness, consistent_mass, tension_stiffness, uniform_load
+from .mesh import DOF_PER_NODE, W_C, W_M, Mesh, build_mesh
+from .params import CatenaryParams
+
+HALF_BANDWIDTH = 5  # element couples DOF 4j+o..4j+o+5; droppers 4j, 4j+2
+
+
+@dataclass(frozen=True)
+class CatenaryModel:
+    """The assembled model. ``K`` includes supports and every dropper as active."""
+
+    params: CatenaryParams
+    mesh: Mesh
+    K: sp.csr_matrix  # stiffness, all droppers active, supports included
+    K_wires: sp.csr_matrix  # beams + supports only (no droppers): for stiffness damping
+    M: sp.csr_matrix  # consistent mass of both wires plus lumped dropper masses
+    mass_damping: np.ndarray  # Rayleigh alpha of each DOF's wire (1/s)
+    stiffness_damping: np.ndarray  # Rayleigh beta of each DOF's wire (s)
+    f_gravity: np.ndarray  # gravity loads (N)
+    dropper_m_dof: np.ndarray  # messenger DOF of each dropper
+    dropper_c_dof: np.ndarray  # contact-wire DOF of each dropper
+    dropper_length_m: np.ndarray  # unstretched length of each dropper
+    dropper_stiffness_N_m: float
+
+    @property
+    def n_dof(self) -> int:
+        return self.mesh.n_dof
+
+    @property
+    def n_droppers(self) -> int:
+        return len(self.dropper_m_dof)
+
+    def dropper_stretch(self, u: np.ndarray) -> np.ndarray:
+        """Stretch s of every dropper (m); tension = k_d*s where s > 0."""
+        return (self.params.encumbrance_m + u[self.dropper_m_dof] - u[self.dropper_c_dof]
+                - self.dropper_length_m)
+
+    def dropper_force(self, u: np.ndarray) -> np.ndarray:
+        """Tension of every dropper (N), zero when slack."""
+        return self.dropper_stiffness_N_m * np.maximum(self.dropper_stretch(u), 0.0)
+
+    def dropper_preload(self) -> np.ndarray:
+        """Load vector of all droppers active at zero displacement: k_d*(E - l) pulls the
+        messenger down and the contact wire up. An inactive dropper's share is removed by
+        the solvers together with its stiffness."""
+        f = np.zeros(self.n_dof)
+        pre = self.dropper_stiffness_N_m * (self.params.encumbrance_m - self.dropper_length_m)
+        np.add.at(f, self.dropper_m_dof, -pre)
+        np.add.at(f, self.dropper_c_dof, pre)
+        return f
+
+    def contact_wire_dofs(self) -> np.ndarray:
+        return self.mesh.dof(np.arange(self.mesh.n_nodes), W_C)
+
+    def messenger_dofs(self) -> np.ndarray:
+        return self.mesh.dof(np.arange(self.mesh.n_nodes), W_M)
+
+
+def _assemble_wire(n_el: int, offset: int, ke: np.ndarray, n_dof: int,
+                   dof_per_node: int = DOF_PER_NODE) -> sp.coo_matrix:
+    """Assemble identical 4x4 element matrices of one wire along the line."""
+    e = np.arange(n_el)
+    base = e * dof_per_node + offset
+    dofs = np.stack([base, base + 1, base + dof_per_node, base + dof_per_node + 1], axis=1)
+    rows = np.repeat(dofs, 4, axis=1).ravel()
+    cols = np.tile(dofs, (1, 4)).ravel()
+    vals = np.tile(ke.ravel(), n_el)
+    return sp.coo_matrix((vals, (rows, cols)), shape=(n_dof, n_dof))
+
+
+def assemble_tensioned_beam(n_el: int, L: float, EI: float, T: float, rho: float,
+                            offset: int = 0, dof_per_node: int = 2
+                            ) -> tuple[sp.csr_matrix, sp.csr_matrix, np.ndarray]:
+    """Stiffness, consistent mass and unit-gravity load (per m/s^2) of one tensioned beam of
+    ``n_el`` elements, its DOFs ``[w, theta]`` at ``node*dof_per_node + offset``.
+
+    The catenary uses this for each wire (``dof_per_node=4``); closed-form tests use it
+    alone (``dof_per_node=2``)."""
+    n_dof = (n_el + 1) * dof_per_node
+    ke = bending_stiffness(EI, L) + tension_stiffness(T, L)
+    K = _assemble_wire(n_el, offset, ke, n_dof, dof_per_node).tocsr()
+    M = _assemble_wire(n_el, offset, consistent_mass(rho, L), n_dof, dof_per_node).tocsr()
+    fe = uniform_load(-rho, L)
+    f = np.zeros(n_dof)
+    nodes = np.arange(n_el)
+    for k, (node_shift, dof) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+        np.add.at(f, (nodes + node_shift) * dof_per_node + offset + dof, fe[k])
+    return K, M, f
+
+
+def _diag(n_dof: int, dofs: np.ndarray, values) -> sp.coo_matrix:
+    dofs = np.asarray(dofs)
+    vals = np.broadcast_to(np.asarray(values, dtype=float), dofs.shape)
+    return sp.coo_matrix((vals, (dofs, dofs)), shape=(n_dof, n_dof))
+
+
+def build_model(cat: CatenaryParams, dropper_lengths_m: np.ndarray | None = None
+                ) -> CatenaryModel:
+    """Assemble the catenary. Dropper lengths default to the design formulas (one span's
+    lengths repeated in every span)."""
+    mesh = build_mesh(cat)
+    n = mesh.n_dof
+    L = mesh.element_length_m
+    g = cat.gravity_m_s2
+    if dropper_lengths_m is None:
+        dropper_lengths_m = design_droppers(cat).length_m
+    lengths = np.tile(np.asarray(dropper_lengths_m, dtype=float), cat.n_spans)
+
+    K_parts, M_parts, f = [], [], np.zeros(n)
+    alpha, beta = np.zeros(n), np.zeros(n)
+    for wire, off in ((cat.messenger, W_M), (cat.contact_wire, W_C)):
+        Kw, Mw, fw = assemble_tensioned_beam(mesh.n_elements, L, wire.bending_stiffness,
+                                             wire.tension_N, wire.mass_per_length_kg_m,
+                                             offset=off, dof_per_node=DOF_PER_NODE)
+        K_parts.append(Kw)
+        M_parts.append(Mw)
+        f += g * fw
+        wire_dofs = mesh.dof(np.arange(mesh.n_nodes), off)
+        for d in (wire_dofs, wire_dofs + 1):
+            alpha[d] = wire.damping_mass_1_s
+            beta[d] = wire.damping_stiffness_s
+
+    sup = mesh.support_nodes
+    ends = np.array([0, mesh.n_nodes - 1])
+    K_parts.append(_diag(n, mesh.dof(sup, W_M), cat.messenger_support_stiffness_N_m))
+    K_parts.append(_diag(n, mesh.dof(sup, W_C), cat.registration_arm_stiffness_N_m))
+    K_parts.append(_diag(n, mesh.dof(ends, W_M), cat.end_anchor_stiffness_N_m))
+    K_parts.append(_diag(n, mesh.dof(ends, W_C), cat.end_anchor_stiffness_N_m))
+    K_wires = sum(K_parts[1:], K_parts[0]).tocsr()
+
+    dm = mesh.dof(mesh.dropper_nodes, W_M)
+    dc = mesh.dof(mesh.dropper_nodes, W_C)
+    kd = cat.dropper_stiffness_N_m
+    rows = np.concatenate([dm, dc, dm, dc])
+    cols = np.concatenate([dm, dc, dc, dm])
+    vals = np.concatenate([np.full(len(dm), kd), np.full(len(dm), kd),
+                           np.full(len(dm), -kd), np.full(len(dm), -kd)])
+    K = (K_wires + sp.coo_matrix((vals, (rows, cols)), shape=(n, n))).tocsr()
+
+    # Dropper weight: half on each wire node (the messenger carries it all through the
+    # dropper either way), and the same split as lumped mass.
+    m_d = cat.dropper_weight_N / g
+    M_parts.append(_diag(n, dm, m_d / 2))
+    M_parts.append(_diag(n, dc, m_d / 2))
+    np.add.at(f, dm, -cat.dropper_weight_N / 2)
+    np.add.at(f, dc, -cat.dropper_weight_N / 2)
+    M = sum(M_parts[1:], M_parts[0]).tocsr()
+    for A in (K, K_wires, M):
+        A.sum_duplicates()
+        A.eliminate_zeros()
+    return CatenaryModel(params=cat, mesh=mesh, K=K, K_wires=K_wires, M=M,
+                         mass_damping=alpha, stiffness_damping=beta, f_gravity=f,
+                         dropper_m_dof=dm, dropper_c_dof=dc, dropper_length_m=lengths,
+                         dropper_stiffness_N_m=kd)
+
+
+def to_banded_upper(A: sp.spmatrix, u: int = HALF_BANDWIDTH) -> np.ndarray:
+    """Upper banded storage for LAPACK ``pbtrf`` (``scipy.linalg.cholesky_banded``)."""
+    A = sp.csr_matrix(A)
+    n = A.shape[0]
+    ab = np.zeros((u + 1, n))
+    for d in range(u + 1):
+        ab[u - d, d:] = A.diagonal(d)
+    # Guard: nothing may lie outside the band (the DOF numbering promises it).
+    coo = A.tocoo()
+    if coo.nnz and np.max(np.abs(coo.col - coo.row)) > u:
+        raise ValueError("matrix bandwidth exceeds the banded storage")
+    return ab

@@ -1,0 +1,113 @@
+"""Scenario files: the paper scenario loads; bad input gives one clear message per problem."""
+
+import tomllib
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+from catenary_fe.errors import InputError
+from orchestrator.scenario import load_scenario, parse_scenario, schema_markdown
+
+PAPER = ROOT / "scenarios" / "paper.toml"
+
+
+def paper_data():
+    return tomllib.loads(PAPER.read_text())
+
+
+def problems_of(data) -> list[str]:
+    with pytest.raises(InputError) as exc:
+        parse_scenario(data, "bad.toml")
+    return exc.value.problems
+
+
+def test_paper_scenario_matches_spec(paper_scenario):
+    c = paper_scenario.catenary
+    assert c.span_m == 50 and c.n_spans == 10 and c.element_length_m == 0.05
+    assert c.messenger.tension_N == 14000 and c.contact_wire.tension_N == 20000
+    assert c.messenger.bending_stiffness == pytest.approx(37.5, abs=0.1)
+    assert c.contact_wire.bending_stiffness == pytest.approx(322, abs=0.5)
+    assert paper_scenario.pantograph.static_force_N == 145
+
+
+def test_builtin_is_the_shipped_file():
+    assert load_scenario(None).catenary == load_scenario(PAPER).catenary
+
+
+def test_misspelt_key_suggests_near_one():
+    d = paper_data()
+    d["catenary"]["span"] = d["catenary"].pop("span_m")
+    p = problems_of(d)
+    assert any("catenary.span: unknown key; did you mean 'span_m'" in m for m in p)
+    assert any("catenary.span_m: required key is missing" in m for m in p)
+    assert all(m.startswith("bad.toml: ") for m in p)
+
+
+def test_all_problems_at_once():
+    d = paper_data()
+    d["catenary"]["messenger"]["tension_N"] = -5.0
+    d["catenary"]["contact_wire"]["mass_per_length_kg_m"] = "heavy"
+    d["catenary"]["dropper_x_m"] = [4.5, 11.25, 11.0, 60.0]
+    d["simulation"]["schem"] = "jacobi"
+    p = problems_of(d)
+    text = "\n".join(p)
+    assert "catenary.messenger.tension_N: must be > 0" in text
+    assert "catenary.contact_wire.mass_per_length_kg_m: expected a number" in text
+    assert "did you mean 'scheme'" in text
+    assert "strictly increasing" in text and "inside the span" in text
+    assert len(p) >= 5
+
+
+@pytest.mark.parametrize("h, msg", [(0.07, "does not divide the span"),
+                                    (0.5, "puts no node at the droppers")])
+def test_element_length_checks(h, msg):
+    d = paper_data()
+    d["catenary"]["element_length_m"] = h
+    assert any(msg in m and "catenary.element_length_m" in m for m in problems_of(d))
+
+
+def test_wrong_types_and_choices():
+    d = paper_data()
+    d["catenary"]["n_spans"] = 2.5
+    d["simulation"]["scheme"] = "newton"
+    d["simulation"]["macro_step_s"] = 0.0015
+    text = "\n".join(problems_of(d))
+    assert "catenary.n_spans: expected an integer" in text
+    assert "simulation.scheme: must be one of gauss-seidel, jacobi, iterative" in text
+
+
+def test_macro_step_multiple():
+    d = paper_data()
+    d["simulation"]["macro_step_s"] = 0.0015
+    assert any("whole multiple" in m for m in problems_of(d))
+
+
+def test_cli_bad_file_exit_2_no_traceback(run_cli, tmp_path: Path):
+    bad = tmp_path / "s.toml"
+    bad.write_text(PAPER.read_text().replace("span_m = 50.0", "span_mm = 50.0"))
+    code, out, err = run_cli("static", bad, "--json")
+    assert code == 2 and out == ""
+    assert "Traceback" not in err
+    assert f"{bad}: catenary.span_mm: unknown key; did you mean 'span_m'?" in err
+
+
+def test_cli_unreadable_and_invalid_toml(run_cli, tmp_path: Path):
+    code, _, err = run_cli("droppers", tmp_path / "missing.toml")
+    assert code == 2 and "cannot read scenario file" in err
+    f = tmp_path / "broken.toml"
+    f.write_text("[catenary\nspan_m = 1")
+    code, _, err = run_cli("droppers", f)
+    assert code == 2 and "not valid TOML" in err
+
+
+def test_docs_scenario_reference_up_to_date():
+    assert (ROOT / "docs" / "scenario.md").read_text() == schema_markdown(), \
+        "docs/scenario.md is stale: run `pcsim scenario-doc > docs/scenario.md`"
+
+
+def test_every_shipped_scenario_loads():
+    files = sorted((ROOT / "scenarios").glob("*.toml"))
+    assert files
+    for f in files:
+        load_scenario(f)
