@@ -1,0 +1,218 @@
+"""The plots a railway engineer expects in a run folder (PNG, no display needed).
+
+Each function draws one figure, saves it and closes it, so a long batch of runs does not
+accumulate open figures. Limits drawn are those of :mod:`orchestrator.stats` (SPEC Table 7).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+# Before pyplot is imported: runs happen on servers and in CI without a display, and the
+# PNG files are the product.
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from orchestrator.stats import (  # noqa: E402
+    EN50119_STAT_MAX_N,
+    EN50119_STAT_MIN_N,
+    UIC799_UPLIFT_MAX_MM,
+)
+
+__all__ = ["plot_contact_force", "plot_uplift", "plot_force_histogram"]
+
+_DPI = 150
+_LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
+_WINDOW_STYLE = {"color": "tab:green", "alpha": 0.10}
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path = Path(path)
+    try:
+        fig.savefig(path, dpi=_DPI)
+    finally:
+        plt.close(fig)
+    return path
+
+
+def _span_boundaries(span_m: float, x_lo: float, x_hi: float) -> np.ndarray:
+    """Support positions k * span_m (the first support at x = 0) within [x_lo, x_hi]."""
+    k = np.arange(np.ceil(x_lo / span_m - 1e-9), np.floor(x_hi / span_m + 1e-9) + 1)
+    return k * span_m
+
+
+def plot_contact_force(path: Path, x_m: np.ndarray, force_N: np.ndarray,
+                       force_filtered_N: np.ndarray, span_m: float,
+                       window_m: tuple[float, float], title: str,
+                       lowpass_hz: float | None = None) -> Path:
+    """Contact force against pantograph position, raw and low-pass filtered.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    x_m : np.ndarray
+        Pantograph position in m.
+    force_N, force_filtered_N : np.ndarray
+        Contact force in N, raw and filtered (same length as ``x_m``).
+    span_m : float
+        Span length in m; supports (span boundaries) are drawn at multiples of it.
+    window_m : tuple[float, float]
+        Evaluation window (start, end) in m, shaded.
+    title : str
+        Figure title (e.g. scenario name and speed).
+    lowpass_hz : float, optional
+        Cut-off of the filtered curve, for its legend entry.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    x_m = np.asarray(x_m, dtype=float)
+    fig, ax = plt.subplots(figsize=(12, 5), layout="constrained")
+    ax.axvspan(*window_m, **_WINDOW_STYLE, label=f"evaluation window "
+               f"{window_m[0]:g}-{window_m[1]:g} m")
+    supports = _span_boundaries(span_m, x_m.min(), x_m.max())
+    for i, xs in enumerate(supports):
+        ax.axvline(xs, color="0.55", linestyle=":", linewidth=0.9,
+                   label="support (span boundary)" if i == 0 else None)
+    # Span numbers at the top, so "the 3rd span" can be found at a glance; a span is
+    # labelled when its middle is on the plot, also if the run covers it only in part.
+    for k in range(int(np.floor(x_m.min() / span_m)), int(np.ceil(x_m.max() / span_m))):
+        mid = (k + 0.5) * span_m
+        if x_m.min() <= mid <= x_m.max():
+            ax.text(mid, 1.0, f"span {k + 1}", transform=ax.get_xaxis_transform(),
+                    ha="center", va="bottom", fontsize=8, color="0.35")
+    ax.plot(x_m, force_N, color="0.6", linewidth=0.6, label="contact force, raw")
+    flt = "filtered" if lowpass_hz is None else f"low-pass {lowpass_hz:g} Hz (zero phase)"
+    ax.plot(x_m, force_filtered_N, color="tab:blue", linewidth=1.3,
+            label=f"contact force, {flt}")
+    ax.axhline(EN50119_STAT_MAX_N, **_LIMIT_STYLE,
+               label=f"{EN50119_STAT_MAX_N:g} N: EN 50119 limit of mean + 3σ")
+    ax.axhline(EN50119_STAT_MIN_N, color="k", linewidth=1.0,
+               label=f"{EN50119_STAT_MIN_N:g} N: loss of contact, limit of mean − 3σ")
+    lo = min(-25.0, float(np.nanmin(force_N)) - 10.0)
+    hi = max(EN50119_STAT_MAX_N + 40.0, float(np.nanmax(force_N)) + 10.0)
+    ax.set_ylim(lo, hi)
+    ax.set_xlim(x_m.min(), x_m.max())
+    ax.set_xlabel("pantograph position x (m)")
+    ax.set_ylabel("contact force (N)")
+    ax.set_title(title, pad=18)
+    ax.grid(True, axis="y", alpha=0.3)
+    # Below the axes: inside, it would hide the 350 N line or the force peaks.
+    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    return _save(fig, path)
+
+
+def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m: np.ndarray,
+                window_m: tuple[float, float] | None = None,
+                title: str = "Uplift at the registration arms",
+                x_label: str = "pantograph position x (m)") -> Path:
+    """Uplift of the contact wire at each support against pantograph position.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    x_m : np.ndarray
+        Abscissa, shape (n,): pantograph position in m (or time in s with ``x_label``).
+    uplift_mm : np.ndarray
+        Uplift at each support in mm, upward positive, shape (n, n_supports).
+    support_x_m : np.ndarray
+        Support positions in m, shape (n_supports,), for the legend and markers.
+    window_m : tuple[float, float], optional
+        Evaluation window (start, end) in m, shaded; supports outside it are drawn thin.
+    title : str
+        Figure title.
+    x_label : str
+        Label of the abscissa.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    x_m = np.asarray(x_m, dtype=float)
+    uplift_mm = np.asarray(uplift_mm, dtype=float).reshape(x_m.size, -1)
+    support_x_m = np.atleast_1d(np.asarray(support_x_m, dtype=float))
+    fig, ax = plt.subplots(figsize=(12, 5), layout="constrained")
+    if window_m is not None:
+        ax.axvspan(*window_m, **_WINDOW_STYLE, label="evaluation window")
+    colours = plt.cm.viridis(np.linspace(0.0, 0.9, support_x_m.size))
+    for j, (xs, c) in enumerate(zip(support_x_m, colours)):
+        inside = window_m is None or window_m[0] <= xs <= window_m[1]
+        ax.plot(x_m, uplift_mm[:, j], color=c, linewidth=1.4 if inside else 0.7,
+                alpha=1.0 if inside else 0.5,
+                label=f"support at {xs:g} m, peak {np.nanmax(uplift_mm[:, j]):.1f} mm")
+        # Where the pantograph passes this support, on a position axis.
+        if x_m.min() <= xs <= x_m.max() and "position" in x_label:
+            ax.axvline(xs, color=c, linestyle=":", linewidth=0.8)
+    ax.axhline(UIC799_UPLIFT_MAX_MM, **_LIMIT_STYLE,
+               label=f"{UIC799_UPLIFT_MAX_MM:g} mm (UIC 799 OR limit)")
+    ax.axhline(0.0, color="k", linewidth=0.6)
+    top = max(UIC799_UPLIFT_MAX_MM * 1.15, float(np.nanmax(uplift_mm)) * 1.1)
+    ax.set_ylim(min(-10.0, float(np.nanmin(uplift_mm)) * 1.1), top)
+    ax.set_xlim(x_m.min(), x_m.max())
+    ax.set_xlabel(x_label)
+    ax.set_ylabel("uplift at support (mm)")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    # Below the axes, as for the force: inside, it would hide the 120 mm line.
+    fig.legend(loc="outside lower center", ncol=4 if support_x_m.size > 6 else 2, fontsize=8,
+               frameon=False)
+    return _save(fig, path)
+
+
+def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
+                         title: str = "Contact force distribution in the evaluation window",
+                         bins: int | str = "auto") -> Path:
+    """Histogram of the contact force in the window, with mean and mean +- 3 sigma.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    force_N_in_window : np.ndarray
+        Contact force samples in N (the ones the statistics were taken on).
+    stats : dict
+        ``mean_N``, ``std_N``, ``stat_max_N``, ``stat_min_N`` in N (as from
+        :func:`orchestrator.stats.contact_statistics`).
+    title : str
+        Figure title.
+    bins : int or str
+        Histogram bins (``numpy.histogram`` spelling).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    f = np.asarray(force_N_in_window, dtype=float)
+    mean, std = float(stats["mean_N"]), float(stats["std_N"])
+    fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")
+    ax.hist(f, bins=bins, density=True, color="tab:blue", alpha=0.55, edgecolor="white",
+            linewidth=0.4, label=f"force samples (n = {f.size})")
+    if std > 0:
+        # The normal density with the same mean and sigma: shows how far mean +- 3 sigma,
+        # which assumes it, is from the actual distribution.
+        g = np.linspace(min(f.min(), mean - 4 * std), max(f.max(), mean + 4 * std), 400)
+        ax.plot(g, np.exp(-0.5 * ((g - mean) / std) ** 2) / (std * np.sqrt(2 * np.pi)),
+                color="tab:blue", linewidth=1.2, label="normal density, same mean and σ")
+    ax.axvline(mean, color="k", linewidth=1.6, label=f"mean {mean:.1f} N")
+    ax.axvline(stats["stat_max_N"], color="tab:orange", linestyle="-.", linewidth=1.4,
+               label=f"mean + 3σ {stats['stat_max_N']:.1f} N")
+    ax.axvline(stats["stat_min_N"], color="tab:purple", linestyle="-.", linewidth=1.4,
+               label=f"mean − 3σ {stats['stat_min_N']:.1f} N")
+    ax.axvline(EN50119_STAT_MAX_N, **_LIMIT_STYLE, label=f"EN 50119 limits "
+               f"{EN50119_STAT_MIN_N:g} / {EN50119_STAT_MAX_N:g} N")
+    ax.axvline(EN50119_STAT_MIN_N, **_LIMIT_STYLE)
+    ax.set_xlabel("contact force (N)")
+    ax.set_ylabel("probability density (1/N)")
+    ax.set_title(f"{title}\nσ = {std:.1f} N")
+    ax.grid(True, alpha=0.3)
+    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    return _save(fig, path)
