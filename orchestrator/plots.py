@@ -111,7 +111,7 @@ def plot_contact_force(path: Path, x_m: np.ndarray, force_N: np.ndarray,
 def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m: np.ndarray,
                 window_m: tuple[float, float] | None = None,
                 title: str = "Uplift at the registration arms",
-                x_label: str = "pantograph position x (m)") -> Path:
+                time_axis: bool = False) -> Path:
     """Uplift of the contact wire at each support against pantograph position.
 
     Parameters
@@ -119,17 +119,19 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     path : Path
         PNG file to write.
     x_m : np.ndarray
-        Abscissa, shape (n,): pantograph position in m (or time in s with ``x_label``).
+        Abscissa, shape (n,): pantograph position in m, or time in s with ``time_axis``.
     uplift_mm : np.ndarray
         Uplift at each support in mm, upward positive, shape (n, n_supports).
     support_x_m : np.ndarray
         Support positions in m, shape (n_supports,), for the legend and markers.
     window_m : tuple[float, float], optional
-        Evaluation window (start, end) in m, shaded; supports outside it are drawn thin.
+        Evaluation window (start, end) in m; shaded on a position axis. Supports outside it
+        are drawn thin.
     title : str
         Figure title.
-    x_label : str
-        Label of the abscissa.
+    time_axis : bool
+        The abscissa is time in s: no window shading or support markers, which are
+        positions.
 
     Returns
     -------
@@ -140,7 +142,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     uplift_mm = np.asarray(uplift_mm, dtype=float).reshape(x_m.size, -1)
     support_x_m = np.atleast_1d(np.asarray(support_x_m, dtype=float))
     fig, ax = plt.subplots(figsize=(12, 5), layout="constrained")
-    if window_m is not None:
+    if window_m is not None and not time_axis:
         ax.axvspan(*window_m, **_WINDOW_STYLE, label="evaluation window")
     colours = plt.cm.viridis(np.linspace(0.0, 0.9, support_x_m.size))
     for j, (xs, c) in enumerate(zip(support_x_m, colours)):
@@ -149,7 +151,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
                 alpha=1.0 if inside else 0.5,
                 label=f"support at {xs:g} m, peak {np.nanmax(uplift_mm[:, j]):.1f} mm")
         # Where the pantograph passes this support, on a position axis.
-        if x_m.min() <= xs <= x_m.max() and "position" in x_label:
+        if not time_axis and x_m.min() <= xs <= x_m.max():
             ax.axvline(xs, color=c, linestyle=":", linewidth=0.8)
     ax.axhline(UIC799_UPLIFT_MAX_MM, **_LIMIT_STYLE,
                label=f"{UIC799_UPLIFT_MAX_MM:g} mm (UIC 799 OR limit)")
@@ -157,7 +159,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     top = max(UIC799_UPLIFT_MAX_MM * 1.15, float(np.nanmax(uplift_mm)) * 1.1)
     ax.set_ylim(min(-10.0, float(np.nanmin(uplift_mm)) * 1.1), top)
     ax.set_xlim(x_m.min(), x_m.max())
-    ax.set_xlabel(x_label)
+    ax.set_xlabel("time t (s)" if time_axis else "pantograph position x (m)")
     ax.set_ylabel("uplift at support (mm)")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)

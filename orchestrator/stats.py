@@ -246,8 +246,6 @@ def support_uplift(t_s: np.ndarray, x_m: np.ndarray, uplift_m: np.ndarray,
     t_s, x_m = np.asarray(t_s, dtype=float), np.asarray(x_m, dtype=float)
     uplift_m = np.asarray(uplift_m, dtype=float)
     support_x_m = np.atleast_1d(np.asarray(support_x_m, dtype=float))
-    if uplift_m.ndim == 1 and support_x_m.size == 1:
-        uplift_m = uplift_m[:, None]
     if not (t_s.ndim == 1 and t_s.shape == x_m.shape and uplift_m.ndim == 2
             and uplift_m.shape == (t_s.size, support_x_m.size)):
         raise InputError(f"support uplift: need t_s, x_m of shape (n_t,), uplift_m of shape "

@@ -57,6 +57,8 @@ def draw_all(out: Path) -> list[Path]:
                     title="paper, 305 km/h: uplift at the registration arms"),
         plot_force_histogram(out / "force_histogram.png", filt[win], stats,
                              title="paper, 305 km/h: filtered contact force, spans 3-8"),
+        plot_uplift(out / "uplift_time.png", run["t_s"], run["uplift_mm"], run["supports_m"],
+                    WINDOW_M, title="paper, 305 km/h: uplift against time", time_axis=True),
     ]
 
 
