@@ -90,8 +90,8 @@ def lowpass_zero_phase(y: np.ndarray, fs_hz: float, cutoff_hz: float,
     if cutoff_hz == 0 or cutoff_hz >= fs_hz / 2:
         return y.copy()
     sos = signal.butter(order, cutoff_hz, btype="low", output="sos", fs=fs_hz)
-    # sosfiltfilt pads each end by this many samples (its own default); a shorter signal
-    # would make it raise a bare ValueError, so say what is wrong instead.
+    # sosfiltfilt pads each end by up to this many samples (its default, less for an odd
+    # order); a shorter signal would make it raise a bare ValueError, so say what is wrong.
     padlen = 3 * (2 * len(sos) + 1)
     if y.shape[-1] <= padlen:
         raise InputError(f"low-pass filter: need more than {padlen} samples for a "
