@@ -20,6 +20,7 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_scenario_doc)
 
     register_static(sub)
+    register_wave(sub)
 
 
 def cmd_droppers(args) -> dict:
@@ -119,3 +120,75 @@ def table_static(r: dict) -> str:
             + (f", error {e:+.2f} %" if e is not None else "")
             + f"\nmax depth between droppers {r['presag_span_max_m'] * 1e3:.2f} mm; "
             f"slack droppers {r['slack_droppers']}")
+
+
+def register_wave(sub) -> None:
+    p = sub.add_parser("wave-speed", help="the paper's wave propagation test (SPEC 2)",
+                       description="Impact at the middle of the contact wire; arrival = first "
+                       "peak of the displacement pulse at each probe (first local maximum above "
+                       "half the probe's largest excursion, parabola-refined); speed = "
+                       "(P3 - P1)/(t3 - t1) as in the paper. Also runs the contact wire alone "
+                       "(no bending, no droppers) against sqrt(T/rho).")
+    add_scenario_args(p)
+    p.add_argument("--time-step", type=float, default=2e-4, metavar="S",
+                   help="time step (s), default 2e-4 (resolves the 10 ms pulse)")
+    p.add_argument("--force", type=float, default=1e4, metavar="N",
+                   help="pulse amplitude (N), default 10 kN as in the paper")
+    p.add_argument("--pulse", type=float, default=0.01, metavar="S",
+                   help="half-sine pulse length (s), default 0.01")
+    p.add_argument("--up", action="store_true",
+                   help="strike upward (slackens droppers) instead of downward")
+    p.add_argument("--probes", type=float, nargs="+", default=[275.0, 325.0, 375.0],
+                   metavar="X", help="probe positions (m), default 275 325 375")
+    p.add_argument("--no-wire-check", action="store_true",
+                   help="skip the bending-free contact-wire check")
+    p.set_defaults(func=cmd_wave, table=table_wave)
+
+
+def cmd_wave(args) -> dict:
+    import math
+
+    from catenary_fe.errors import InputError, ModelError
+    from catenary_fe.wave import wave_speed_test, wire_only
+
+    sc = scenario_from_args(args)
+    cat = sc.catenary
+    if args.time_step <= 0 or args.pulse <= 0 or args.force <= 0:
+        raise InputError("--time-step, --pulse and --force must be > 0")
+    kw = dict(dt_s=args.time_step, force_N=args.force, pulse_s=args.pulse,
+              downward=not args.up, probes_m=tuple(args.probes))
+    try:
+        r = wave_speed_test(cat, **kw)
+    except ModelError as exc:
+        raise InputError(f"wave-speed: {exc}") from None
+    uic = r["reference_m_s"] * 3.6
+    fe = r["speed_m_s"] * 3.6
+    out = {"uic_kmh": uic, "fe_kmh": fe, "error_pct": 100 * (fe - uic) / uic,
+           "probe_x_m": r["probe_x_m"], "peak_times_s": r["peak_times_s"],
+           "interval_kmh": [v * 3.6 for v in r["interval_speeds_m_s"]],
+           "detection": "first peak above half the probe's maximum, parabola-refined; "
+                        "speed (P3-P1)/(t3-t1)",
+           **{k: r[k] for k in ("impact_x_m", "force_N", "pulse_s", "direction", "dt_s",
+                                "element_length_m", "n_dof")}}
+    if not args.no_wire_check:
+        w = wave_speed_test(wire_only(cat), **kw)
+        c = cat.contact_wire
+        theory = math.sqrt(c.tension_N / c.mass_per_length_kg_m) * 3.6
+        out["wire_only"] = {"fe_kmh": w["speed_m_s"] * 3.6, "theory_kmh": theory,
+                            "error_pct": 100 * (w["speed_m_s"] * 3.6 - theory) / theory}
+    return out
+
+
+def table_wave(r: dict) -> str:
+    rows = [[x, t] for x, t in zip(r["probe_x_m"], r["peak_times_s"])]
+    t = format_table(["probe m", "peak time s"], rows)
+    s = (f"{t}\nFE wave speed {r['fe_kmh']:.1f} km/h (P3-P1), UIC 799 {r['uic_kmh']:.1f} km/h, "
+         f"error {r['error_pct']:+.2f} %\nsingle intervals: "
+         + ", ".join(f"{v:.1f}" for v in r["interval_kmh"]) + " km/h"
+         f"\nimpact {r['force_N']:g} N {r['direction']}, {r['pulse_s'] * 1e3:g} ms half-sine "
+         f"at {r['impact_x_m']:g} m; dt {r['dt_s']:g} s, element {r['element_length_m']:g} m")
+    if "wire_only" in r:
+        w = r["wire_only"]
+        s += (f"\ncontact wire alone: {w['fe_kmh']:.1f} km/h against sqrt(T/rho) "
+              f"{w['theory_kmh']:.1f} km/h ({w['error_pct']:+.2f} %)")
+    return s

@@ -1,0 +1,389 @@
+"""Time stepping of the FE catenary with a moving penalty contact.
+
+Integrator: Newmark's average acceleration (trapezoidal) rule, beta = 1/4, gamma = 1/2.
+It is unconditionally stable, second-order accurate and adds no numerical damping, so the
+energy of the undamped linear system is conserved and the physical (Rayleigh) damping of the
+scenario is the only damping; the contact force is low-pass filtered at 20 Hz afterwards,
+so the high-frequency content HHT-alpha would damp is not needed.
+
+Speed: the effective matrix ``A0 = 4/dt^2 M + 2/dt C + K`` (all droppers taut, no contact)
+is assembled and Cholesky-factorised once (banded, half-bandwidth 5). Everything that
+changes from step to step is a low-rank correction applied by the Woodbury identity:
+
+- a slack dropper removes ``k_d g g^T`` (``g = e_m - e_c``); ``A0^-1 g`` of every dropper
+  is precomputed, so a dropper going slack or taut costs no solve;
+- the penalty contact adds ``k n n^T`` with ``n`` the shape-function row of the contact
+  wire under the pan head; ``A0^-1 n`` comes from the same banded solve as the load
+  (two right-hand sides, one pass over the factor).
+
+The taut/slack state of every dropper and the contact state are found by an active-set
+iteration inside the step on the small capacitance system only; the full displacement
+vector is formed once per step. Per step: one banded solve with two right-hand sides,
+one sparse product with M, and O(n) vector updates into preallocated arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.linalg.lapack import dpbtrf, dpbtrs
+
+from .errors import ModelError
+from .mesh import DOF_PER_NODE, W_C
+from .model import CatenaryModel, to_banded_upper
+from .params import ContactParams
+
+MAX_ACTIVE_SET_ITERATIONS = 30
+WINDOW_EPS = 1e-16  # relative size below which a column of A0^-1 is taken as zero (round-off)
+
+
+def _support(col: np.ndarray) -> tuple[int, int]:
+    """Index range [lo, hi) outside which |col| < WINDOW_EPS * max|col|."""
+    big = np.flatnonzero(np.abs(col) > WINDOW_EPS * np.max(np.abs(col)))
+    return int(big[0]), int(big[-1]) + 1
+
+
+@dataclass
+class StepperState:
+    """Everything needed to repeat a step exactly (see :meth:`Stepper.save`)."""
+
+    k: int
+    u: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    slack: np.ndarray
+    in_contact: bool
+
+
+class Stepper:
+    """Newmark stepper of a :class:`CatenaryModel` with droppers and a penalty contact.
+
+    Parameters
+    ----------
+    model : the assembled catenary.
+    dt_s : time step (s); fixed for the life of the stepper (the matrix is factorised once).
+    u0 : initial displacements (m), e.g. the static equilibrium; velocities start at zero
+        and accelerations from the equation of motion.
+    contact : penalty contact parameters.
+    t0_s : time of ``u0``; the time after k steps is ``t0_s + k*dt_s``.
+    """
+
+    def __init__(self, model: CatenaryModel, dt_s: float, u0: np.ndarray | None = None,
+                 contact: ContactParams | None = None, t0_s: float = 0.0):
+        self.model = model
+        self.dt = float(dt_s)
+        self.t0 = float(t0_s)
+        self.contact = contact or ContactParams()
+        n = model.n_dof
+        dt = self.dt
+        mesh = model.mesh
+        self._h = mesh.element_length_m
+        self._n_el = mesh.n_elements
+        self._x_max = mesh.n_elements * mesh.element_length_m
+
+        alpha = model.mass_damping
+        beta = model.stiffness_damping
+        self._stiff_damp = bool(np.any(beta > 0))
+        C = model.M.multiply(alpha[:, None]).tocsr()  # M is wire-block-diagonal: M diag(a)
+        if self._stiff_damp:
+            C = C + model.K_wires.multiply(beta[:, None]).tocsr()
+            self._Kb = model.K_wires.multiply(beta[:, None]).tocsr()
+        self.C = C
+        A0 = (4.0 / dt**2) * model.M + (2.0 / dt) * C + model.K
+        try:
+            self._cb = sla.cholesky_banded(to_banded_upper(A0))
+        except np.linalg.LinAlgError as exc:
+            raise ModelError(f"dynamic matrix not positive definite ({exc})") from None
+
+        # Constant load: gravity plus every dropper taut at zero stretch offset.
+        pre = model.dropper_stiffness_N_m * (model.params.encumbrance_m -
+                                             model.dropper_length_m)
+        self._pre = pre  # a slack dropper j gives back +pre_j * g_j
+        self._f_const = model.f_gravity + model.dropper_preload()
+        self._dm, self._dc = model.dropper_m_dof, model.dropper_c_dof
+        nd = model.n_droppers
+        G = np.zeros((n, nd), order="F")
+        G[self._dm, np.arange(nd)] = 1.0
+        G[self._dc, np.arange(nd)] = -1.0
+        self._Z = np.asfortranarray(self._solve(G))  # A0^-1 g_j for every dropper
+        # A0^-1 decays within metres of its source (length ~ c*dt): keep each column's
+        # window where it exceeds WINDOW_EPS of its peak; outside lies round-off.
+        self._zlo, self._zhi = np.empty(nd, dtype=int), np.empty(nd, dtype=int)
+        for j in range(nd):
+            lo, hi = _support(self._Z[:, j])
+            self._zlo[j], self._zhi[j] = lo, hi
+        # g_i^T Z_j: the droppers' Gram matrix under A0^-1
+        self._GZ = self._Z[self._dm, :] - self._Z[self._dc, :]
+        self._kd = model.dropper_stiffness_N_m
+        self._E_minus_l = model.params.encumbrance_m - model.dropper_length_m
+        self._ab0 = to_banded_upper(A0)
+        self._contact_window_nodes = self._measure_contact_window()
+
+        # Newmark coefficients folded with the mass-proportional damping (per DOF)
+        self._cu = 4.0 / dt**2 + (2.0 / dt) * alpha
+        self._cv = 4.0 / dt + alpha
+        # work arrays (no allocation of n-vectors in the hot loop beyond the sparse product)
+        self._r = np.empty(n)
+        self._tmp = np.empty(n)
+
+        self.k = 0
+        self.u = np.zeros(n) if u0 is None else np.array(u0, dtype=float)
+        self.v = np.zeros(n)
+        self.slack = self.model.dropper_stretch(self.u) <= 0.0
+        self.in_contact = False
+        self.a = self._initial_acceleration()
+        self.last_contact_force = 0.0
+        self.last_active_set_iterations = 0
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def t(self) -> float:
+        return self.t0 + self.k * self.dt
+
+    def _solve(self, b: np.ndarray) -> np.ndarray:
+        x, info = dpbtrs(self._cb, b, lower=0)
+        if info != 0:
+            raise ModelError(f"banded solve failed (LAPACK info {info})")
+        return x
+
+    def _initial_acceleration(self) -> np.ndarray:
+        from scipy.sparse.linalg import splu
+
+        f = self.model.f_gravity + self._dropper_forces_vector(self.u)
+        res = f - self.model.K_wires @ self.u - self.C @ self.v
+        return splu(self.model.M.tocsc()).solve(res)
+
+    def _dropper_forces_vector(self, u: np.ndarray) -> np.ndarray:
+        """Generalised forces of the droppers on the wires (tension pulls them together)."""
+        T = self.model.dropper_force(u)
+        f = np.zeros(self.model.n_dof)
+        np.add.at(f, self._dm, -T)
+        np.add.at(f, self._dc, T)
+        return f
+
+    def _measure_contact_window(self) -> int:
+        """Half-width (nodes) of the window on which ``A0^-1 n`` is solved locally.
+
+        Measured from full solves at a mid-span point, at a dropper and at a support of the
+        middle span, with a 25 % margin; if the window would cover a large part of the
+        line, every contact solve is global instead (returns 0)."""
+        mesh = self.model.mesh
+        mid = mesh.n_spans // 2 * mesh.span_m
+        x_drop = mesh.dropper_nodes[mesh.dropper_span == mesh.n_spans // 2][0] * self._h
+        width = 0
+        for x in (mid + 0.37 * mesh.span_m, x_drop + 0.3 * self._h, mid + 0.3 * self._h):
+            first, vals = self.contact_row(min(x, self._x_max))
+            b = np.zeros(self.model.n_dof)
+            b[self._idx(first)] = vals
+            lo, hi = _support(self._solve(b))
+            node = first // DOF_PER_NODE
+            width = max(width, node - lo // DOF_PER_NODE, (hi - 1) // DOF_PER_NODE - node)
+        width = int(np.ceil(1.25 * width)) + 2
+        return 0 if 2 * width > mesh.n_nodes // 4 else width
+
+    def _contact_solve(self, first: int, nvals: np.ndarray) -> tuple[int, np.ndarray]:
+        """``A0^-1 n`` on the window around the contact (d0, values on d0:d0+len)."""
+        W = self._contact_window_nodes
+        n_nodes = self.model.mesh.n_nodes
+        node = first // DOF_PER_NODE
+        if W == 0:
+            d0, d1 = 0, self.model.n_dof
+        else:
+            d0 = max(0, node - W) * DOF_PER_NODE
+            d1 = min(n_nodes, node + 2 + W) * DOF_PER_NODE
+        rhs = np.zeros(d1 - d0)
+        rhs[self._idx(first) - d0] = nvals
+        if W == 0:
+            return 0, self._solve(rhs)
+        c, info = dpbtrf(self._ab0[:, d0:d1], lower=0)
+        if info != 0:
+            raise ModelError(f"local contact factorisation failed (LAPACK info {info})")
+        z, info = dpbtrs(c, rhs, lower=0, overwrite_b=1)
+        return d0, z
+
+    # ------------------------------------------------------------------ contact row
+    def contact_row(self, x_m: float) -> tuple[int, np.ndarray]:
+        """First DOF index and the 4 shape-function weights of the contact wire at x:
+        ``w(x) = vals @ u[[d, d+1, d+4, d+5]]`` with ``d = first``. The same row,
+        transposed, injects a point force at x, so reading and loading agree."""
+        h = self._h
+        e = int(x_m // h)
+        if e < 0 or x_m > self._x_max:
+            raise ModelError(f"position {x_m:.3f} m is outside the line [0, "
+                             f"{self._x_max:g}] m")
+        e = min(e, self._n_el - 1)
+        xi = (x_m - e * h) / h
+        xi2 = xi * xi
+        xi3 = xi2 * xi
+        vals = np.array([1 - 3 * xi2 + 2 * xi3, h * (xi - 2 * xi2 + xi3),
+                         3 * xi2 - 2 * xi3, h * (xi3 - xi2)])
+        return e * DOF_PER_NODE + W_C, vals
+
+    @staticmethod
+    def _idx(first: int) -> np.ndarray:
+        return np.array([first, first + 1, first + DOF_PER_NODE, first + DOF_PER_NODE + 1])
+
+    def wire_at(self, x_m: float) -> tuple[float, float]:
+        """Contact-wire displacement (m) and velocity (m/s) at x, now."""
+        first, vals = self.contact_row(x_m)
+        idx = self._idx(first)
+        return float(vals @ self.u[idx]), float(vals @ self.v[idx])
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, x_m: float | None = None, z_head: float | None = None,
+             v_head: float = 0.0, force_N: float | None = None) -> float:
+        """Advance one time step to ``t + dt``.
+
+        Either a penalty contact with the pan head at ``z_head`` (m, same vertical
+        coordinate as the wire) moving with ``v_head`` (m/s) at position ``x_m`` at the
+        end of the step, or a prescribed upward point force ``force_N`` at ``x_m``, or
+        neither (free vibration). Returns the contact (or applied) force at the end of
+        the step, compressive positive (N).
+        """
+        dt = self.dt
+        r, tmp = self._r, self._tmp
+        np.multiply(self._cu, self.u, out=r)
+        np.multiply(self._cv, self.v, out=tmp)
+        r += tmp
+        r += self.a
+        b = self.model.M @ r
+        if self._stiff_damp:
+            np.multiply(2.0 / dt, self.u, out=tmp)
+            tmp += self.v
+            b += self._Kb @ tmp
+        b += self._f_const
+
+        use_contact = x_m is not None and z_head is not None
+        if x_m is not None and (use_contact or force_N is not None):
+            first, nvals = self.contact_row(x_m)
+            idx = self._idx(first)
+            if force_N is not None and not use_contact:
+                b[idx] += force_N * nvals
+        y0, info = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
+        if info != 0:
+            raise ModelError(f"banded solve failed (LAPACK info {info})")
+        if use_contact:
+            d0, z = self._contact_solve(first, nvals)
+            kc, cc = self.contact.stiffness_N_m, self.contact.damping_N_s_m
+            k_eff = kc + 2.0 * cc / dt
+            nu_n = float(nvals @ self.u[idx])
+            nv_n = float(nvals @ self.v[idx])
+            F0 = kc * z_head + cc * v_head + cc * (2.0 / dt * nu_n + nv_n)
+            self._advance_with_sets(y0, (d0, z), idx, nvals, k_eff, F0)
+            F = self.last_contact_force
+        else:
+            self._advance_with_sets(y0, None, None, None, 0.0, 0.0)
+            F = 0.0 if force_N is None else float(force_N)
+            self.last_contact_force = F
+        self.k += 1
+        return F
+
+    def _advance_with_sets(self, y0, zwin, idx, nvals, k_eff, F0) -> None:
+        """Active-set iteration on the small Woodbury system, then the state update.
+
+        ``y0 = A0^-1 b``; ``zwin = (d0, z)`` holds ``A0^-1 n`` on its window (or None when
+        there is no contact row). Only dropper rows and the contact row of the solution
+        are formed while the sets settle; the full vector is formed once at the end."""
+        slack = self.slack.copy()
+        contact = self.in_contact if zwin is not None else False
+        pre, Z, GZ = self._pre, self._Z, self._GZ
+        dm, dc = self._dm, self._dc
+        y0_d = y0[dm] - y0[dc]  # g^T y0 for every dropper
+        if zwin is not None:
+            d0, z = zwin
+            d1 = d0 + len(z)
+            z_d = np.zeros(len(dm))
+            inw = (dm >= d0) & (dm < d1)
+            z_d[inw] = z[dm[inw] - d0] - z[dc[inw] - d0]  # g^T z
+            nz = float(nvals @ z[idx - d0])
+            nZ = nvals @ Z[idx, :]  # n^T Z_j
+            ny0 = float(nvals @ y0[idx])
+        ns = 0
+        coef = np.empty(0)
+        for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
+            S = np.flatnonzero(slack)
+            ns = len(S)
+            m = ns + (1 if contact else 0)
+            # ybar = A0^-1 (b + sum_S pre_j g_j [+ F0 n]) on dropper rows and the contact row
+            ybar_d = y0_d + GZ[:, S] @ pre[S]
+            ybar_n = ny0 + nZ[S] @ pre[S] if zwin is not None else 0.0
+            if contact:
+                ybar_d = ybar_d + F0 * z_d
+                ybar_n = ybar_n + F0 * nz
+            if m:
+                Cm = np.empty((m, m))
+                UtY = np.empty(m)
+                Cm[:ns, :ns] = GZ[np.ix_(S, S)]
+                Cm[np.arange(ns), np.arange(ns)] -= 1.0 / self._kd
+                UtY[:ns] = ybar_d[S]
+                if contact:
+                    Cm[:ns, ns] = z_d[S]
+                    Cm[ns, :ns] = nZ[S]
+                    Cm[ns, ns] = nz + 1.0 / k_eff
+                    UtY[ns] = ybar_n
+                coef = np.linalg.solve(Cm, UtY)
+                u_d = ybar_d - GZ[:, S] @ coef[:ns]
+                nu = ybar_n - (nZ[S] @ coef[:ns] if zwin is not None else 0.0)
+                if contact:
+                    u_d = u_d - z_d * coef[ns]
+                    nu = nu - nz * coef[ns]
+            else:
+                coef = np.empty(0)
+                u_d, nu = ybar_d, ybar_n
+            new_slack = self._E_minus_l + u_d <= 0.0
+            if zwin is not None:
+                F = F0 - k_eff * nu  # with or without the contact row active
+                new_contact = F > 0.0
+            else:
+                new_contact, F = False, 0.0
+            if np.array_equal(new_slack, slack) and new_contact == contact:
+                break
+            slack, contact = new_slack, new_contact
+        self.last_active_set_iterations = it
+        # form the full new displacement once: y0 + windowed corrections
+        u_new = y0
+        for j, cj in zip(S, pre[S] - coef[:ns]):
+            lo, hi = self._zlo[j], self._zhi[j]
+            u_new[lo:hi] += cj * Z[lo:hi, j]
+        if contact:
+            u_new[d0:d1] += (F0 - coef[ns]) * z
+        self.last_contact_force = float(F) if contact else 0.0
+        self.slack, self.in_contact = slack, contact
+        # Newmark: v1 = 2/dt (u1-u0) - v0 ; a1 = 2/dt (v1-v0) - a0
+        dt = self.dt
+        du = self._tmp
+        np.subtract(u_new, self.u, out=du)
+        du *= 2.0 / dt
+        dv = self._r  # free again: holds v1 - v0 = du*2/dt - 2 v0
+        np.subtract(du, self.v, out=dv)
+        dv -= self.v
+        self.v += dv
+        dv *= 2.0 / dt
+        dv -= self.a
+        np.copyto(self.a, dv)
+        self.u = u_new
+
+    # ------------------------------------------------------------------ state
+    def save(self) -> StepperState:
+        return StepperState(self.k, self.u.copy(), self.v.copy(), self.a.copy(),
+                            self.slack.copy(), self.in_contact)
+
+    def restore(self, s: StepperState) -> None:
+        self.k = s.k
+        np.copyto(self.u, s.u)
+        np.copyto(self.v, s.v)
+        np.copyto(self.a, s.a)
+        self.slack = s.slack.copy()
+        self.in_contact = s.in_contact
+
+    # ------------------------------------------------------------------ energy
+    def energy(self) -> dict:
+        """Kinetic and strain energy (J); the droppers' strain energy counts taut ones."""
+        m = self.model
+        ke = 0.5 * float(self.v @ (m.M @ self.v))
+        se = 0.5 * float(self.u @ (m.K_wires @ self.u))
+        s = np.maximum(m.dropper_stretch(self.u), 0.0)
+        se += 0.5 * m.dropper_stiffness_N_m * float(s @ s)
+        return {"kinetic_J": ke, "strain_J": se, "gravity_J": -float(m.f_gravity @ self.u)}
