@@ -1,0 +1,265 @@
+"""Dynamic stepper: closed forms, convergence, invariants, droppers and contact."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from catenary_fe.dynamic import Stepper
+from catenary_fe.mesh import W_C
+from catenary_fe.model import assemble_tensioned_beam, build_model
+from catenary_fe.params import ContactParams
+from catenary_fe.static import dropper_preload, solve_static, static_catenary, stiffness_with
+from catenary_fe.wave import first_peak_time, wave_speed_test, wire_only
+
+
+@pytest.fixture(scope="module")
+def small_cat(paper_scenario):
+    return replace(paper_scenario.catenary, element_length_m=0.25, n_spans=4)
+
+
+def reference_step(model, C, dt, u, v, a, row, zh, kc):
+    """Brute force: assemble the full matrix with the current sets, solve, iterate."""
+    idx, nv = row
+    nvec = np.zeros(model.n_dof)
+    nvec[idx] = nv
+    M = model.M
+    slack, contact = model.dropper_stretch(u) <= 0, False
+    for _ in range(50):
+        A = 4 / dt**2 * M + 2 / dt * C + stiffness_with(model, ~slack)
+        b = (model.f_gravity + dropper_preload(model, ~slack)
+             + M @ (4 / dt**2 * u + 4 / dt * v + a) + C @ (2 / dt * u + v))
+        if contact:
+            A = A + kc * sp.csr_matrix(np.outer(nvec, nvec))
+            b = b + kc * zh * nvec
+        u1 = spla.spsolve(A.tocsc(), b)
+        F = kc * (zh - nvec @ u1)
+        new_slack, new_contact = model.dropper_stretch(u1) <= 0, F > 0
+        if (new_slack == slack).all() and new_contact == contact:
+            break
+        slack, contact = new_slack, new_contact
+    return u1, 2 / dt * (u1 - u) - v, 4 / dt**2 * (u1 - u) - 4 / dt * v - a, F * contact
+
+
+def test_matches_brute_force_active_set_newmark(small_cat):
+    """Woodbury updates and windowed columns give the brute-force solution to round-off,
+    through contact loss, slack droppers and re-contact."""
+    model, st, _ = static_catenary(small_cat)
+    dt = 1e-3
+    s = Stepper(model, dt, st.u)
+    u, v, a = s.u.copy(), s.v.copy(), s.a.copy()
+    z0, _ = s.wire_at(60.0)
+    seen_slack = seen_loss = False
+    for i in range(40):
+        x = 60 + 85 * (i + 1) * dt
+        zh = z0 + 0.03 * math.sin(0.2 * i)
+        F = s.step(x_m=x, z_head=zh)
+        first, nv = s.contact_row(x)
+        u, v, a, Fr = reference_step(model, s.C, dt, u, v, a, (s._idx(first), nv), zh,
+                                     s.contact.stiffness_N_m)
+        assert F == pytest.approx(Fr, abs=1e-8)
+        np.testing.assert_allclose(s.u, u, atol=1e-12)
+        seen_slack |= bool(s.slack.any())
+        seen_loss |= F == 0.0
+    assert seen_slack and seen_loss  # the test exercised both sets
+
+
+def test_rest_stays_at_rest(small_cat):
+    model, st, _ = static_catenary(small_cat)
+    s = Stepper(model, 1e-3, st.u)
+    for _ in range(20):
+        s.step()
+    assert np.max(np.abs(s.u - st.u)) < 1e-12
+
+
+def test_contact_row_reads_and_loads_consistently(small_cat):
+    model, st, _ = static_catenary(small_cat)
+    s = Stepper(model, 1e-3, st.u)
+    h = small_cat.element_length_m
+    node = 321
+    assert s.wire_at(node * h)[0] == pytest.approx(st.u[model.mesh.dof(node, W_C)], abs=1e-15)
+    # virtual work: a force F at x does work F*w(x) on any displacement field
+    x = 80.37
+    first, vals = s.contact_row(x)
+    f = np.zeros(model.n_dof)
+    f[s._idx(first)] = 2.5 * vals
+    assert f @ st.u == pytest.approx(2.5 * s.wire_at(x)[0], rel=1e-14)
+
+
+def test_string_wave_speed(small_cat):
+    """Contact wire alone (no bending, no droppers): pulse speed sqrt(T/rho)."""
+    cat = wire_only(small_cat)
+    r = wave_speed_test(cat, dt_s=5e-4, force_N=100.0, pulse_s=0.02, impact_x_m=60.0,
+                        probes_m=(80.0, 100.0, 120.0))
+    c = math.sqrt(cat.contact_wire.tension_N / cat.contact_wire.mass_per_length_kg_m)
+    assert r["speed_m_s"] == pytest.approx(c, rel=0.005)
+
+
+def test_first_peak_time_parabolic_refinement():
+    t = np.linspace(0, 1, 101)
+    y = np.exp(-((t - 0.3037) / 0.05) ** 2) + 0.3 * np.exp(-((t - 0.8) / 0.05) ** 2)
+    assert first_peak_time(t, y) == pytest.approx(0.3037, abs=2e-4)
+
+
+def pinned_beam(n_el, L, EI, T, rho):
+    K, M, _ = assemble_tensioned_beam(n_el, L / n_el, EI, T, rho)
+    keep = np.setdiff1d(np.arange(K.shape[0]), [0, 2 * n_el])
+    return K[keep][:, keep].toarray(), M[keep][:, keep].toarray(), keep
+
+
+def beam_frequency(n, L, EI, T, rho):
+    """Pinned tensioned beam: f_n = n/(2L) sqrt(T/rho) sqrt(1 + (n pi/L)^2 EI/T)."""
+    return n / (2 * L) * math.sqrt(T / rho) * math.sqrt(1 + (n * math.pi / L) ** 2 * EI / T)
+
+
+def test_tensioned_beam_natural_frequencies_and_mesh_rate():
+    L, EI, T, rho = 20.0, 322.0, 20000.0, 1.334
+    errs, hs = [], []
+    for n_el in (10, 20, 40):
+        K, M, _ = pinned_beam(n_el, L, EI, T, rho)
+        w2 = sla.eigh(K, M, eigvals_only=True, subset_by_index=[0, 5])
+        f = np.sqrt(w2) / (2 * np.pi)
+        exact = np.array([beam_frequency(n, L, EI, T, rho) for n in range(1, 7)])
+        errs.append(np.max(np.abs(f / exact - 1)))
+        hs.append(L / n_el)
+    assert errs[-1] < 1e-5
+    rate = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    assert rate > 3.5, (errs, rate)  # Hermite cubics: frequency error ~ h^4
+
+
+def free_vibration(n_el, dt, t_end, mode=3):
+    """Pinned tensioned beam released from mode ``mode``'s shape; returns w at L/4."""
+    L, EI, T, rho = 20.0, 322.0, 20000.0, 1.334
+    K, M, keep = pinned_beam(n_el, L, EI, T, rho)
+    x_all = np.repeat(np.linspace(0, L, n_el + 1), 2)
+    is_w = np.tile([True, False], n_el + 1)
+    u0_full = np.where(is_w, np.sin(mode * np.pi * x_all / L),
+                       mode * np.pi / L * np.cos(mode * np.pi * x_all / L))
+    u = u0_full[keep]
+    v = np.zeros_like(u)
+    a = np.linalg.solve(M, -K @ u)
+    A = 4 / dt**2 * M + K
+    lu = sla.cho_factor(A)
+    probe = int(np.flatnonzero(keep == 2 * (n_el // 4))[0])
+    for _ in range(int(round(t_end / dt))):
+        u1 = sla.cho_solve(lu, M @ (4 / dt**2 * u + 4 / dt * v + a))
+        v1 = 2 / dt * (u1 - u) - v
+        a = 4 / dt**2 * (u1 - u) - 4 / dt * v - a
+        u, v = u1, v1
+    return u[probe], beam_frequency(mode, L, EI, T, rho)
+
+
+def test_newmark_time_step_convergence_rate_is_two():
+    """The scheme the stepper uses (same update formulas) converges at order 2 in dt."""
+    t_end = 0.37
+    ref, f = free_vibration(40, 1e-5, t_end)
+    exact = math.sin(3 * math.pi / 4) * math.cos(2 * math.pi * f * t_end)
+    assert ref == pytest.approx(exact, abs=2e-4)  # spatial error of the 40-element mesh
+    dts = [2e-3, 1e-3, 5e-4]
+    errs = [abs(free_vibration(40, dt, t_end)[0] - ref) for dt in dts]
+    rate = np.polyfit(np.log(dts), np.log(errs), 1)[0]
+    assert 1.8 < rate < 2.2, (errs, rate)
+
+
+def test_energy_conserved_without_damping(small_cat):
+    """Undamped, droppers taut (small motion): the trapezoidal rule conserves
+    E = 1/2 v'Mv + 1/2 u'Ku - f'u exactly for a linear system."""
+    cat = replace(small_cat,
+                  messenger=replace(small_cat.messenger, damping_mass_1_s=0.0),
+                  contact_wire=replace(small_cat.contact_wire, damping_mass_1_s=0.0))
+    model, st, _ = static_catenary(cat)
+    s = Stepper(model, 1e-3, st.u)
+    f = model.f_gravity + model.dropper_preload()
+
+    def energy():
+        return 0.5 * s.v @ (model.M @ s.v) + 0.5 * s.u @ (model.K @ s.u) - f @ s.u
+
+    for i in range(30):  # a short upward push puts energy in
+        s.step(x_m=70.3, force_N=40.0)
+    s.step()  # the trapezoidal rule books half the last step's force work here
+    assert not s.slack.any()
+    e0 = energy()
+    e_rest = 0.5 * st.u @ (model.K @ st.u) - f @ st.u
+    vals = []
+    for _ in range(300):
+        s.step()
+        vals.append(energy())
+    assert not s.slack.any()
+    assert np.max(np.abs(np.array(vals) - e0)) < 1e-9 * (e0 - e_rest)
+
+
+def test_moving_force_on_string_doppler(small_cat):
+    """Constant upward force P entering a pinned string at x=0 with speed v = alpha*c:
+    uplift under the load P*v*t/(T*(1+alpha)); slope ahead / slope behind = alpha/(1-alpha)
+    (d'Alembert, valid until the front reflects)."""
+    cat = wire_only(small_cat)
+    model, st, _ = static_catenary(cat)
+    dt = 5e-4
+    s = Stepper(model, dt, st.u)
+    T, rho = cat.contact_wire.tension_N, cat.contact_wire.mass_per_length_kg_m
+    c = math.sqrt(T / rho)
+    alpha, P = 0.5, 100.0
+    vel = alpha * c
+    n = int(0.5 / dt)
+    for k in range(n):
+        s.step(x_m=vel * (k + 1) * dt, force_N=P)
+    t = n * dt
+    xl = vel * t
+    du = s.u - st.u
+    cw = model.contact_wire_dofs()
+    x = model.mesh.x_m
+    z = du[cw]
+    expect = P * vel * t / (T * (1 + alpha))
+    i_load = int(round(xl / small_cat.element_length_m))
+    assert z[i_load] == pytest.approx(expect, rel=0.02)
+    behind = np.polyfit(x[(x > 0.2 * xl) & (x < 0.8 * xl)], z[(x > 0.2 * xl) & (x < 0.8 * xl)],
+                        1)[0]
+    ahead_mask = (x > xl + 0.2 * (c * t - xl)) & (x < xl + 0.8 * (c * t - xl))
+    ahead = np.polyfit(x[ahead_mask], z[ahead_mask], 1)[0]
+    assert -ahead / behind == pytest.approx(alpha / (1 - alpha), rel=0.03)
+
+
+def test_droppers_slacken_without_compression_and_reengage(small_cat):
+    model, st, _ = static_catenary(small_cat)
+    s = Stepper(model, 1e-3, st.u)
+    x_push = 50 + 22.75  # a mid-span dropper of span 2
+    max_slack = 0
+    for _ in range(150):  # push the contact wire up hard
+        s.step(x_m=x_push, force_N=800.0)
+        stretch = model.dropper_stretch(s.u)
+        assert np.all(stretch[s.slack] <= 1e-12) and np.all(stretch[~s.slack] >= -1e-12)
+        max_slack = max(max_slack, int(s.slack.sum()))
+    assert max_slack >= 2
+    was_slack = s.slack.copy()
+    assert np.all(model.dropper_force(s.u) >= 0)
+    for k in range(1000):  # release: the wire falls back and the droppers take load again
+        s.step()
+        if not s.slack.any():
+            break
+    assert not s.slack.any(), "droppers did not re-engage within 1 s"
+    assert np.all(model.dropper_force(s.u)[was_slack] > 0)
+
+
+def test_save_restore_repeats_a_step_bit_for_bit(small_cat):
+    model, st, _ = static_catenary(small_cat)
+    s = Stepper(model, 1e-3, st.u, contact=ContactParams(damping_N_s_m=10.0))
+    z0, _ = s.wire_at(55.0)
+    for k in range(20):
+        s.step(x_m=55 + 0.08 * k, z_head=z0 + 0.01, v_head=0.02)
+    snap = s.save()
+    run1 = [s.step(x_m=57 + 0.08 * k, z_head=z0 + 0.02) for k in range(15)]
+    u1 = s.u.copy()
+    s.restore(snap)
+    run2 = [s.step(x_m=57 + 0.08 * k, z_head=z0 + 0.02) for k in range(15)]
+    assert run1 == run2 and np.array_equal(u1, s.u) and s.k == snap.k + 15
+
+
+def test_static_solution_is_the_dynamic_rest_state(small_cat):
+    model = build_model(small_cat)
+    st = solve_static(model)
+    s = Stepper(model, 1e-3, st.u)
+    assert np.max(np.abs(s.a)) < 1e-6  # equation of motion satisfied at rest
