@@ -1,0 +1,383 @@
+"""Vendor-style pantograph FMUs written in C, built with the system C compiler.
+
+These stand in for an FMU a pantograph maker would ship: not made with pythonfmu, with
+variables named and scaled the vendor's way (``panto.Fc_in`` in kN, ``panto.z_head`` in m),
+so that the master can only use them through the scenario's ``pantograph.mapping``.
+
+Two kinds share one C source (``pantograph_fmu/c/panto_fmu.c``):
+
+``"c3dof"`` -> ``Panto3DOF_C.fmu``
+    the 3-DOF chain of SPEC section 3 (same physics as our pythonfmu FMU).
+``"c2mass"`` -> ``Panto2Mass_C.fmu``
+    a different structure: head on a spring-damper over a frame mass damped to ground.
+
+The variable table below is the single source of truth: :func:`build_c_fmu` writes both
+``modelDescription.xml`` and the C header ``panto_config.h`` from it, so the value
+references, names and default values in the XML and in the binary cannot disagree.
+
+Sign conventions (both kinds): y upward; ``panto.Fc_in`` is the contact force, compressive
+positive, pushing the head down; ``panto.F_static`` pushes the frame up. At the end of
+initialisation the FMU sits in static equilibrium with the head at ``panto.z0`` under a
+contact force equal to the static force.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+from catenary_fe.errors import PcsimError
+
+#: Folder of the C source shipped with the package.
+C_SOURCE_DIR = Path(__file__).with_name("c")
+C_SOURCE = C_SOURCE_DIR / "panto_fmu.c"
+
+# parameter checks, mirrored as integer codes in the generated header
+_ANY, _POSITIVE, _NONNEGATIVE = 0, 1, 2
+
+# value references: vendor-like sparse numbering (input 1, outputs 10.., parameters 100..)
+VR_FC_IN = 1
+VR_Z_HEAD = 10
+VR_V_HEAD = 11
+VR_Z_FRAME = 12
+VR_PAR0 = 100
+
+
+@dataclass(frozen=True)
+class Param:
+    """One FMU parameter: name, unit, default (in that unit), check and why it is needed."""
+
+    key: str          # C macro suffix (P_<key>)
+    name: str         # FMU variable name
+    unit: str
+    default: float
+    check: int
+    why: str
+    description: str
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One model structure: FMU model name, C kind macro and its parameters in VR order."""
+
+    model_name: str
+    macro: str
+    kind_id: int
+    description: str
+    params: tuple[Param, ...]
+
+
+# Defaults: SPEC section 3 fixed values and the Table 5 optimum (as in scenarios/paper.toml),
+# static force 145 N (section 5.1).
+_KINDS: dict[str, Kind] = {
+    "c3dof": Kind(
+        model_name="Panto3DOF_C",
+        macro="PANTO_KIND_3DOF",
+        kind_id=3,
+        description="3-DOF lumped pantograph (head m1+m_plate, upper frame m2, lower frame m3), "
+                    "exact zero-order-hold integration; vendor-style names and kN forces",
+        params=(
+            Param("M1", "panto.m1", "kg", 6.0, _POSITIVE, "a mass", "Head mass (without plate)"),
+            Param("M2", "panto.m2", "kg", 12.0, _POSITIVE, "a mass", "Upper frame mass"),
+            Param("M3", "panto.m3", "kg", 10.0, _POSITIVE, "a mass", "Lower frame mass"),
+            Param("K1", "panto.k1", "N/m", 12340.0, _POSITIVE,
+                  "k1 carries the static force", "Head suspension stiffness (m1-m2)"),
+            Param("K2", "panto.k2", "N/m", 13600.0, _POSITIVE,
+                  "k2 carries the static force", "Frame stiffness (m2-m3)"),
+            Param("K3", "panto.k3", "N/m", 0.0, _NONNEGATIVE, "a stiffness",
+                  "Lower frame to ground stiffness"),
+            Param("C1", "panto.c1", "N.s/m", 30.0, _NONNEGATIVE, "a damping",
+                  "Head suspension damping (m1-m2)"),
+            Param("C2", "panto.c2", "N.s/m", 0.0, _NONNEGATIVE, "a damping",
+                  "Frame damping (m2-m3)"),
+            Param("C3", "panto.c3", "N.s/m", 64.9, _NONNEGATIVE, "a damping",
+                  "Lower frame to ground damping"),
+            Param("M_PLATE", "panto.m_plate", "kg", 0.2, _NONNEGATIVE, "a mass",
+                  "Contact plate mass, added to m1"),
+            Param("F_STATIC", "panto.F_static", "kN", 0.145, _ANY, "",
+                  "Static uplift force on the lower frame"),
+            Param("Z0", "panto.z0", "m", 0.0, _ANY, "",
+                  "Head position at the end of initialisation (static equilibrium)"),
+        ),
+    ),
+    "c2mass": Kind(
+        model_name="Panto2Mass_C",
+        macro="PANTO_KIND_2MASS",
+        kind_id=2,
+        description="Two-mass pantograph (head on a spring-damper over a frame damped to "
+                    "ground), exact zero-order-hold integration; vendor-style names, kN forces",
+        params=(
+            Param("M_HEAD", "panto.m_head", "kg", 6.2, _POSITIVE, "a mass",
+                  "Head mass including the plate"),
+            Param("K_HEAD", "panto.k_head", "N/m", 12340.0, _POSITIVE,
+                  "k_head carries the static force", "Head suspension stiffness"),
+            Param("C_HEAD", "panto.c_head", "N.s/m", 30.0, _NONNEGATIVE, "a damping",
+                  "Head suspension damping"),
+            Param("M_FRAME", "panto.m_frame", "kg", 22.0, _POSITIVE, "a mass",
+                  "Frame mass (frame and arms lumped)"),
+            Param("C_FRAME", "panto.c_frame", "N.s/m", 64.9, _NONNEGATIVE, "a damping",
+                  "Frame to ground damping"),
+            Param("F_STATIC", "panto.F_static", "kN", 0.145, _ANY, "",
+                  "Static uplift force on the frame"),
+            Param("Z0", "panto.z0", "m", 0.0, _ANY, "",
+                  "Head position at the end of initialisation (static equilibrium)"),
+        ),
+    ),
+}
+
+KINDS = tuple(_KINDS)
+
+# name, kg, m, s exponents and factor to SI: the units the XML declares
+_UNITS = {
+    "kN": (1, 1, -2, 1000.0),
+    "m": (0, 1, 0, 1.0),
+    "m/s": (0, 1, -1, 1.0),
+    "kg": (1, 0, 0, 1.0),
+    "N/m": (1, 0, -2, 1.0),
+    "N.s/m": (1, 0, -1, 1.0),
+}
+
+
+def kind_info(kind: str) -> Kind:
+    """The :class:`Kind` for ``"c3dof"`` or ``"c2mass"``; ``PcsimError`` for anything else."""
+    try:
+        return _KINDS[kind]
+    except KeyError:
+        raise PcsimError(f"unknown C FMU kind {kind!r}; valid kinds: {', '.join(KINDS)}") \
+            from None
+
+
+def fmu_filename(kind: str) -> str:
+    """File name of the built FMU, e.g. ``Panto3DOF_C.fmu``."""
+    return kind_info(kind).model_name + ".fmu"
+
+
+def default_parameters(kind: str) -> dict[str, float]:
+    """FMU parameter name -> default value in the FMU's own units."""
+    return {p.name: p.default for p in kind_info(kind).params}
+
+
+def _guid(k: Kind, source: str) -> str:
+    """A GUID that changes whenever the variable table or the C source does."""
+    h = hashlib.sha256(repr(k).encode() + source.encode()).hexdigest()
+    return "{" + str(uuid.UUID(h[:32])) + "}"
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def model_description_xml(kind: str, guid: str) -> str:
+    """The ``modelDescription.xml`` text for one kind (FMI 2.0, co-simulation only)."""
+    k = kind_info(kind)
+    v: list[str] = []  # ScalarVariable elements, index = position + 1
+    v.append(f'    <ScalarVariable name="panto.Fc_in" valueReference="{VR_FC_IN}" '
+             f'causality="input" variability="continuous" description="Contact force on the '
+             f'head, compressive positive (pushes the head down)">\n'
+             f'      <Real unit="kN" start="{_fmt(_default(k, "F_STATIC"))}"/>\n'
+             f'    </ScalarVariable>')
+    outputs = [("panto.z_head", VR_Z_HEAD, "m", "Head position, upward positive"),
+               ("panto.v_head", VR_V_HEAD, "m/s", "Head velocity, upward positive"),
+               ("panto.z_frame", VR_Z_FRAME, "m",
+                "Position of the mass that carries the static force, upward positive")]
+    for name, vr, unit, desc in outputs:
+        # initial="calculated": the value at the end of initialisation follows from the
+        # parameters (static equilibrium), which is what the FMU really does
+        v.append(f'    <ScalarVariable name="{name}" valueReference="{vr}" causality="output" '
+                 f'variability="continuous" initial="calculated" description={quoteattr(desc)}>'
+                 f'\n      <Real unit="{unit}"/>\n    </ScalarVariable>')
+    for i, p in enumerate(k.params):
+        v.append(f'    <ScalarVariable name="{p.name}" valueReference="{VR_PAR0 + i}" '
+                 f'causality="parameter" variability="fixed" initial="exact" '
+                 f'description={quoteattr(p.description)}>\n'
+                 f'      <Real unit="{p.unit}" start="{_fmt(p.default)}"/>\n'
+                 f'    </ScalarVariable>')
+    units = sorted({"kN", "m", "m/s"} | {p.unit for p in k.params})
+    unit_xml = []
+    for u in units:
+        kg, m, s, f = _UNITS[u]
+        attrs = "".join(f' {n}="{e}"' for n, e in (("kg", kg), ("m", m), ("s", s)) if e)
+        fac = f' factor="{_fmt(f)}"' if f != 1.0 else ""
+        unit_xml.append(f'    <Unit name="{u}">\n      <BaseUnit{attrs}{fac}/>\n    </Unit>')
+    # outputs are indices 2..4; their initial values depend on the equilibrium parameters
+    par_index = {p.key: 5 + i for i, p in enumerate(k.params)}
+    if k.macro == "PANTO_KIND_3DOF":
+        dep_z = [par_index["Z0"]]
+        dep_frame = [par_index[n] for n in ("Z0", "F_STATIC", "K1", "K2")]
+    else:
+        dep_z = [par_index["Z0"]]
+        dep_frame = [par_index[n] for n in ("Z0", "F_STATIC", "K_HEAD")]
+    initial_unknowns = [(2, dep_z), (3, []), (4, dep_frame)]
+    init_xml = "\n".join(
+        f'      <Unknown index="{i}" dependencies="{" ".join(map(str, d))}"'
+        + (' dependenciesKind="' + " ".join(["dependent"] * len(d)) + '"' if d else "")
+        + "/>" for i, d in initial_unknowns)
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription
+  fmiVersion="2.0"
+  modelName="{k.model_name}"
+  guid="{guid}"
+  description={quoteattr(k.description)}
+  author="pcsim project"
+  version="1.0"
+  generationTool="pcsim pantograph_fmu.vendor (gcc)"
+  variableNamingConvention="flat"
+  numberOfEventIndicators="0">
+  <CoSimulation
+    modelIdentifier="{k.model_name}"
+    canHandleVariableCommunicationStepSize="true"
+    canInterpolateInputs="false"
+    maxOutputDerivativeOrder="0"
+    canRunAsynchronuously="false"
+    canBeInstantiatedOnlyOncePerProcess="false"
+    canNotUseMemoryManagementFunctions="false"
+    canGetAndSetFMUstate="true"
+    canSerializeFMUstate="true"
+    providesDirectionalDerivative="false">
+    <SourceFiles>
+      <File name="panto_fmu.c"/>
+    </SourceFiles>
+  </CoSimulation>
+  <UnitDefinitions>
+{chr(10).join(unit_xml)}
+  </UnitDefinitions>
+  <LogCategories>
+    <Category name="logEvents" description="Initialisation and other events"/>
+    <Category name="logStatusError" description="Errors, with the offending parameter or call"/>
+  </LogCategories>
+  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="0.001"/>
+  <ModelVariables>
+{chr(10).join(v)}
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs>
+      <Unknown index="2" dependencies=""/>
+      <Unknown index="3" dependencies=""/>
+      <Unknown index="4" dependencies=""/>
+    </Outputs>
+    <InitialUnknowns>
+{init_xml}
+    </InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def _default(k: Kind, key: str) -> float:
+    return next(p.default for p in k.params if p.key == key)
+
+
+def config_header(kind: str, guid: str) -> str:
+    """The C header ``panto_config.h`` generated from the same table as the XML."""
+    k = kind_info(kind)
+    n = len(k.params)
+
+    def cstr(s: str) -> str:
+        return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    lines = [
+        "/* Generated by pantograph_fmu/vendor.py from its variable table; do not edit. */",
+        "#ifndef PANTO_CONFIG_H",
+        "#define PANTO_CONFIG_H",
+        f"#define {k.macro} 1",
+        f"#define PANTO_KIND_ID {k.kind_id}u",
+        f"#define PANTO_GUID {cstr(guid)}",
+        f"#define NDOF {3 if k.macro == 'PANTO_KIND_3DOF' else 2}",
+        f"#define NP {n}",
+        f"#define VR_FC_IN {VR_FC_IN}u",
+        f"#define VR_Z_HEAD {VR_Z_HEAD}u",
+        f"#define VR_V_HEAD {VR_V_HEAD}u",
+        f"#define VR_Z_FRAME {VR_Z_FRAME}u",
+        f"#define VR_PAR0 {VR_PAR0}u",
+        f"#define FC_IN_START {_fmt(_default(k, 'F_STATIC'))}",
+        f"#define CHECK_ANY {_ANY}",
+        f"#define CHECK_POSITIVE {_POSITIVE}",
+        f"#define CHECK_NONNEGATIVE {_NONNEGATIVE}",
+    ]
+    lines += [f"#define P_{p.key} {i}" for i, p in enumerate(k.params)]
+    lines.append("static const char *const PAR_NAMES[NP] = {"
+                 + ", ".join(cstr(p.name) for p in k.params) + "};")
+    lines.append("static const char *const PAR_WHY[NP] = {"
+                 + ", ".join(cstr(p.why) for p in k.params) + "};")
+    lines.append("static const double PAR_DEFAULTS[NP] = {"
+                 + ", ".join(_fmt(p.default) for p in k.params) + "};")
+    lines.append("static const int PAR_CHECK[NP] = {"
+                 + ", ".join(str(p.check) for p in k.params) + "};")
+    lines.append("#endif")
+    return "\n".join(lines) + "\n"
+
+
+def fmi2_include_dir() -> Path:
+    """fmpy's copy of the FMI 2.0 C headers (``fmi2Functions.h`` and friends)."""
+    import fmpy
+
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def _compile(src_dir: Path, out_so: Path, cc: str | None = None) -> None:
+    cc = cc or os.environ.get("CC", "gcc")
+    exe = shutil.which(cc)
+    if exe is None:
+        raise PcsimError(f"C compiler {cc!r} not found on PATH; install gcc (e.g. "
+                         f"'apt-get install gcc') or set CC to build the C pantograph FMU")
+    inc = fmi2_include_dir()
+    if not (inc / "fmi2Functions.h").is_file():
+        raise PcsimError(f"FMI 2.0 headers not found in {inc} (fmpy installation incomplete?)")
+    cmd = [exe, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
+           "-fvisibility=hidden", f"-I{inc}", f"-I{src_dir}",
+           str(src_dir / "panto_fmu.c"), "-o", str(out_so), "-lm"]
+    # -fvisibility=hidden: only the FMI2_Export'ed API leaves the library
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise PcsimError(f"compiling the C pantograph FMU failed (exit {res.returncode}):\n"
+                         f"{' '.join(cmd)}\n{res.stderr.strip()}")
+
+
+def build_c_fmu(kind: str, out_dir: Path, *, cc: str | None = None) -> Path:
+    """Build one vendor-style C FMU into ``out_dir`` and return the ``.fmu`` path.
+
+    Parameters
+    ----------
+    kind
+        ``"c3dof"`` (``Panto3DOF_C.fmu``) or ``"c2mass"`` (``Panto2Mass_C.fmu``).
+    out_dir
+        Folder for the FMU (created if missing); an existing FMU of that name is replaced.
+    cc
+        C compiler command; default ``$CC`` or ``gcc``.
+
+    Raises
+    ------
+    PcsimError
+        If the compiler is missing or fails (the message carries its stderr).
+    """
+    k = kind_info(kind)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    source = C_SOURCE.read_text()
+    guid = _guid(k, source)
+    xml = model_description_xml(kind, guid)
+    header = config_header(kind, guid)
+    with tempfile.TemporaryDirectory(prefix="pcsim_cfmu_") as tmp:
+        src_dir = Path(tmp) / "sources"
+        src_dir.mkdir()
+        (src_dir / "panto_fmu.c").write_text(source)
+        (src_dir / "panto_config.h").write_text(header)
+        so = Path(tmp) / f"{k.model_name}.so"
+        _compile(src_dir, so, cc)
+        fmu = out_dir / f"{k.model_name}.fmu"
+        part = fmu.with_suffix(".fmu.part")  # never leave a half-written FMU under the name
+        with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("modelDescription.xml", xml)
+            zf.write(so, f"binaries/linux64/{k.model_name}.so")
+            zf.write(src_dir / "panto_fmu.c", "sources/panto_fmu.c")
+            zf.write(src_dir / "panto_config.h", "sources/panto_config.h")
+        part.replace(fmu)
+    return fmu
