@@ -1,0 +1,38 @@
+"""Shared fixtures: the C FMUs are compiled once per test session into a temporary folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from orchestrator.scenario import FmuMapping
+
+
+@pytest.fixture(scope="session")
+def c_fmu_dir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("c_fmus")
+
+
+@pytest.fixture(scope="session")
+def c3dof_fmu(c_fmu_dir) -> Path:
+    from pantograph_fmu.vendor import build_c_fmu
+
+    return build_c_fmu("c3dof", c_fmu_dir)
+
+
+@pytest.fixture(scope="session")
+def c2mass_fmu(c_fmu_dir) -> Path:
+    from pantograph_fmu.vendor import build_c_fmu
+
+    return build_c_fmu("c2mass", c_fmu_dir)
+
+
+@pytest.fixture(scope="session")
+def vendor_mapping() -> FmuMapping:
+    """The scenario mapping a user writes for the vendor-style C FMUs (forces in kN)."""
+    return FmuMapping(contact_force="panto.Fc_in", contact_force_scale=1000.0,
+                      head_displacement="panto.z_head", head_displacement_scale=1.0,
+                      head_velocity="panto.v_head", head_velocity_scale=1.0,
+                      static_force="panto.F_static", static_force_scale=1000.0,
+                      initial_position="panto.z0", initial_position_scale=1.0)
