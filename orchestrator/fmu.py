@@ -351,6 +351,8 @@ class CoSimFMU:
         self._mapping = mapping
         self._parameters = dict(parameters)
         self._need_state = need_state
+        # a master that may roll a step back must tell the FMU so (FMI_NOTES)
+        self._no_set_prior = fmi2.fmi2False if need_state else fmi2.fmi2True
         self._instance_name = instance_name
         self._log: collections.deque[str] = collections.deque(maxlen=20)
         self._fmu = None
@@ -458,7 +460,6 @@ class CoSimFMU:
         self._set_real = self._fmu.fmi2SetReal
         self._get_real = self._fmu.fmi2GetReal
         self._do_step = self._fmu.fmi2DoStep
-        self._no_set_prior = fmi2.fmi2False if self._need_state else fmi2.fmi2True
 
     def _unbind(self) -> None:
         """Point the hot-path calls at a stub: calling into an unloaded library would crash
