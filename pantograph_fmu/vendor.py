@@ -381,3 +381,27 @@ def build_c_fmu(kind: str, out_dir: Path, *, cc: str | None = None) -> Path:
             zf.write(src_dir / "panto_config.h", "sources/panto_config.h")
         part.replace(fmu)
     return fmu
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pantograph_fmu.vendor [KIND ...] [--out DIR]``: build the C FMUs."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m pantograph_fmu.vendor",
+                                 description="Build the vendor-style C pantograph FMUs.")
+    ap.add_argument("kinds", nargs="*", metavar="KIND",
+                    help=f"which FMUs: {', '.join(KINDS)} (default: all)")
+    ap.add_argument("--out", type=Path, default=Path("fmus"), help="output folder (fmus/)")
+    args = ap.parse_args(argv)
+    try:
+        for kind in args.kinds or KINDS:
+            print(build_c_fmu(kind, args.out))
+    except PcsimError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
