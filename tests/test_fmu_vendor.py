@@ -165,7 +165,7 @@ def test_c3dof_matches_scipy_exact_zoh(c3dof_fmu, params):
     err_v = np.abs(got[:, 1] - ref[:, 3]).max() / vel_scale
     err_f = np.abs(got[:, 2] - ref[:, 2]).max() / pos_scale
     print(f"C vs SciPy relative max error: z {err_z:.2e}, v {err_v:.2e}, frame {err_f:.2e}")
-    assert max(err_z, err_v, err_f) < 1e-10
+    assert max(err_z, err_v, err_f) < 1e-11  # measured ~4e-13; brief asks ~1e-10
 
 
 def test_c2mass_matches_scipy_exact_zoh(c2mass_fmu):
@@ -336,3 +336,33 @@ def test_build_reports_compiler_stderr(tmp_path, monkeypatch):
 def test_unknown_kind():
     with pytest.raises(PcsimError, match="c3dof"):
         vendor.kind_info("c4dof")
+
+
+def test_c_expm_against_scipy(c3dof_fmu, tmp_path):
+    """The C matrix exponential itself, on matrices whose spectrum (not just norm) is large
+    enough that scaling and squaring is exercised: the FMU's own steps are too gentle to
+    reveal an error in the high-order Pade terms."""
+    d = tmp_path / "x"
+    with zipfile.ZipFile(c3dof_fmu) as zf:
+        zf.extractall(d)
+    lib = ctypes.CDLL(str(d / "binaries" / "linux64" / "Panto3DOF_C.so"))
+    f = lib.pcsim_expm
+    f.argtypes = [ctypes.c_int, ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double)]
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for scale in [1e-3, 0.5, 3.0, 20.0, 200.0]:
+        for n in (2, 5, 7):
+            # eigenvalues with negative real parts, like a damped structure, of size ~scale
+            Q = rng.standard_normal((n, n))
+            a = Q @ np.diag(-rng.uniform(0.1, 1.0, n) * scale) @ np.linalg.inv(Q) \
+                + 0.3 * scale * (rng.standard_normal((n, n)) - rng.standard_normal((n, n)).T)
+            a = np.ascontiguousarray(a)
+            e = np.zeros((n, n))
+            assert f(n, a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+                     e.ctypes.data_as(ctypes.POINTER(ctypes.c_double))) == 0
+            ref = scipy.linalg.expm(a)
+            worst = max(worst, np.abs(e - ref).max() / max(np.abs(ref).max(), 1e-300))
+    print(f"C expm vs scipy, worst relative error: {worst:.1e}")
+    assert worst < 1e-10
+    assert f(9, a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+             e.ctypes.data_as(ctypes.POINTER(ctypes.c_double))) == -2  # larger than NA

@@ -176,6 +176,14 @@ static int expm(int n, const double *a_in, double *e) {
     return 0;
 }
 
+/* Exported for the test suite only (not part of FMI): the exponential of an n x n row-major
+ * matrix, n <= NA, so that it can be checked against scipy.linalg.expm directly, including
+ * norms where the scaling and squaring matters. Returns 0 on success. */
+FMI2_Export int pcsim_expm(int n, const double *a, double *e) {
+    if (n < 1 || n > NA) return -2;
+    return expm(n, a, e);
+}
+
 /* ------------------------------------------------------------------ the model */
 
 /* Mass (diagonal), stiffness and damping of the DOFs, the contact-force and static-force load
