@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.linalg.lapack import dpbtrf, dpbtrs
+from scipy.linalg.blas import daxpy, dscal
+from scipy.linalg.lapack import dpbtrs
 
 from .errors import ModelError
 from .mesh import DOF_PER_NODE, W_C
@@ -52,9 +53,30 @@ class StepperState:
     k: int
     u: np.ndarray
     v: np.ndarray
-    a: np.ndarray
+    r: np.ndarray  # Newmark predictor cu*u + cv*v + a
     slack: np.ndarray
     in_contact: bool
+
+
+def contact_row(h: float, n_el: int, x_m: float) -> tuple[int, np.ndarray]:
+    """First DOF index and the 4 shape-function weights of the contact wire at x:
+    ``w(x) = vals @ u[row_dofs(first)]``. The same row, transposed, injects a point force
+    at x, so reading the wire and loading it can never disagree."""
+    e = int(x_m // h)
+    if e < 0 or x_m > n_el * h * (1 + 1e-12):
+        raise ModelError(f"position {x_m:.3f} m is outside the line [0, {n_el * h:g}] m")
+    e = min(e, n_el - 1)
+    xi = (x_m - e * h) / h
+    xi2 = xi * xi
+    xi3 = xi2 * xi
+    vals = np.array([1 - 3 * xi2 + 2 * xi3, h * (xi - 2 * xi2 + xi3),
+                     3 * xi2 - 2 * xi3, h * (xi3 - xi2)])
+    return e * DOF_PER_NODE + W_C, vals
+
+
+def row_dofs(first: int) -> np.ndarray:
+    """The 4 DOFs (w, theta of both element nodes) a contact row acts on."""
+    return np.array([first, first + 1, first + DOF_PER_NODE, first + DOF_PER_NODE + 1])
 
 
 class Stepper:
@@ -81,7 +103,6 @@ class Stepper:
         mesh = model.mesh
         self._h = mesh.element_length_m
         self._n_el = mesh.n_elements
-        self._x_max = mesh.n_elements * mesh.element_length_m
 
         alpha = model.mass_damping
         beta = model.stiffness_damping
@@ -121,9 +142,12 @@ class Stepper:
         self._ab0 = to_banded_upper(A0)
         self._contact_window_nodes = self._measure_contact_window()
 
-        # Newmark coefficients folded with the mass-proportional damping (per DOF)
+        # Newmark coefficients folded with the mass-proportional damping (per DOF):
+        # b = M r + f with r = cu*u + cv*v + a, and r obeys a recurrence without a:
+        # r1 = cr*u1 - 8/dt^2 u0 - 4/dt v0 - r0, cr = 16/dt^2 + 4*alpha/dt.
         self._cu = 4.0 / dt**2 + (2.0 / dt) * alpha
         self._cv = 4.0 / dt + alpha
+        self._cr = 16.0 / dt**2 + (4.0 / dt) * alpha
         # work arrays (no allocation of n-vectors in the hot loop beyond the sparse product)
         self._r = np.empty(n)
         self._tmp = np.empty(n)
@@ -133,7 +157,7 @@ class Stepper:
         self.v = np.zeros(n)
         self.slack = self.model.dropper_stretch(self.u) <= 0.0
         self.in_contact = False
-        self.a = self._initial_acceleration()
+        self._r[:] = self._cu * self.u + self._cv * self.v + self._initial_acceleration()
         self.last_contact_force = 0.0
         self.last_active_set_iterations = 0
 
@@ -174,7 +198,7 @@ class Stepper:
         x_drop = mesh.dropper_nodes[mesh.dropper_span == mesh.n_spans // 2][0] * self._h
         width = 0
         for x in (mid + 0.37 * mesh.span_m, x_drop + 0.3 * self._h, mid + 0.3 * self._h):
-            first, vals = self.contact_row(min(x, self._x_max))
+            first, vals = self.contact_row(min(x, self._n_el * self._h))
             b = np.zeros(self.model.n_dof)
             b[self._idx(first)] = vals
             lo, hi = _support(self._solve(b))
@@ -197,33 +221,18 @@ class Stepper:
         rhs[self._idx(first) - d0] = nvals
         if W == 0:
             return 0, self._solve(rhs)
-        c, info = dpbtrf(self._ab0[:, d0:d1], lower=0)
-        if info != 0:
-            raise ModelError(f"local contact factorisation failed (LAPACK info {info})")
-        z, info = dpbtrs(c, rhs, lower=0, overwrite_b=1)
+        # The slice of the global factor U (A0 = U^T U) is exact for the forward sweep
+        # (the load is zero before the window) and, for the backward sweep, drops only
+        # what lies below round-off beyond the window: no factorisation per step.
+        z, info = dpbtrs(self._cb[:, d0:d1], rhs, lower=0, overwrite_b=1)
         return d0, z
 
     # ------------------------------------------------------------------ contact row
     def contact_row(self, x_m: float) -> tuple[int, np.ndarray]:
-        """First DOF index and the 4 shape-function weights of the contact wire at x:
-        ``w(x) = vals @ u[[d, d+1, d+4, d+5]]`` with ``d = first``. The same row,
-        transposed, injects a point force at x, so reading and loading agree."""
-        h = self._h
-        e = int(x_m // h)
-        if e < 0 or x_m > self._x_max:
-            raise ModelError(f"position {x_m:.3f} m is outside the line [0, "
-                             f"{self._x_max:g}] m")
-        e = min(e, self._n_el - 1)
-        xi = (x_m - e * h) / h
-        xi2 = xi * xi
-        xi3 = xi2 * xi
-        vals = np.array([1 - 3 * xi2 + 2 * xi3, h * (xi - 2 * xi2 + xi3),
-                         3 * xi2 - 2 * xi3, h * (xi3 - xi2)])
-        return e * DOF_PER_NODE + W_C, vals
+        """See :func:`contact_row` (this stepper's mesh)."""
+        return contact_row(self._h, self._n_el, x_m)
 
-    @staticmethod
-    def _idx(first: int) -> np.ndarray:
-        return np.array([first, first + 1, first + DOF_PER_NODE, first + DOF_PER_NODE + 1])
+    _idx = staticmethod(lambda first: row_dofs(first))
 
     def wire_at(self, x_m: float) -> tuple[float, float]:
         """Contact-wire displacement (m) and velocity (m/s) at x, now."""
@@ -233,7 +242,8 @@ class Stepper:
 
     # ------------------------------------------------------------------ stepping
     def step(self, x_m: float | None = None, z_head: float | None = None,
-             v_head: float = 0.0, force_N: float | None = None) -> float:
+             v_head: float = 0.0, force_N: float | None = None,
+             head_compliance_m_N: float = 0.0) -> float:
         """Advance one time step to ``t + dt``.
 
         Either a penalty contact with the pan head at ``z_head`` (m, same vertical
@@ -241,19 +251,20 @@ class Stepper:
         end of the step, or a prescribed upward point force ``force_N`` at ``x_m``, or
         neither (free vibration). Returns the contact (or applied) force at the end of
         the step, compressive positive (N).
+
+        ``head_compliance_m_N`` couples a pantograph monolithically: the head then sits at
+        ``z_head - g*F`` at the end of the step (``z_head``, ``v_head`` being its motion
+        without contact force, g its Newmark compliance under the same rule), so the
+        contact force and both structures are solved together in this step.
         """
         dt = self.dt
-        r, tmp = self._r, self._tmp
-        np.multiply(self._cu, self.u, out=r)
-        np.multiply(self._cv, self.v, out=tmp)
-        r += tmp
-        r += self.a
-        b = self.model.M @ r
+        b = self.model.M @ self._r
         if self._stiff_damp:
-            np.multiply(2.0 / dt, self.u, out=tmp)
-            tmp += self.v
+            tmp = self._tmp
+            np.copyto(tmp, self.v)
+            daxpy(self.u, tmp, a=2.0 / dt)
             b += self._Kb @ tmp
-        b += self._f_const
+        daxpy(self._f_const, b)
 
         use_contact = x_m is not None and z_head is not None
         if x_m is not None and (use_contact or force_N is not None):
@@ -271,6 +282,11 @@ class Stepper:
             nu_n = float(nvals @ self.u[idx])
             nv_n = float(nvals @ self.v[idx])
             F0 = kc * z_head + cc * v_head + cc * (2.0 / dt * nu_n + nv_n)
+            if head_compliance_m_N:
+                # F = F0 - k_eff*(n.u) - k_eff*g*F  =>  scale both by 1/(1 + k_eff*g)
+                scale = 1.0 / (1.0 + k_eff * head_compliance_m_N)
+                F0 *= scale
+                k_eff *= scale
             self._advance_with_sets(y0, (d0, z), idx, nvals, k_eff, F0)
             F = self.last_contact_force
         else:
@@ -351,30 +367,34 @@ class Stepper:
             u_new[d0:d1] += (F0 - coef[ns]) * z
         self.last_contact_force = float(F) if contact else 0.0
         self.slack, self.in_contact = slack, contact
-        # Newmark: v1 = 2/dt (u1-u0) - v0 ; a1 = 2/dt (v1-v0) - a0
+        # Newmark: r1 = cr*u1 - 8/dt^2 u0 - 4/dt v0 - r0 ; v1 = 2/dt (u1 - u0) - v0
         dt = self.dt
-        du = self._tmp
-        np.subtract(u_new, self.u, out=du)
-        du *= 2.0 / dt
-        dv = self._r  # free again: holds v1 - v0 = du*2/dt - 2 v0
-        np.subtract(du, self.v, out=dv)
-        dv -= self.v
-        self.v += dv
-        dv *= 2.0 / dt
-        dv -= self.a
-        np.copyto(self.a, dv)
+        u0, v, r, tmp = self.u, self.v, self._r, self._tmp
+        dscal(-1.0, r)
+        daxpy(u0, r, a=-8.0 / dt**2)
+        daxpy(v, r, a=-4.0 / dt)
+        np.multiply(self._cr, u_new, out=tmp)
+        daxpy(tmp, r)
+        dscal(-1.0, v)
+        daxpy(u_new, v, a=2.0 / dt)
+        daxpy(u0, v, a=-2.0 / dt)
         self.u = u_new
+
+    @property
+    def a(self) -> np.ndarray:
+        """Accelerations (m/s^2), recovered from the Newmark predictor."""
+        return self._r - self._cu * self.u - self._cv * self.v
 
     # ------------------------------------------------------------------ state
     def save(self) -> StepperState:
-        return StepperState(self.k, self.u.copy(), self.v.copy(), self.a.copy(),
+        return StepperState(self.k, self.u.copy(), self.v.copy(), self._r.copy(),
                             self.slack.copy(), self.in_contact)
 
     def restore(self, s: StepperState) -> None:
         self.k = s.k
         np.copyto(self.u, s.u)
         np.copyto(self.v, s.v)
-        np.copyto(self.a, s.a)
+        np.copyto(self._r, s.r)
         self.slack = s.slack.copy()
         self.in_contact = s.in_contact
 

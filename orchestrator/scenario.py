@@ -374,3 +374,12 @@ def schema_markdown() -> str:
                "lies before the evaluation window.")
     out.append("")
     return "\n".join(out)
+
+
+def scenario_text(sc: Scenario) -> str:
+    """The text of the file a scenario was loaded from (for the run manifest)."""
+    if sc.source == "builtin:paper.toml":
+        return resources.files("orchestrator").joinpath("data/paper.toml").read_text()
+    if sc.source == "<memory>":
+        return ""
+    return Path(sc.source).read_text()

@@ -1,0 +1,85 @@
+"""Speed of the FE catenary stepper against its floor (one banded solve per step).
+
+Runs the paper's 10-span catenary with a constant 145 N force moving at 305 km/h over the
+evaluation window (3rd to 8th span), at element lengths 0.05 m and 0.25 m, and prints DOFs,
+time step, wall time, simulated time, real-time factor, microseconds per step, the time of
+one bare solve with the factorised matrix, and the ratio per-step / floor.
+
+    python benchmarks/stepper.py [--dt 0.001] [--lengths 0.05 0.25] [--contact]
+
+``--contact`` uses the penalty contact against a prescribed head height instead of a
+prescribed force (one local solve more per step).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from scipy.linalg.lapack import dpbtrs
+
+from catenary_fe.dynamic import Stepper
+from catenary_fe.static import static_catenary
+from orchestrator.scenario import load_scenario
+
+
+def bare_solve_us(stepper: Stepper, repeats: int = 300) -> float:
+    b = np.random.default_rng(0).standard_normal(stepper.model.n_dof)
+    best = np.inf
+    for _ in range(5):
+        t = time.perf_counter()
+        for _ in range(repeats // 5):
+            dpbtrs(stepper._cb, b, lower=0)
+        best = min(best, (time.perf_counter() - t) / (repeats // 5))
+    return best * 1e6
+
+
+def run(h: float, dt: float, contact: bool) -> dict:
+    sc = load_scenario()
+    cat = sc.with_overrides(element_length_m=h).catenary
+    sim = sc.simulation
+    model, st, _ = static_catenary(cat)
+    t0 = time.perf_counter()
+    s = Stepper(model, dt, st.u, contact=sc.contact)
+    setup = time.perf_counter() - t0
+    v = sim.speed_kmh / 3.6
+    x0 = (sim.eval_first_span - 1) * cat.span_m
+    x1 = sim.eval_last_span * cat.span_m
+    n = int((x1 - x0) / v / dt)
+    F = sc.pantograph.static_force_N
+    z_head = s.wire_at(x0)[0] + F / sc.contact.stiffness_N_m
+    t = time.perf_counter()
+    if contact:
+        for k in range(n):
+            s.step(x_m=x0 + v * (k + 1) * dt, z_head=z_head)
+    else:
+        for k in range(n):
+            s.step(x_m=x0 + v * (k + 1) * dt, force_N=F)
+    wall = time.perf_counter() - t
+    floor = bare_solve_us(s)
+    per = wall / n * 1e6
+    return {"element_length_m": h, "n_dof": model.n_dof, "dt_s": dt, "steps": n,
+            "setup_s": setup, "wall_s": wall, "simulated_s": n * dt,
+            "real_time_factor": n * dt / wall, "us_per_step": per, "floor_us": floor,
+            "ratio": per / floor}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dt", type=float, default=None, help="time step (s); default: scenario")
+    ap.add_argument("--lengths", type=float, nargs="+", default=[0.05, 0.25])
+    ap.add_argument("--contact", action="store_true", help="penalty contact mode")
+    a = ap.parse_args()
+    dt = a.dt or load_scenario().simulation.time_step_s
+    print(f"{'h m':>6} {'DOF':>7} {'dt s':>8} {'steps':>6} {'wall s':>7} {'sim s':>6} "
+          f"{'RTF':>6} {'us/step':>8} {'floor us':>9} {'ratio':>6}")
+    for h in a.lengths:
+        r = run(h, dt, a.contact)
+        print(f"{r['element_length_m']:6.2f} {r['n_dof']:7d} {r['dt_s']:8.5f} {r['steps']:6d} "
+              f"{r['wall_s']:7.2f} {r['simulated_s']:6.2f} {r['real_time_factor']:6.2f} "
+              f"{r['us_per_step']:8.1f} {r['floor_us']:9.1f} {r['ratio']:6.2f}")
+
+
+if __name__ == "__main__":
+    main()
