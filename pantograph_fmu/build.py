@@ -1,0 +1,109 @@
+"""Build the built-in pantograph FMU (``Pantograph3DOF.fmu``) with PythonFMU.
+
+The build runs PythonFMU's CLI in a subprocess: the builder imports the slave script to read
+its variables, and a slave module left in this process's ``sys.modules`` would later shadow
+the FMU's own copy when the FMU is loaded here (FMI_NOTES).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+from catenary_fe.errors import ModelError
+
+HERE = Path(__file__).resolve().parent
+SLAVE_SCRIPT = HERE / "pcsim_pantograph3dof_slave.py"
+MODEL_SOURCE = HERE / "model.py"
+# The name the model is bundled under inside the FMU: unique, so no host module shadows it.
+BUNDLED_MODEL_NAME = "pcsim_pantograph3dof_model.py"
+FMU_NAME = "Pantograph3DOF.fmu"
+
+
+def source_hash() -> str:
+    """SHA-256 over everything that goes into the FMU (sources and the PythonFMU version)."""
+    import pythonfmu
+
+    h = hashlib.sha256()
+    for f in (SLAVE_SCRIPT, MODEL_SOURCE):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    h.update(f"pythonfmu {pythonfmu.__version__}".encode())
+    return h.hexdigest()
+
+
+def build_fmu(out_dir: Path) -> Path:
+    """Build ``Pantograph3DOF.fmu`` into ``out_dir`` (created if needed).
+
+    The FMU declares ``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` and bundles the
+    model module, so it needs only NumPy and SciPy from the loading Python.
+
+    Returns
+    -------
+    pathlib.Path
+        The FMU file. A stamp ``Pantograph3DOF.fmu.sha256`` next to it records the source hash.
+
+    Raises
+    ------
+    ModelError
+        If PythonFMU fails (its output is in the message).
+    """
+    out_dir = Path(out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    digest = source_hash()
+    with tempfile.TemporaryDirectory(prefix="pcsim_fmu_") as tmp:
+        stage = Path(tmp)
+        script = stage / SLAVE_SCRIPT.name
+        shutil.copy2(SLAVE_SCRIPT, script)
+        shutil.copy2(MODEL_SOURCE, stage / BUNDLED_MODEL_NAME)
+        dest = stage / "out"
+        dest.mkdir()
+        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest),
+               "--handle-state", "--serialize-state", str(stage / BUNDLED_MODEL_NAME)]
+        # Run from the staging folder with a clean PYTHONPATH so that the builder imports the
+        # staged copies, not whatever a source checkout would put first.
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        res = subprocess.run(cmd, cwd=stage, env=env, capture_output=True, text=True)
+        built = dest / FMU_NAME
+        if res.returncode != 0 or not built.exists():
+            raise ModelError(f"pythonfmu build failed (exit {res.returncode}):\n"
+                             f"{res.stdout}{res.stderr}")
+        target = out_dir / FMU_NAME
+        shutil.move(str(built), target)
+    (out_dir / (FMU_NAME + ".sha256")).write_text(digest + "\n")
+    return target
+
+
+def _source_checkout_root() -> Path | None:
+    root = HERE.parent
+    return root if (root / "pyproject.toml").is_file() else None
+
+
+def builtin_fmu_path() -> Path:
+    """Where the built-in FMU lives: ``<repo>/fmus/`` in a source checkout, else
+    ``~/.cache/pcsim/fmus/`` (``$XDG_CACHE_HOME`` respected)."""
+    root = _source_checkout_root()
+    if root is not None:
+        return root / "fmus" / FMU_NAME
+    cache = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+    return cache / "pcsim" / "fmus" / FMU_NAME
+
+
+def is_up_to_date(path: Path) -> bool:
+    """True if ``path`` exists and its stamp matches the current sources."""
+    stamp = path.with_name(path.name + ".sha256")
+    return (path.is_file() and stamp.is_file()
+            and stamp.read_text().strip() == source_hash())
+
+
+def ensure_builtin_fmu() -> Path:
+    """The built-in FMU, (re)built when missing or when its sources changed."""
+    path = builtin_fmu_path()
+    if not is_up_to_date(path):
+        build_fmu(path.parent)
+    return path
