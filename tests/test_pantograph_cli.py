@@ -1,0 +1,67 @@
+"""pcsim build-fmu / receptance / identify through the CLI entry point."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from orchestrator.cli import main
+from pantograph_fmu.identify import objective
+from pantograph_fmu.model import PantographParams, receptance_peaks
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_receptance_default_scenario_json_and_plot(capsys, tmp_path):
+    png = tmp_path / "r.png"
+    rc, out, _ = run(capsys, "receptance", "--json", "--plot", str(png))
+    assert rc == 0
+    r = json.loads(out)
+    p = PantographParams.from_mapping(r["parameters"])
+    assert (r["f1_hz"], r["f2_hz"]) == pytest.approx(receptance_peaks(p), abs=1e-9)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "without_plate" in r  # the paper scenario carries a 0.2 kg plate
+
+
+def test_receptance_bad_parameter_is_one_clear_line(capsys, tmp_path):
+    sc = tmp_path / "s.toml"
+    text = (Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml").read_text().replace("m2 = 12.0", "m2 = -12.0")
+    sc.write_text(text.replace("c3 = 64.9", "c3 = 64.9\nm9 = 1.0"))
+    rc, out, err = run(capsys, "receptance", str(sc))
+    assert rc == 2 and "Traceback" not in err
+    assert "pantograph.parameters" in err and "m9" in err
+    sc.write_text(text)
+    rc, out, err = run(capsys, "receptance", str(sc))
+    assert rc == 2 and "m2" in err and "mass" in err
+
+
+def test_build_fmu_out_dir_and_missing_vendor_kind(capsys, tmp_path):
+    rc, out, _ = run(capsys, "build-fmu", "--out", str(tmp_path), "--json")
+    r = json.loads(out)
+    assert rc == 0 and r["validation_problems"] == []
+    assert (tmp_path / "Pantograph3DOF.fmu").is_file()
+    try:
+        import pantograph_fmu.vendor  # noqa: F401  (another developer's module)
+    except ImportError:
+        rc, out, err = run(capsys, "build-fmu", "--kind", "c3dof", "--out", str(tmp_path))
+        assert rc == 2 and "--kind c3dof" in err
+
+
+def test_identify_json(capsys):
+    rc, out, _ = run(capsys, "identify", "--json")
+    assert rc == 0
+    r = json.loads(out)
+    assert len(r["design"]) == 25 and len(r["coefficients"]) == 15
+    for key in ("surface_optimum", "direct_optimum"):
+        d = r[key]
+        assert d["Y_true"] == pytest.approx(objective([d["physical"][n] for n in
+                                                       r["variables"]]), abs=1e-9)
+    assert set(r["sensitivities"]["direct_optimum"]) == set(r["variables"])
+    rc, text, _ = run(capsys, "identify")
+    assert "ANOVA" in text and "Sensitivities" in text
