@@ -23,6 +23,27 @@ from catenary_fe.errors import InputError
 _STATUS = {0: "OK", 1: "WARNING", 2: "DISCARD", 3: "ERROR", 4: "FATAL", 5: "PENDING"}
 
 
+def _prevalidate(path: Path, parameters: dict[str, float]) -> None:
+    """Reject bad parameters of our own FMU before it sees them.
+
+    The FMU rejects them too (fmi2Fatal with a logged reason), but pythonfmu 0.7's error
+    path for an exception in exitInitializationMode corrupts the host interpreter: the
+    process segfaults later in the garbage collector (reproduced; see docs/pantograph.md).
+    So a pcsim host checks first and never takes that path.
+    """
+    from .model import PantographParams
+
+    known = {k: v for k, v in parameters.items() if k != "head_initial_position"}
+    try:
+        base = dict(m1=1.0, m2=1.0, m3=1.0, k1=0.0, k2=0.0, k3=0.0, c1=0.0, c2=0.0, c3=0.0)
+        problems = PantographParams.from_mapping({**base, **known}).validate()
+    except ValueError:
+        return  # names we do not know: leave the checking to the FMU
+    problems = [p for p in problems if p.split(" ", 1)[0] in known]
+    if problems:
+        raise InputError([f"{path.name}: parameter {p}" for p in problems])
+
+
 class FmuPantograph:
     """One instance of a pantograph co-simulation FMU, driven step by step.
 
@@ -54,6 +75,8 @@ class FmuPantograph:
         if missing:
             raise InputError([f"{self.path.name}: no variable named '{n}' (has: "
                               f"{', '.join(sorted(self.vr))})" for n in missing])
+        if self.md.modelName == "Pantograph3DOF" and parameters:
+            _prevalidate(self.path, parameters)
         self.log: list[tuple[str, str, str]] = []
         self._unzip = extract(str(self.path))
         self._make_callbacks()

@@ -3,14 +3,14 @@ bit-level agreement with the NumPy model, closed forms, state rollback, bad para
 
 from __future__ import annotations
 
+import json
+import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
+from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from catenary_fe.errors import InputError
@@ -131,32 +131,55 @@ def test_state_rollback_and_serialisation_bit_for_bit(fmu_path):
         assert first[0] != first[-1]
 
 
+_BAD_INIT_SCRIPT = r"""
+import json, os, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from pantograph_fmu.fmi_driver import FmuPantograph
+path = sys.argv[1]
+md = read_model_description(path)
+vr = {v.name: v.valueReference for v in md.modelVariables}
+f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+              modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
+drv = FmuPantograph.__new__(FmuPantograph)
+drv.log = []
+drv._make_callbacks()
+f.instantiate(callbacks=drv.callbacks, loggingOn=True)
+f.setupExperiment(startTime=0.0)
+f.enterInitializationMode()
+f.setReal([vr["m3"], vr["k2"]], [-4.0, -1.0])
+status = None
+try:
+    f.exitInitializationMode()
+except FMICallException as exc:
+    status = exc.status
+print(json.dumps({"status": status, "log": drv.log}), flush=True)
+os._exit(0)  # pythonfmu 0.7 leaves this interpreter corrupted after that error path
+"""
+
+
 def test_bad_parameters_rejected_at_initialisation_with_logged_message(fmu_path):
-    md = read_model_description(str(fmu_path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
+    """Through fmpy's FMU2Slave, in a child process: pythonfmu 0.7's handling of an
+    exception in exitInitializationMode corrupts the interpreter (a later garbage
+    collection segfaults), so it must not run inside the test process."""
+    res = subprocess.run([sys.executable, "-c", _BAD_INIT_SCRIPT, str(fmu_path)],
+                         capture_output=True, text=True, cwd=Path(build.__file__).parent.parent,
+                         timeout=60)
+    r = json.loads(res.stdout.strip().splitlines()[-1])
+    # An error status: pythonfmu maps any exception there to fmi2Fatal (4), no fmi2Error.
+    assert r["status"] is not None and r["status"] >= 3
+    errors = [m for s, _, m in r["log"] if s == "ERROR"]
+    assert any("m3" in m and "mass" in m for m in errors)
+    assert any("k2" in m for m in errors)
+    assert not any("Traceback" in m for _, _, m in r["log"])
+
+
+def test_driver_rejects_bad_parameters_before_the_fmu_sees_them(fmu_path):
     with pytest.raises(InputError) as ei:
         FmuPantograph(fmu_path, dict(PAPER, m2=0.0, k1=-10.0))
     text = "\n".join(ei.value.problems)
     assert "m2" in text and "k1" in text
-    # Directly through fmpy's FMU2Slave: the status is an error one (pythonfmu 0.7 maps any
-    # Python exception in exitInitializationMode to fmi2Fatal; there is no fmi2Error path).
-    d = extract(str(fmu_path))
-    f = FMU2Slave(guid=md.guid, unzipDirectory=d,
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
-    drv = FmuPantograph.__new__(FmuPantograph)
-    drv.log = []
-    drv._make_callbacks()
-    f.instantiate(callbacks=drv.callbacks, loggingOn=True)
-    f.setupExperiment(startTime=0.0)
-    f.enterInitializationMode()
-    f.setReal([vr["m3"]], [-4.0])
-    with pytest.raises(FMICallException) as ei2:
-        f.exitInitializationMode()
-    assert ei2.value.status >= 3  # fmi2Error or fmi2Fatal
-    errors = [m for s, _, m in drv.log if s == "ERROR"]
-    assert any("m3" in m and "mass" in m for m in errors)
-    assert not any("Traceback" in m for _, _, m in drv.log)
-    f.freeInstance()
 
 
 def test_fmu_runs_its_bundled_model_not_the_hosts(fmu_path):
