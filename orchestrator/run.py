@@ -19,6 +19,25 @@ from .cosim import RunResult, RunSetup, prepare, run_cosim, run_monolithic
 from .scenario import Scenario, resolve_relative, scenario_text
 
 BUILTIN_PREFIX = "builtin:"
+# name -> C FMU kind (None: the pythonfmu one). Built into fmus/ on first use.
+BUILTIN_FMUS = {"Pantograph3DOF": None, "Panto3DOF_C": "c3dof", "Panto2Mass_C": "c2mass"}
+
+
+def ensure_builtin(name: str) -> Path:
+    """Path of a built-in FMU, built when missing or older than its sources."""
+    from pantograph_fmu.build import builtin_fmu_path, ensure_builtin_fmu
+
+    kind = BUILTIN_FMUS[name]
+    if kind is None:
+        return ensure_builtin_fmu()
+    from pantograph_fmu import vendor
+
+    path = builtin_fmu_path().parent / vendor.fmu_filename(kind)
+    sources = [Path(vendor.__file__), *Path(vendor.__file__).parent.joinpath("c").glob("*")]
+    if not path.is_file() or path.stat().st_mtime < max(p.stat().st_mtime for p in sources):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        vendor.build_c_fmu(kind, path.parent)
+    return path
 
 
 def resolve_fmu(sc: Scenario, override: str | Path | None = None) -> Path:
@@ -26,12 +45,11 @@ def resolve_fmu(sc: Scenario, override: str | Path | None = None) -> Path:
     ref = str(override) if override is not None else sc.pantograph.fmu
     if ref.startswith(BUILTIN_PREFIX):
         name = ref[len(BUILTIN_PREFIX):]
-        if name != "Pantograph3DOF":
-            raise InputError(f"{sc.source}: pantograph.fmu: unknown built-in FMU '{name}'; "
-                             "the built-in one is 'builtin:Pantograph3DOF'")
-        from pantograph_fmu.build import ensure_builtin_fmu
-
-        return ensure_builtin_fmu()
+        if name not in BUILTIN_FMUS:
+            where = "--fmu" if override is not None else f"{sc.source}: pantograph.fmu"
+            raise InputError(f"{where}: unknown built-in FMU '{name}'; built-in ones: "
+                             + ", ".join(f"builtin:{n}" for n in BUILTIN_FMUS))
+        return ensure_builtin(name)
     p = Path(ref) if override is not None else resolve_relative(sc, ref)
     if not p.is_file():
         where = "--fmu" if override is not None else f"{sc.source}: pantograph.fmu"
@@ -45,6 +63,16 @@ def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup):
     from .fmu import CoSimFMU
 
     pan = sc.pantograph
+    if fmu_path.name == "Pantograph3DOF.fmu":
+        # Our pythonfmu FMU would reject bad values itself, but pythonfmu 0.7's error path
+        # leaves the host process to crash later (docs/pantograph.md): check them first.
+        from pantograph_fmu.fmi_driver import prevalidate_parameters
+
+        try:
+            prevalidate_parameters(fmu_path, pan.parameters)
+        except InputError as exc:
+            raise InputError([f"{sc.source}: pantograph.parameters."
+                              + q.split(": parameter ", 1)[-1] for q in exc.problems]) from None
     fmu = CoSimFMU.open(fmu_path, pan.mapping, pan.parameters,
                         need_state=sc.simulation.scheme == "iterative")
     try:

@@ -85,7 +85,7 @@ class SimulationSection:
                      "FMU with the resulting force), 'jacobi' (parallel) or 'iterative' (repeat "
                      "the step with states restored until the interface converges).",
                      check="choice:gauss-seidel,jacobi,iterative")
-    extrapolation_order: int = _f(1, unit="-", doc="Order (0, 1, 2) of the polynomial "
+    extrapolation_order: int = _f(2, unit="-", doc="Order (0, 1, 2) of the polynomial "
                                   "extrapolation of the exchanged signals.",
                                   check="choice:0,1,2")
     max_iterations: int = _f(20, unit="-", doc="Iterative scheme: most repetitions of a step.",

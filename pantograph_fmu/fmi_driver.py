@@ -23,7 +23,7 @@ from catenary_fe.errors import InputError
 _STATUS = {0: "OK", 1: "WARNING", 2: "DISCARD", 3: "ERROR", 4: "FATAL", 5: "PENDING"}
 
 
-def _prevalidate(path: Path, parameters: dict[str, float]) -> None:
+def prevalidate_parameters(path: Path, parameters: dict[str, float]) -> None:
     """Reject bad parameters of our own FMU before it sees them.
 
     The FMU rejects them too (fmi2Fatal with a logged reason), but pythonfmu 0.7's error
@@ -76,7 +76,7 @@ class FmuPantograph:
             raise InputError([f"{self.path.name}: no variable named '{n}' (has: "
                               f"{', '.join(sorted(self.vr))})" for n in missing])
         if self.md.modelName == "Pantograph3DOF" and parameters:
-            _prevalidate(self.path, parameters)
+            prevalidate_parameters(self.path, parameters)
         self.log: list[tuple[str, str, str]] = []
         self._unzip = extract(str(self.path))
         self._make_callbacks()
