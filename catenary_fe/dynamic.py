@@ -90,10 +90,13 @@ class Stepper:
         and accelerations from the equation of motion.
     contact : penalty contact parameters.
     t0_s : time of ``u0``; the time after k steps is ``t0_s + k*dt_s``.
+    f0 : external load acting at t0 (N), e.g. the raised pantograph's contact force, so that
+        a static state under that load starts with zero acceleration.
     """
 
     def __init__(self, model: CatenaryModel, dt_s: float, u0: np.ndarray | None = None,
-                 contact: ContactParams | None = None, t0_s: float = 0.0):
+                 contact: ContactParams | None = None, t0_s: float = 0.0,
+                 f0: np.ndarray | None = None):
         self.model = model
         self.dt = float(dt_s)
         self.t0 = float(t0_s)
@@ -157,7 +160,7 @@ class Stepper:
         self.v = np.zeros(n)
         self.slack = self.model.dropper_stretch(self.u) <= 0.0
         self.in_contact = False
-        self._r[:] = self._cu * self.u + self._cv * self.v + self._initial_acceleration()
+        self._r[:] = self._cu * self.u + self._cv * self.v + self._initial_acceleration(f0)
         self.last_contact_force = 0.0
         self.last_active_set_iterations = 0
 
@@ -172,10 +175,12 @@ class Stepper:
             raise ModelError(f"banded solve failed (LAPACK info {info})")
         return x
 
-    def _initial_acceleration(self) -> np.ndarray:
+    def _initial_acceleration(self, f0: np.ndarray | None) -> np.ndarray:
         from scipy.sparse.linalg import splu
 
         f = self.model.f_gravity + self._dropper_forces_vector(self.u)
+        if f0 is not None:
+            f = f + f0
         res = f - self.model.K_wires @ self.u - self.C @ self.v
         return splu(self.model.M.tocsc()).solve(res)
 

@@ -110,6 +110,7 @@ class RunSetup:
     model: CatenaryModel
     u_gravity: np.ndarray  # static state under gravity (step 1 of the paper's procedure)
     u_lift: np.ndarray  # static state with the raised pantograph pressing (step 2)
+    f_lift: np.ndarray  # the pantograph's static force on the wire in that state
     z_head0_m: float  # head position of that state (same frame as the wire)
     kin: Kinematics
     t_end_s: float
@@ -145,6 +146,7 @@ def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
     F_s = sc.pantograph.static_force_N
     f[idx] = F_s * vals
     lift = solve_static(model, f_ext=f)
+    f_lift = f
     z_wire0 = float(vals @ lift.u[idx])
     z_head0 = z_wire0 + F_s / sc.contact.stiffness_N_m
     kin = Kinematics(x0, v_kmh / 3.6, sim.settle_s, sim.ramp_s)
@@ -155,7 +157,8 @@ def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
     H = sim.macro_step_s
     t_end = math.ceil(kin.time_at(x_end) / H) * H
     sup = model.mesh.support_nodes
-    return RunSetup(scenario=sc, model=model, u_gravity=st.u, u_lift=lift.u, z_head0_m=z_head0,
+    return RunSetup(scenario=sc, model=model, u_gravity=st.u, u_lift=lift.u, f_lift=f_lift,
+                    z_head0_m=z_head0,
                     kin=kin, t_end_s=t_end, x_end_m=x_end, window_m=window,
                     support_dofs=model.mesh.dof(sup, W_C),
                     support_x_m=sup * cat.element_length_m)
@@ -207,10 +210,11 @@ class _Rows:
         self._sink, self._block, self._sent = sink, block, 0
 
     def next(self) -> np.ndarray:
-        row = self.data[self.n]
-        self.n += 1
+        """The next row to fill; finished rows go to the sink in blocks before it."""
         if self._sink is not None and self.n - self._sent >= self._block:
             self.flush()
+        row = self.data[self.n]
+        self.n += 1
         return row
 
     def flush(self) -> None:
@@ -273,7 +277,7 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
     n_macro = int(round(setup.t_end_s / H))
     cols = columns_for(setup)
     rows = _Rows(n_macro + 1, len(cols), sink)
-    stepper = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact)
+    stepper = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact, f0=setup.f_lift)
     span, stagger = sc.catenary.span_m, sc.catenary.stagger_m
     kin = setup.kin
     z, v = fmu.head()
@@ -408,7 +412,7 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
     Ap = 4 / dt**2 * M + 2 / dt * C + K
     Ainv = np.linalg.inv(Ap)
     g = float(-(Ainv @ bc)[0])  # head compliance: z_head = z_free - g*F
-    stepper = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact)
+    stepper = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact, f0=setup.f_lift)
     n_macro = int(round(setup.t_end_s / H))
     cols = columns_for(setup)
     rows = _Rows(n_macro + 1, len(cols), None)

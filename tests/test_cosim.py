@@ -1,0 +1,242 @@
+"""The co-simulation master, pcsim run, and the paper's runs."""
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import ROOT
+from paper_reference import TABLE8_305, TABLE9_370
+
+from catenary_fe.errors import InputError
+from orchestrator.cosim import Kinematics, lateral_position, prepare, run_cosim, run_monolithic
+from orchestrator.results import read_timeseries
+from orchestrator.run import execute_run, open_pantograph, resolve_fmu
+from orchestrator.scenario import load_scenario
+
+
+def quick(sc, last_span=4, h=0.25, **sim):
+    """A coarse, short version of a scenario (spans 3..last_span evaluated)."""
+    sc = sc.with_overrides(element_length_m=h)
+    return replace(sc, simulation=replace(sc.simulation, eval_last_span=last_span, **sim),
+                   output=replace(sc.output, plots=False))
+
+
+def stats_of(r, setup):
+    from orchestrator.stats import contact_statistics
+
+    return contact_statistics(r.col("t_s"), r.col("x_m"), r.col("contact_force_N"),
+                              setup.window_m, 20.0)
+
+
+def test_kinematics_ramp_and_inverse():
+    k = Kinematics(x0_m=3.0, speed_m_s=80.0, settle_s=0.5, ramp_s=0.5)
+    assert k.position(0.2) == 3.0 and k.speed(0.2) == 0.0
+    assert k.position(1.0) == pytest.approx(3.0 + 0.5 * 80 * 0.5)  # end of ramp
+    assert k.speed(0.75) == pytest.approx(40.0)
+    for x in (3.5, 10.0, 23.0, 250.0):
+        assert k.position(k.time_at(x)) == pytest.approx(x)
+
+
+def test_lateral_position_zigzag():
+    x = np.array([0.0, 25.0, 50.0, 75.0, 100.0])
+    np.testing.assert_allclose(lateral_position(x, 50.0, 0.2), [0.2, 0.0, -0.2, 0.0, 0.2])
+
+
+@pytest.fixture(scope="module")
+def quick_paper(paper_scenario):
+    return quick(paper_scenario)
+
+
+@pytest.fixture(scope="module")
+def reference(quick_paper):
+    setup = prepare(quick_paper)
+    return setup, run_monolithic(setup)
+
+
+def rms_vs(ref, r, dt):
+    """RMS contact-force difference at the common macro points (N)."""
+    F_ref = ref.col("contact_force_N")
+    k = np.rint(r.col("t_s") / dt).astype(int)
+    ok = k < len(F_ref)
+    return float(np.sqrt(np.mean((r.col("contact_force_N")[ok] - F_ref[k[ok]]) ** 2)))
+
+
+def cosim(sc, **sim):
+    sc = replace(sc, simulation=replace(sc.simulation, **sim))
+    setup = prepare(sc)
+    fmu, z_off = open_pantograph(sc, resolve_fmu(sc), setup)
+    try:
+        return setup, run_cosim(setup, fmu, z_offset_m=z_off)
+    finally:
+        fmu.close()
+
+
+def test_starts_in_equilibrium(quick_paper, reference):
+    """Raised and static: during the standstill the force stays at the static force."""
+    setup, ref = reference
+    t, F = ref.col("t_s"), ref.col("contact_force_N")
+    still = t < quick_paper.simulation.settle_s
+    assert np.max(np.abs(F[still] - quick_paper.pantograph.static_force_N)) < 0.05
+
+
+def test_monolithic_mean_is_static_force(quick_paper, reference):
+    """k3 = 0: over whole spans the mean contact force equals the static force (the
+    pantograph cannot carry a mean force anywhere else) to a fraction of a percent."""
+    setup, ref = reference
+    assert stats_of(ref, setup)["mean_N"] == pytest.approx(145.0, rel=0.005)
+
+
+@pytest.mark.slow
+def test_gauss_seidel_converges_to_monolithic(quick_paper, reference):
+    """RMS force error against the monolithic reference shrinks with the macro step at
+    about the extrapolation order + 1 for order 1 (observed ~2), and is small at H = dt."""
+    setup_ref, ref = reference
+    dt = quick_paper.simulation.time_step_s
+    errs, Hs = [], [2e-3, 4e-3, 8e-3]
+    for H in Hs:
+        setup, r = cosim(quick_paper, scheme="gauss-seidel", extrapolation_order=1,
+                         macro_step_s=H)
+        errs.append(rms_vs(ref, r, dt))
+    rate = np.polyfit(np.log(Hs), np.log(errs), 1)[0]
+    assert rate > 1.5, (errs, rate)
+
+
+def test_default_coupling_close_to_monolithic(quick_paper, reference):
+    setup, ref = reference
+    _, r = cosim(quick_paper)
+    s_ref, s = stats_of(ref, setup), stats_of(r, setup)
+    assert s["std_N"] == pytest.approx(s_ref["std_N"], rel=1e-3)
+    assert s["mean_N"] == pytest.approx(s_ref["mean_N"], rel=1e-4)
+
+
+def test_iterative_scheme_converges_with_state_rollback(quick_paper, reference):
+    setup, ref = reference
+    _, r = cosim(quick_paper, scheme="iterative", macro_step_s=4e-3, tolerance_N=1e-3)
+    assert r.not_converged_steps == 0
+    assert 1 < r.iterations_mean < 10
+    _, gs = cosim(quick_paper, scheme="gauss-seidel", extrapolation_order=1,
+                  macro_step_s=4e-3)
+    dt = quick_paper.simulation.time_step_s
+    e_it, e_gs = rms_vs(ref, r, dt), rms_vs(ref, gs, dt)
+    assert e_it < e_gs  # iterating the interface beats extrapolating it at large H
+
+
+def test_jacobi_runs_and_is_close(quick_paper, reference):
+    setup, ref = reference
+    _, r = cosim(quick_paper, scheme="jacobi")
+    assert stats_of(r, setup)["std_N"] == pytest.approx(stats_of(ref, setup)["std_N"],
+                                                         rel=0.01)
+
+
+@pytest.mark.slow
+def test_vendor_c_fmu_matches_pythonfmu_within_half_percent(paper_scenario):
+    """The C FMU, swapped in only through the scenario's mapping (kN, vendor names)."""
+    ours = quick(paper_scenario, last_span=8)
+    vendor = quick(load_scenario(ROOT / "scenarios" / "vendor_c3dof.toml"), last_span=8)
+    setup_o, r_o = cosim(ours)
+    setup_v, r_v = cosim(vendor)
+    so, sv = stats_of(r_o, setup_o), stats_of(r_v, setup_v)
+    for k in ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N"):
+        assert sv[k] == pytest.approx(so[k], rel=0.005), k
+
+
+def test_two_mass_fmu_through_the_same_mapping():
+    sc = quick(load_scenario(ROOT / "scenarios" / "two_mass.toml"))
+    setup, r = cosim(sc)
+    s = stats_of(r, setup)
+    assert s["mean_N"] == pytest.approx(145.0, rel=0.01)
+    assert 10 < s["std_N"] < 100
+
+
+def test_pcsim_run_json_and_run_folder(run_cli, tmp_path):
+    code, out, err = run_cli("run", "--element-length", "0.25", "--out", tmp_path, "--json")
+    assert code == 0, err
+    r = json.loads(out)
+    for k in ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
+              "loss_of_contact_pct", "uplift_support_max_mm", "wall_s", "simulated_s",
+              "real_time_factor", "macro_step_s", "scheme", "criteria", "uplift_per_support"):
+        assert k in r, k
+    run_dir = Path(r["run_dir"])
+    for f in ("timeseries.csv", "summary.json", "manifest.json", "scenario.toml",
+              "contact_force.png", "uplift.png", "force_histogram.png"):
+        assert (run_dir / f).stat().st_size > 0, f
+    ts = read_timeseries(run_dir / "timeseries.csv")
+    assert {"t_s", "x_m", "contact_force_N", "head_z_m", "wire_z_m", "lateral_m",
+            "uplift_support_05_mm"} <= set(ts)
+    assert np.all(np.abs(ts["lateral_m"]) <= 0.2 + 1e-12)
+    man = json.loads((run_dir / "manifest.json").read_text())
+    assert len(json.dumps(man)) > 100 and "pcsim" in json.dumps(man)
+    assert json.loads((run_dir / "summary.json").read_text())["std_N"] == r["std_N"]
+    assert r["speed_kmh"] == 305 and r["status"] == "completed"
+
+
+def test_interrupted_run_keeps_what_it_computed(quick_paper, tmp_path, monkeypatch):
+    import orchestrator.run as runmod
+
+    calls = {"n": 0}
+    real = runmod._Bar.update_to
+
+    def interrupt(self, n):
+        calls["n"] += 1
+        real(self, n)
+        if n >= 1500:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(runmod._Bar, "update_to", interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        execute_run(quick_paper, out_parent=tmp_path, show_progress=False)
+    (run_dir,) = list(tmp_path.iterdir())
+    ts = read_timeseries(run_dir / "timeseries.csv")
+    assert len(ts["t_s"]) >= 1500
+    assert json.loads((run_dir / "summary.json").read_text())["status"] == "interrupted"
+
+
+def test_bad_fmu_reference_and_mapping_fail_before_the_run(run_cli, tmp_path):
+    bad = tmp_path / "s.toml"
+    text = (ROOT / "scenarios" / "vendor_c3dof.toml").read_text()
+    bad.write_text(text.replace('head_velocity = "panto.v_head"',
+                                'head_velocity = "panto.v_hed"'))
+    code, out, err = run_cli("run", bad, "--element-length", "0.25", "--out", tmp_path)
+    assert code == 2 and "Traceback" not in err
+    assert "pantograph.mapping.head_velocity" in err and "panto.v_head" in err
+    assert not any(tmp_path.glob("*/timeseries.csv"))
+    code, _, err = run_cli("run", "--fmu", tmp_path / "none.fmu", "--out", tmp_path)
+    assert code == 2 and "no FMU file" in err
+    code, _, err = run_cli("run", "--speed", "-5", "--out", tmp_path)
+    assert code == 2 and "--speed" in err
+
+
+def test_bad_pantograph_parameter_is_an_input_error(paper_scenario, tmp_path):
+    sc = quick(paper_scenario)
+    sc = replace(sc, pantograph=replace(sc.pantograph,
+                                        parameters={**sc.pantograph.parameters, "m1": -1.0}))
+    with pytest.raises(InputError) as exc:
+        execute_run(sc, out_parent=tmp_path, show_progress=False)
+    assert "pantograph.parameters.m1" in str(exc.value)
+
+
+@pytest.mark.slow
+def test_paper_305_kmh_targets(paper_scenario, tmp_path):
+    """SPEC Table 8 at the paper's resolution: mean within 3 %, std within 10 %, maximum
+    support uplift within 15 % (issue 5's targets)."""
+    r = execute_run(replace(paper_scenario, output=replace(paper_scenario.output,
+                                                           plots=False)),
+                    out_parent=tmp_path, show_progress=False)
+    assert r["mean_N"] == pytest.approx(TABLE8_305["mean_N"], rel=0.03)
+    assert r["std_N"] == pytest.approx(TABLE8_305["std_N"], rel=0.10)
+    assert r["uplift_support_max_mm"] == pytest.approx(max(TABLE8_305["uplift_mm"]),
+                                                       rel=0.15)
+    assert r["passed"]
+
+
+@pytest.mark.slow
+def test_paper_370_kmh_targets(paper_scenario, tmp_path):
+    r = execute_run(replace(paper_scenario, output=replace(paper_scenario.output,
+                                                           plots=False)),
+                    speed_kmh=370, out_parent=tmp_path, show_progress=False)
+    assert r["mean_N"] == pytest.approx(TABLE9_370["mean_N"], rel=0.03)
+    assert r["std_N"] == pytest.approx(TABLE9_370["std_N"], rel=0.20)
+    assert math.isfinite(r["uplift_support_max_mm"])
