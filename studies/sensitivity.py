@@ -1,0 +1,176 @@
+"""Sensitivity of the 305/370/430 km/h figures to modelling choices the paper leaves open.
+
+Each case is one defensible reading of something the paper (Jung et al. 2012, SPEC sections
+2 and 4) does not pin down: the type of its Table 2 'damping' column, the messenger support
+spring (the paper defers to its Ref. [15]), the penalty contact stiffness and damping of the
+node-to-face contact. Runs are sequential in this one process (the machine is shared), with
+0.25 m elements unless a case says otherwise; a table is printed as it goes and everything is
+written to ``studies/sensitivity.json``.
+
+Usage (from the worktree root)::
+
+    python -c "from pathlib import Path; from pantograph_fmu.vendor import build_c_fmu; \
+build_c_fmu('c3dof', Path('/tmp/sens_fmu'))"
+    python studies/sensitivity.py                 # whole grid, 3 speeds
+    python studies/sensitivity.py --cases base,zeta_1_20 --speeds 430
+    python studies/sensitivity.py --list
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from orchestrator.run import execute_run  # noqa: E402
+from orchestrator.scenario import load_scenario  # noqa: E402
+
+SCENARIO = ROOT / "studies" / "vendor_c3dof.toml"
+OUT_JSON = ROOT / "studies" / "sensitivity.json"
+RUNS_DIR = Path("/tmp/sens_runs")
+
+# Paper figures (SPEC section 4, Tables 8 and 9); uplift: the largest of the three arms.
+PAPER = {
+    305: {"mean_N": 144.5, "std_N": 38.5, "max_N": 248.1, "min_N": 87.0,
+          "uplift_support_max_mm": 63.1},
+    370: {"mean_N": 143.2, "std_N": 69.7, "max_N": 319.5, "min_N": 12.3,
+          "uplift_support_max_mm": 132.4},
+    430: {"mean_N": 142.0, "std_N": 122.1, "max_N": 421.0, "min_N": 16.4,
+          "uplift_support_max_mm": 228.6},
+}
+
+# Table 2 'damping' column: messenger 0.05, contact wire 0.01.
+DAMP_M, DAMP_C = 0.05, 0.01
+
+
+def rayleigh(zeta: float, f1_hz: float, f2_hz: float) -> tuple[float, float]:
+    """Rayleigh (alpha 1/s, beta s) giving damping ratio ``zeta`` exactly at f1 and f2
+    (zeta(w) = alpha/(2w) + beta*w/2; lower in between, higher outside)."""
+    w1, w2 = 2 * math.pi * f1_hz, 2 * math.pi * f2_hz
+    return 2 * zeta * w1 * w2 / (w1 + w2), 2 * zeta / (w1 + w2)
+
+
+def wires(alpha_m=0.0, beta_m=0.0, alpha_c=0.0, beta_c=0.0) -> dict:
+    return {"messenger": {"damping_mass_1_s": alpha_m, "damping_stiffness_s": beta_m},
+            "contact_wire": {"damping_mass_1_s": alpha_c, "damping_stiffness_s": beta_c}}
+
+
+def zeta_case(f1, f2, scale=1.0) -> dict:
+    am, bm = rayleigh(scale * DAMP_M, f1, f2)
+    ac, bc = rayleigh(scale * DAMP_C, f1, f2)
+    return wires(am, bm, ac, bc)
+
+
+# name -> (what it reads, overrides). Override keys: catenary fields; "messenger" /
+# "contact_wire" dicts of WireParams fields; "contact" dict of ContactParams fields;
+# "simulation" dict of SimulationSection fields.
+CASES: dict[str, tuple[str, dict]] = {
+    "base": ("Table 2 damping as Rayleigh alpha (1/s); k_sup 1e7; k_c 50 kN/m (current)", {}),
+    # 1. type of the damping column
+    "beta_table2": ("Table 2 damping as Rayleigh beta (s): 0.05 s / 0.01 s",
+                    wires(beta_m=DAMP_M, beta_c=DAMP_C)),
+    "zeta_1_20": ("Table 2 damping as ratio zeta 5 %/1 %, Rayleigh matched at 1 and 20 Hz",
+                  zeta_case(1.0, 20.0)),
+    "zeta_1_10": ("zeta 5 %/1 %, Rayleigh matched at 1 and 10 Hz", zeta_case(1.0, 10.0)),
+    "zeta_2_40": ("zeta 5 %/1 %, Rayleigh matched at 2 and 40 Hz", zeta_case(2.0, 40.0)),
+    "zeta_beta_10": ("zeta 5 %/1 % as pure beta at 10 Hz (beta = 2 zeta / w)",
+                     wires(beta_m=2 * DAMP_M / (2 * math.pi * 10),
+                           beta_c=2 * DAMP_C / (2 * math.pi * 10))),
+    "undamped": ("no wire damping at all (bound)", wires()),
+    # 2. messenger support stiffness
+    "ksup_1e5": ("messenger support spring 1e5 N/m", {"messenger_support_stiffness_N_m": 1e5}),
+    "ksup_1e6": ("messenger support spring 1e6 N/m", {"messenger_support_stiffness_N_m": 1e6}),
+    "ksup_1e8": ("messenger support spring 1e8 N/m", {"messenger_support_stiffness_N_m": 1e8}),
+    # 3. penalty contact stiffness
+    "kc_1e5": ("penalty contact stiffness 100 kN/m", {"contact": {"stiffness_N_m": 1e5}}),
+    "kc_2e5": ("penalty contact stiffness 200 kN/m", {"contact": {"stiffness_N_m": 2e5}}),
+    # 4. contact damping
+    "cc_100": ("penalty contact damping 100 N*s/m", {"contact": {"damping_N_s_m": 100.0}}),
+    "cc_500": ("penalty contact damping 500 N*s/m", {"contact": {"damping_N_s_m": 500.0}}),
+}
+
+
+def apply(sc, overrides: dict):
+    cat_fields = {k: v for k, v in overrides.items()
+                  if k not in ("messenger", "contact_wire", "contact", "simulation")}
+    for w in ("messenger", "contact_wire"):
+        if w in overrides:
+            cat_fields[w] = replace(getattr(sc.catenary, w), **overrides[w])
+    sc = sc.with_overrides(**cat_fields) if cat_fields else sc
+    if "contact" in overrides:
+        sc = replace(sc, contact=replace(sc.contact, **overrides["contact"]))
+    if "simulation" in overrides:
+        sc = replace(sc, simulation=replace(sc.simulation, **overrides["simulation"]))
+    return sc
+
+
+FIELDS = ("mean_N", "std_N", "max_N", "min_N", "loss_of_contact_pct", "uplift_support_max_mm")
+
+
+def row_text(case: str, v: int, s: dict) -> str:
+    u = s.get("unfiltered", {})
+    return (f"{case:14s} {v:4d} {s['mean_N']:7.1f} {s['std_N']:6.1f} {u.get('std_N', math.nan):7.1f}"
+            f" {s['max_N']:6.1f} {s['min_N']:6.1f} {s['loss_of_contact_pct']:6.2f}"
+            f" {s['uplift_support_max_mm']:7.1f} {s['wall_s']:5.1f}")
+
+
+HEADER = (f"{'case':14s} {'km/h':>4s} {'mean':>7s} {'std':>6s} {'std_raw':>7s} {'max':>6s}"
+          f" {'min':>6s} {'loss%':>6s} {'uplift':>7s} {'wall':>5s}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default=",".join(CASES), help="comma-separated case names")
+    ap.add_argument("--speeds", default="305,370,430", help="comma-separated km/h")
+    ap.add_argument("--element", type=float, default=0.25, help="element length, m")
+    ap.add_argument("--reference", action="store_true",
+                    help="monolithic reference (no FMU) instead of the co-simulation")
+    ap.add_argument("--json", type=Path, default=OUT_JSON)
+    ap.add_argument("--append", action="store_true", help="merge into an existing JSON")
+    ap.add_argument("--list", action="store_true")
+    a = ap.parse_args(argv)
+    if a.list:
+        for k, (d, _) in CASES.items():
+            print(f"{k:14s} {d}")
+        return 0
+    base = load_scenario(SCENARIO).with_overrides(element_length_m=a.element)
+    base = replace(base, output=replace(base.output, plots=False))
+    speeds = [int(s) for s in a.speeds.split(",")]
+    results = []
+    if a.append and a.json.exists():
+        results = json.loads(a.json.read_text())["results"]
+    print(HEADER, flush=True)
+    for case in a.cases.split(","):
+        desc, ov = CASES[case]
+        sc = apply(base, ov)
+        for v in speeds:
+            t0 = time.perf_counter()
+            s = execute_run(sc, speed_kmh=v, out_parent=RUNS_DIR, show_progress=False,
+                            reference=a.reference)
+            rec = {"case": case, "description": desc, "speed_kmh": v,
+                   "element_length_m": a.element,
+                   "scheme": "monolithic" if a.reference else sc.simulation.scheme,
+                   **{k: s[k] for k in FIELDS},
+                   "stat_max_N": s["stat_max_N"], "stat_min_N": s["stat_min_N"],
+                   "unfiltered": s["unfiltered"],
+                   "uplift_per_support": s["uplift_per_support"],
+                   "overrides": ov, "wall_s": time.perf_counter() - t0}
+            results = [r for r in results if not (r["case"] == case and r["speed_kmh"] == v
+                                                   and r["element_length_m"] == a.element
+                                                   and r["scheme"] == rec["scheme"])]
+            results.append(rec)
+            print(row_text(case, v, s), flush=True)
+            a.json.write_text(json.dumps({"paper": PAPER, "results": results}, indent=1,
+                                         default=float))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
