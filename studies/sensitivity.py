@@ -94,6 +94,16 @@ CASES: dict[str, tuple[str, dict]] = {
     # 4. contact damping
     "cc_100": ("penalty contact damping 100 N*s/m", {"contact": {"damping_N_s_m": 100.0}}),
     "cc_500": ("penalty contact damping 500 N*s/m", {"contact": {"damping_N_s_m": 500.0}}),
+    # second round: the most promising reading, scaled and combined
+    "zeta_1_20_x2": ("zeta 10 %/2 % (twice Table 2), Rayleigh at 1 and 20 Hz",
+                     zeta_case(1.0, 20.0, scale=2.0)),
+    "zeta_1_20_kc1e5": ("zeta 5 %/1 % at 1 and 20 Hz, penalty contact 100 kN/m",
+                        {**zeta_case(1.0, 20.0), "contact": {"stiffness_N_m": 1e5}}),
+    "zeta_1_20_ksup1e6": ("zeta 5 %/1 % at 1 and 20 Hz, messenger support 1e6 N/m (beta*k_sup "
+                          "dashpot ten times smaller)",
+                          {**zeta_case(1.0, 20.0), "messenger_support_stiffness_N_m": 1e6}),
+    "zeta_1_20_start25": ("zeta 5 %/1 % at 1 and 20 Hz, pantograph starting at mid first span",
+                          {**zeta_case(1.0, 20.0), "simulation": {"start_position_m": 25.0}}),
 }
 
 
@@ -140,7 +150,10 @@ def main(argv=None) -> int:
         for k, (d, _) in CASES.items():
             print(f"{k:14s} {d}")
         return 0
-    base = load_scenario(SCENARIO).with_overrides(element_length_m=a.element)
+    # The monolithic reference reads the 3-DOF parameters by their plain names, as in
+    # scenarios/paper.toml (the same values the vendor FMU gets under 'panto.*').
+    src = ROOT / "scenarios" / "paper.toml" if a.reference else SCENARIO
+    base = load_scenario(src).with_overrides(element_length_m=a.element)
     base = replace(base, output=replace(base.output, plots=False))
     speeds = [int(s) for s in a.speeds.split(",")]
     results = []
