@@ -456,10 +456,12 @@ class CoSimFMU:
         self._call("fmi2ExitInitializationMode", t0_s, self._component)
         self._initialised = True
         self._t = float(t0_s)
-        # bound once: the hot path then costs one attribute-free call each
-        self._set_real = self._fmu.fmi2SetReal
-        self._get_real = self._fmu.fmi2GetReal
-        self._do_step = self._fmu.fmi2DoStep
+        # Bound once to the raw ctypes functions: fmpy's wrapper adds ~10 us a call (its
+        # logging hook), a third of a coarse FE step; the status is checked here instead.
+        fns = getattr(self._fmu, "_functions", {})
+        self._set_real = fns.get("fmi2SetReal", self._fmu.fmi2SetReal)
+        self._get_real = fns.get("fmi2GetReal", self._fmu.fmi2GetReal)
+        self._do_step = fns.get("fmi2DoStep", self._fmu.fmi2DoStep)
 
     def _unbind(self) -> None:
         """Point the hot-path calls at a stub: calling into an unloaded library would crash
@@ -478,6 +480,8 @@ class CoSimFMU:
         except FMICallException as exc:
             raise self._error("fmi2SetReal", exc.status, self._t) from None
         if st:
+            if st > 1:
+                raise self._error("fmi2SetReal", st, self._t)
             self._warned("fmi2SetReal")
 
     def do_step(self, t_s: float, h_s: float) -> None:
@@ -488,6 +492,8 @@ class CoSimFMU:
         except FMICallException as exc:
             raise self._error("fmi2DoStep", exc.status, t_s, f"step h = {h_s:g} s") from None
         if st:
+            if st > 1:
+                raise self._error("fmi2DoStep", st, t_s, f"step h = {h_s:g} s")
             self._warned("fmi2DoStep")
 
     def head(self) -> tuple[float, float]:
@@ -497,6 +503,8 @@ class CoSimFMU:
         except FMICallException as exc:
             raise self._error("fmi2GetReal", exc.status, self._t) from None
         if st:
+            if st > 1:
+                raise self._error("fmi2GetReal", st, self._t)
             self._warned("fmi2GetReal")
         v = self._val_out
         return v[0] * self._z_scale, v[1] * self._v_scale
