@@ -58,6 +58,20 @@ class StepperState:
     in_contact: bool
 
 
+try:  # y += A @ x into a preallocated y (scipy's own kernel behind A @ x)
+    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
+except ImportError:  # pragma: no cover - private API moved: fall back to the public one
+    _csr_matvec = None
+
+
+def _matvec_add(A, x: np.ndarray, y: np.ndarray) -> None:
+    """y += A @ x for a CSR matrix, without allocating when scipy allows it."""
+    if _csr_matvec is not None:
+        _csr_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, y)
+    else:
+        y += A @ x
+
+
 def contact_row(h: float, n_el: int, x_m: float) -> tuple[int, np.ndarray]:
     """First DOF index and the 4 shape-function weights of the contact wire at x:
     ``w(x) = vals @ u[row_dofs(first)]``. The same row, transposed, injects a point force
@@ -154,6 +168,9 @@ class Stepper:
         # work arrays (no allocation of n-vectors in the hot loop beyond the sparse product)
         self._r = np.empty(n)
         self._tmp = np.empty(n)
+        self._spare = np.empty(n)
+        self._M = model.M.tocsr()
+        self._zd = np.zeros(model.n_droppers)
 
         self.k = 0
         self.u = np.zeros(n) if u0 is None else np.array(u0, dtype=float)
@@ -263,13 +280,14 @@ class Stepper:
         contact force and both structures are solved together in this step.
         """
         dt = self.dt
-        b = self.model.M @ self._r
+        b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
+        np.copyto(b, self._f_const)
+        _matvec_add(self._M, self._r, b)
         if self._stiff_damp:
             tmp = self._tmp
             np.copyto(tmp, self.v)
             daxpy(self.u, tmp, a=2.0 / dt)
-            b += self._Kb @ tmp
-        daxpy(self._f_const, b)
+            _matvec_add(self._Kb, tmp, b)
 
         use_contact = x_m is not None and z_head is not None
         if x_m is not None and (use_contact or force_N is not None):
@@ -306,37 +324,55 @@ class Stepper:
 
         ``y0 = A0^-1 b``; ``zwin = (d0, z)`` holds ``A0^-1 n`` on its window (or None when
         there is no contact row). Only dropper rows and the contact row of the solution
-        are formed while the sets settle; the full vector is formed once at the end."""
-        slack = self.slack.copy()
-        contact = self.in_contact if zwin is not None else False
+        are formed while the sets settle; the full vector is formed once at the end. The
+        common case, no slack dropper, is a rank-0 or rank-1 update done in scalars."""
         pre, Z, GZ = self._pre, self._Z, self._GZ
         dm, dc = self._dm, self._dc
-        y0_d = y0[dm] - y0[dc]  # g^T y0 for every dropper
-        if zwin is not None:
+        y0_d = y0[dm]
+        y0_d -= y0[dc]  # g^T y0 for every dropper
+        has_row = zwin is not None
+        if has_row:
             d0, z = zwin
             d1 = d0 + len(z)
-            z_d = np.zeros(len(dm))
-            inw = (dm >= d0) & (dm < d1)
-            z_d[inw] = z[dm[inw] - d0] - z[dc[inw] - d0]  # g^T z
-            nz = float(nvals @ z[idx - d0])
+            lo, hi = np.searchsorted(dm, (d0, d1))  # droppers inside the window
+            z_d = self._zd
+            z_d[:] = 0.0
+            z_d[lo:hi] = z[dm[lo:hi] - d0] - z[dc[lo:hi] - d0]  # g^T z
+            zi = z[idx - d0]
+            nz = float(nvals @ zi)
             nZ = nvals @ Z[idx, :]  # n^T Z_j
             ny0 = float(nvals @ y0[idx])
-        ns = 0
-        coef = np.empty(0)
+        slack = self.slack
+        contact = self.in_contact and has_row
+        ns, coef, S = 0, None, None
+        F = 0.0
         for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
-            S = np.flatnonzero(slack)
-            ns = len(S)
-            m = ns + (1 if contact else 0)
-            # ybar = A0^-1 (b + sum_S pre_j g_j [+ F0 n]) on dropper rows and the contact row
-            ybar_d = y0_d + GZ[:, S] @ pre[S]
-            ybar_n = ny0 + nZ[S] @ pre[S] if zwin is not None else 0.0
-            if contact:
-                ybar_d = ybar_d + F0 * z_d
-                ybar_n = ybar_n + F0 * nz
-            if m:
+            if not slack.any():
+                ns = 0
+                if contact:  # rank one: c = n^T ybar / (n^T z + 1/k)
+                    ybar_n = ny0 + F0 * nz
+                    c = ybar_n / (nz + 1.0 / k_eff)
+                    u_d = y0_d + (F0 - c) * z_d
+                    F = F0 - k_eff * (ybar_n - nz * c)
+                    coef = c
+                else:
+                    u_d = y0_d
+                    if has_row:
+                        F = F0 - k_eff * ny0
+            else:
+                S = np.flatnonzero(slack)
+                ns = len(S)
+                m = ns + (1 if contact else 0)
+                GZ_S = GZ[:, S]
+                pre_S = pre[S]
+                ybar_d = y0_d + GZ_S @ pre_S
+                ybar_n = ny0 + nZ[S] @ pre_S if has_row else 0.0
+                if contact:
+                    ybar_d += F0 * z_d
+                    ybar_n += F0 * nz
                 Cm = np.empty((m, m))
                 UtY = np.empty(m)
-                Cm[:ns, :ns] = GZ[np.ix_(S, S)]
+                Cm[:ns, :ns] = GZ_S[S]
                 Cm[np.arange(ns), np.arange(ns)] -= 1.0 / self._kd
                 UtY[:ns] = ybar_d[S]
                 if contact:
@@ -345,31 +381,28 @@ class Stepper:
                     Cm[ns, ns] = nz + 1.0 / k_eff
                     UtY[ns] = ybar_n
                 coef = np.linalg.solve(Cm, UtY)
-                u_d = ybar_d - GZ[:, S] @ coef[:ns]
-                nu = ybar_n - (nZ[S] @ coef[:ns] if zwin is not None else 0.0)
+                u_d = ybar_d - GZ_S @ coef[:ns]
+                nu = ybar_n - (nZ[S] @ coef[:ns] if has_row else 0.0)
                 if contact:
-                    u_d = u_d - z_d * coef[ns]
-                    nu = nu - nz * coef[ns]
-            else:
-                coef = np.empty(0)
-                u_d, nu = ybar_d, ybar_n
+                    u_d -= z_d * coef[ns]
+                    nu -= nz * coef[ns]
+                if has_row:
+                    F = F0 - k_eff * nu  # with or without the contact row active
             new_slack = self._E_minus_l + u_d <= 0.0
-            if zwin is not None:
-                F = F0 - k_eff * nu  # with or without the contact row active
-                new_contact = F > 0.0
-            else:
-                new_contact, F = False, 0.0
-            if np.array_equal(new_slack, slack) and new_contact == contact:
+            new_contact = has_row and F > 0.0
+            if new_contact == contact and np.array_equal(new_slack, slack):
                 break
             slack, contact = new_slack, new_contact
         self.last_active_set_iterations = it
         # form the full new displacement once: y0 + windowed corrections
         u_new = y0
-        for j, cj in zip(S, pre[S] - coef[:ns]):
-            lo, hi = self._zlo[j], self._zhi[j]
-            u_new[lo:hi] += cj * Z[lo:hi, j]
+        if ns:
+            for j, cj in zip(S, pre[S] - coef[:ns]):
+                lo_j, hi_j = self._zlo[j], self._zhi[j]
+                u_new[lo_j:hi_j] += cj * Z[lo_j:hi_j, j]
         if contact:
-            u_new[d0:d1] += (F0 - coef[ns]) * z
+            c_contact = coef[ns] if ns else coef
+            u_new[d0:d1] += (F0 - c_contact) * z
         self.last_contact_force = float(F) if contact else 0.0
         self.slack, self.in_contact = slack, contact
         # Newmark: r1 = cr*u1 - 8/dt^2 u0 - 4/dt v0 - r0 ; v1 = 2/dt (u1 - u0) - v0
@@ -383,7 +416,7 @@ class Stepper:
         dscal(-1.0, v)
         daxpy(u_new, v, a=2.0 / dt)
         daxpy(u0, v, a=-2.0 / dt)
-        self.u = u_new
+        self.u, self._spare = u_new, u0
 
     @property
     def a(self) -> np.ndarray:

@@ -167,29 +167,30 @@ def test_newmark_time_step_convergence_rate_is_two():
 
 def test_energy_conserved_without_damping(small_cat):
     """Undamped, droppers taut (small motion): the trapezoidal rule conserves
-    E = 1/2 v'Mv + 1/2 u'Ku - f'u exactly for a linear system."""
+    E = 1/2 v'Mv + 1/2 u'Ku - f'u exactly for a linear system. Measured from the static
+    state u_s (K u_s = f), E - E_s = 1/2 v'Mv + 1/2 du'K du, free of the cancellation of
+    the large absolute terms, so the check can be tight."""
     cat = replace(small_cat,
                   messenger=replace(small_cat.messenger, damping_mass_1_s=0.0),
                   contact_wire=replace(small_cat.contact_wire, damping_mass_1_s=0.0))
     model, st, _ = static_catenary(cat)
     s = Stepper(model, 1e-3, st.u)
-    f = model.f_gravity + model.dropper_preload()
 
     def energy():
-        return 0.5 * s.v @ (model.M @ s.v) + 0.5 * s.u @ (model.K @ s.u) - f @ s.u
+        du = s.u - st.u
+        return 0.5 * s.v @ (model.M @ s.v) + 0.5 * du @ (model.K @ du)
 
     for i in range(30):  # a short upward push puts energy in
         s.step(x_m=70.3, force_N=40.0)
     s.step()  # the trapezoidal rule books half the last step's force work here
     assert not s.slack.any()
     e0 = energy()
-    e_rest = 0.5 * st.u @ (model.K @ st.u) - f @ st.u
     vals = []
     for _ in range(300):
         s.step()
         vals.append(energy())
     assert not s.slack.any()
-    assert np.max(np.abs(np.array(vals) - e0)) < 1e-9 * (e0 - e_rest)
+    assert np.max(np.abs(np.array(vals) - e0)) < 1e-9 * e0
 
 
 def test_moving_force_on_string_doppler(small_cat):
