@@ -1,13 +1,14 @@
 """Cost of the FMI exchange and the master's bookkeeping on top of the bare stepper.
 
-Runs the paper scenario at 305 km/h three ways over the same steps and prints wall time
-and microseconds per macro step:
+The co-simulation is run once (best of ``--repeat``) with each FMU; then the bare stepper is
+run alone on *exactly the same inputs*: the head positions and velocities the master handed
+it (its order-2 extrapolation of the FMU's outputs, recomputed from the recorded history
+before the timed loop). Both do the same solves, slack droppers and contact changes, so the
+difference is the FMI calls plus the master's bookkeeping (extrapolation, recording the row,
+the run-folder rows). The monolithic reference (the pantograph inside the FE step) is shown
+for scale.
 
-- bare: the stepper alone, penalty contact against a prescribed (constant) head height;
-- monolithic: the 3-DOF pantograph solved inside the stepper's step (no FMI);
-- co-simulation: the pythonfmu FMU (and the C FMU) through the master, default scheme.
-
-    python benchmarks/cosim_overhead.py [--element-length 0.25] [--fmu builtin:Panto3DOF_C]
+    python benchmarks/cosim_overhead.py [--element-length 0.25] [--repeat 3]
 """
 
 from __future__ import annotations
@@ -15,57 +16,74 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
+
 from catenary_fe.dynamic import Stepper
-from orchestrator.cosim import prepare, run_cosim, run_monolithic
+from orchestrator.cosim import _extrapolate, prepare, run_cosim, run_monolithic
 from orchestrator.run import open_pantograph, resolve_fmu
 from orchestrator.scenario import load_scenario
+
+FMUS = {"builtin:Pantograph3DOF": "scenarios/paper.toml",
+        "builtin:Panto3DOF_C": "scenarios/vendor_c3dof.toml"}
+
+
+def replay_inputs(r, order: int):
+    """The (x, z_head, v_head) the master gave the stepper at every step (H = dt)."""
+    z, v, t = r.col("head_z_m"), r.col("head_v_m_s"), r.col("t_s")
+    n = len(t) - 1
+    zp, vp = np.empty(n), np.empty(n)
+    for k in range(n):
+        h = min(k + 1, 3)
+        z0, z1, z2 = z[k], z[max(k - 1, 0)], z[max(k - 2, 0)]
+        v0, v1, v2 = v[k], v[max(k - 1, 0)], v[max(k - 2, 0)]
+        zp[k] = _extrapolate(z0, z1, z2, h, order, 1.0)
+        vp[k] = _extrapolate(v0, v1, v2, h, order, 1.0)
+    return zp, vp
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--element-length", type=float, default=None)
     ap.add_argument("--repeat", type=int, default=3, help="runs per path (best is shown)")
-    ap.add_argument("--fmu", nargs="+", default=["builtin:Pantograph3DOF",
-                                                  "builtin:Panto3DOF_C"])
     a = ap.parse_args()
-    sc = load_scenario()
-    if a.element_length:
-        sc = sc.with_overrides(element_length_m=a.element_length)
+    base = load_scenario()
+    h = a.element_length or base.catenary.element_length_m
+    sc = base.with_overrides(element_length_m=h)
     setup = prepare(sc)
     dt, H = sc.simulation.time_step_s, sc.simulation.macro_step_s
+    if abs(H - dt) > 1e-12:
+        raise SystemExit("this benchmark replays H = dt runs only")
     n = int(round(setup.t_end_s / dt))
     kin = setup.kin
-
-    def bare_run() -> float:
-        s = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact, f0=setup.f_lift)
-        t = time.perf_counter()
-        for k in range(n):
-            s.step(x_m=kin.position((k + 1) * dt), z_head=setup.z_head0_m)
-        return time.perf_counter() - t
-
-    # best of a few runs: the machine is shared, and the floor is what we compare
-    bare = min(bare_run() for _ in range(a.repeat))
-    print(f"{sc.catenary.element_length_m:g} m elements, {setup.model.n_dof} DOF, dt {dt:g} s, "
-          f"H {H:g} s, {n} steps ({n * dt:.2f} s simulated)")
-    print(f"{'path':>34} {'wall s':>8} {'us/step':>9} {'vs bare':>8}")
-    print(f"{'bare stepper':>34} {bare:8.2f} {bare / n * 1e6:9.1f} {'':>8}")
-    w = min(run_monolithic(setup).wall_s for _ in range(a.repeat))
-    print(f"{'monolithic (no FMI)':>34} {w:8.2f} {w / n * 1e6:9.1f} "
-          f"{100 * (w / bare - 1):+7.1f}%")
-    for ref in a.fmu:
-        sc2 = sc if ref == sc.pantograph.fmu else load_scenario(
-            "scenarios/vendor_c3dof.toml").with_overrides(
-            element_length_m=sc.catenary.element_length_m)
-        walls = []
+    print(f"{h:g} m elements, {setup.model.n_dof} DOF, dt = H = {dt:g} s, {n} steps "
+          f"({n * dt:.2f} s simulated), best of {a.repeat}")
+    print(f"{'path':>40} {'wall s':>7} {'us/step':>8} {'over bare':>10}")
+    for ref, path in FMUS.items():
+        sc2 = load_scenario(path).with_overrides(element_length_m=h)
+        walls, r = [], None
         for _ in range(a.repeat):
-            fmu, z_off = open_pantograph(sc2, resolve_fmu(sc2, ref), setup)
+            fmu, z_off = open_pantograph(sc2, resolve_fmu(sc2), setup)
             try:
-                walls.append(run_cosim(setup, fmu, z_offset_m=z_off).wall_s)
+                r = run_cosim(setup, fmu, z_offset_m=z_off)
             finally:
                 fmu.close()
-        w = min(walls)
-        print(f"{'co-simulation ' + ref:>34} {w:8.2f} {w / n * 1e6:9.1f} "
-              f"{100 * (w / bare - 1):+7.1f}%")
+            walls.append(r.wall_s)
+        zp, vp = replay_inputs(r, sc2.simulation.extrapolation_order)
+        xs = np.array([kin.position(k * H + dt) for k in range(n)])  # as the master does
+        bares = []
+        for _ in range(a.repeat):
+            s = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact, f0=setup.f_lift)
+            t = time.perf_counter()
+            F = [s.step(x_m=xs[k], z_head=zp[k], v_head=vp[k]) for k in range(n)]
+            bares.append(time.perf_counter() - t)
+        same = np.allclose(F, r.col("contact_force_N")[1:], rtol=0, atol=1e-9)
+        bare, w = min(bares), min(walls)
+        print(f"{'bare stepper, same inputs' + ('' if same else ' (MISMATCH)'):>40} {bare:7.2f} "
+              f"{bare / n * 1e6:8.1f}")
+        print(f"{'co-simulation ' + ref:>40} {w:7.2f} {w / n * 1e6:8.1f} "
+              f"{100 * (w / bare - 1):+9.1f}%")
+    w = min(run_monolithic(setup).wall_s for _ in range(a.repeat))
+    print(f"{'monolithic reference (no FMI)':>40} {w:7.2f} {w / n * 1e6:8.1f}")
 
 
 if __name__ == "__main__":

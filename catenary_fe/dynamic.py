@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 from scipy.linalg.blas import daxpy, dscal
-from scipy.linalg.lapack import dpbtrs
+from scipy.linalg.lapack import dgesv, dpbtrs
 
 from .errors import ModelError
 from .mesh import DOF_PER_NODE, W_C
@@ -380,7 +380,10 @@ class Stepper:
                     Cm[ns, :ns] = nZ[S]
                     Cm[ns, ns] = nz + 1.0 / k_eff
                     UtY[ns] = ybar_n
-                coef = np.linalg.solve(Cm, UtY)
+                # LAPACK directly: np.linalg.solve costs ~20 us of overhead on a 3x3
+                _, _, coef, info = dgesv(Cm, UtY, overwrite_a=1, overwrite_b=1)
+                if info != 0:
+                    raise ModelError(f"singular dropper/contact update (LAPACK info {info})")
                 u_d = ybar_d - GZ_S @ coef[:ns]
                 nu = ybar_n - (nZ[S] @ coef[:ns] if has_row else 0.0)
                 if contact:

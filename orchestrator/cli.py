@@ -4,13 +4,20 @@ project errors into one clear message per problem and a non-zero exit code."""
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import json
-import sys
-from importlib.metadata import PackageNotFoundError, version
+import os
 
-from catenary_fe.errors import InputError, PcsimError
+# The stepper's BLAS work is level 1/2 on vectors of at most ~1e5 entries: OpenBLAS threads
+# cost as much as they gain there (measured: same wall time, twice the CPU), so one thread
+# unless the user says otherwise. Set before NumPy is first imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from importlib.metadata import PackageNotFoundError, version  # noqa: E402
+
+from catenary_fe.errors import InputError, PcsimError  # noqa: E402
 
 # Each module has register(subparsers) adding parsers whose default `func(args) -> dict`.
 COMMAND_MODULES = [

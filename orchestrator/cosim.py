@@ -118,6 +118,7 @@ class RunSetup:
     window_m: tuple[float, float]
     support_dofs: np.ndarray
     support_x_m: np.ndarray
+    u_gravity_supports: np.ndarray  # contact wire at the supports, gravity only
 
     @property
     def dt_s(self) -> float:
@@ -161,13 +162,14 @@ def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
                     z_head0_m=z_head0,
                     kin=kin, t_end_s=t_end, x_end_m=x_end, window_m=window,
                     support_dofs=model.mesh.dof(sup, W_C),
-                    support_x_m=sup * cat.element_length_m)
+                    support_x_m=sup * cat.element_length_m,
+                    u_gravity_supports=st.u[model.mesh.dof(sup, W_C)])
 
 
 # ---------------------------------------------------------------------------- recording
 
 BASE_COLUMNS = ["t_s", "x_m", "contact_force_N", "force_to_pantograph_N", "head_z_m",
-                "wire_z_m", "lateral_m"]
+                "head_v_m_s", "wire_z_m", "lateral_m"]
 
 
 def columns_for(setup: RunSetup) -> list[str]:
@@ -223,19 +225,21 @@ class _Rows:
             self._sent = self.n
 
 
-def _record(row, setup: RunSetup, stepper: Stepper, t, x, F, F_in, z_head, span_m, stagger):
+def _record(row, setup: RunSetup, stepper: Stepper, t, x, F, F_in, z_head, v_head, span_m,
+            stagger):
     row[0] = t
     row[1] = x
     row[2] = F
     row[3] = F_in
     row[4] = z_head
-    row[5] = stepper.wire_at(x)[0]
+    row[5] = v_head
+    row[6] = stepper.wire_at(x)[0]
     s = x / span_m
     i = math.floor(s)
-    row[6] = stagger * (1.0 if i % 2 == 0 else -1.0) * (1.0 - 2.0 * (s - i))
-    np.subtract(stepper.u[setup.support_dofs], setup.u_gravity[setup.support_dofs],
-                out=row[7:])
-    row[7:] *= 1e3
+    row[7] = stagger * (1.0 if i % 2 == 0 else -1.0) * (1.0 - 2.0 * (s - i))
+    up = row[8:]
+    np.subtract(stepper.u[setup.support_dofs], setup.u_gravity_supports, out=up)
+    up *= 1e3
 
 
 # ---------------------------------------------------------------------------- extrapolation
@@ -287,7 +291,8 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
     Fh = [sc.pantograph.static_force_N] * 3  # means handed to the FMU, newest first
     n_hist = 1
     F_end = sc.pantograph.static_force_N
-    _record(rows.next(), setup, stepper, 0.0, kin.position(0.0), F_end, F_end, z, span, stagger)
+    _record(rows.next(), setup, stepper, 0.0, kin.position(0.0), F_end, F_end, z, v, span,
+            stagger)
     iters_total, not_conv = 0, 0
     tol, max_it = sim.tolerance_N, sim.max_iterations
     t_wall = time.perf_counter()
@@ -341,7 +346,7 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
             Fh[2], Fh[1], Fh[0] = Fh[1], Fh[0], F_in if scheme != "jacobi" else F_mean
             n_hist = min(n_hist + 1, 3)
             t1 = (k + 1) * H
-            _record(rows.next(), setup, stepper, t1, kin.position(t1), F_end, F_in, z, span,
+            _record(rows.next(), setup, stepper, t1, kin.position(t1), F_end, F_in, z, v, span,
                     stagger)
             if progress is not None and (k + 1) % 250 == 0:
                 progress(k + 1)
@@ -419,7 +424,8 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
     span, stagger = sc.catenary.span_m, sc.catenary.stagger_m
     kin = setup.kin
     F = F_s
-    _record(rows.next(), setup, stepper, 0.0, kin.position(0.0), F, F, y[0], span, stagger)
+    _record(rows.next(), setup, stepper, 0.0, kin.position(0.0), F, F, y[0], yv[0], span,
+            stagger)
     t_wall = time.perf_counter()
     for k in range(n_macro):
         acc = 0.5 * F
@@ -436,8 +442,8 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
             y, yv = y1, v1
             acc += F if j < m else 0.5 * F
         t1 = (k + 1) * H
-        _record(rows.next(), setup, stepper, t1, kin.position(t1), F, acc / m, y[0], span,
-                stagger)
+        _record(rows.next(), setup, stepper, t1, kin.position(t1), F, acc / m, y[0], yv[0],
+                span, stagger)
         if progress is not None and (k + 1) % 250 == 0:
             progress(k + 1)
     return RunResult(columns=cols, data=rows.data[:rows.n],

@@ -7,10 +7,10 @@ node-to-face contact. Runs are sequential in this one process (the machine is sh
 0.25 m elements unless a case says otherwise; a table is printed as it goes and everything is
 written to ``studies/sensitivity.json``.
 
-Usage (from the worktree root)::
+The pantograph is the built-in C FMU (``scenarios/vendor_c3dof.toml``), built on first use.
 
-    python -c "from pathlib import Path; from pantograph_fmu.vendor import build_c_fmu; \
-build_c_fmu('c3dof', Path('/tmp/sens_fmu'))"
+Usage (from the repository root)::
+
     python studies/sensitivity.py                 # whole grid, 3 speeds
     python studies/sensitivity.py --cases base,zeta_1_20 --speeds 430
     python studies/sensitivity.py --list
@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 from orchestrator.run import execute_run  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 
-SCENARIO = ROOT / "studies" / "vendor_c3dof.toml"
+SCENARIO = ROOT / "scenarios" / "vendor_c3dof.toml"
 OUT_JSON = ROOT / "studies" / "sensitivity.json"
 RUNS_DIR = Path("/tmp/sens_runs")
 
