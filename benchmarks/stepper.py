@@ -5,7 +5,7 @@ evaluation window (3rd to 8th span), at element lengths 0.05 m and 0.25 m, and p
 time step, wall time, simulated time, real-time factor, microseconds per step, the time of
 one bare solve with the factorised matrix, and the ratio per-step / floor.
 
-    python benchmarks/stepper.py [--dt 0.001] [--lengths 0.05 0.25] [--contact]
+    python benchmarks/stepper.py [--dt 0.001] [--lengths 0.05 0.25] [--contact] [--repeat 3]
 
 ``--contact`` uses the penalty contact against a prescribed head height instead of a
 prescribed force (one local solve more per step).
@@ -35,7 +35,7 @@ def bare_solve_us(stepper: Stepper, repeats: int = 300) -> float:
     return best * 1e6
 
 
-def run(h: float, dt: float, contact: bool) -> dict:
+def run(h: float, dt: float, contact: bool, repeat: int = 1) -> dict:
     sc = load_scenario()
     cat = sc.with_overrides(element_length_m=h).catenary
     sim = sc.simulation
@@ -49,14 +49,18 @@ def run(h: float, dt: float, contact: bool) -> dict:
     n = int((x1 - x0) / v / dt)
     F = sc.pantograph.static_force_N
     z_head = s.wire_at(x0)[0] + F / sc.contact.stiffness_N_m
-    t = time.perf_counter()
-    if contact:
-        for k in range(n):
-            s.step(x_m=x0 + v * (k + 1) * dt, z_head=z_head)
-    else:
-        for k in range(n):
-            s.step(x_m=x0 + v * (k + 1) * dt, force_N=F)
-    wall = time.perf_counter() - t
+    snap = s.save()
+    wall = float("inf")
+    for _ in range(repeat):  # best of `repeat`: the machine is shared
+        s.restore(snap)
+        t = time.perf_counter()
+        if contact:
+            for k in range(n):
+                s.step(x_m=x0 + v * (k + 1) * dt, z_head=z_head)
+        else:
+            for k in range(n):
+                s.step(x_m=x0 + v * (k + 1) * dt, force_N=F)
+        wall = min(wall, time.perf_counter() - t)
     floor = bare_solve_us(s)
     per = wall / n * 1e6
     return {"element_length_m": h, "n_dof": model.n_dof, "dt_s": dt, "steps": n,
@@ -70,12 +74,13 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=None, help="time step (s); default: scenario")
     ap.add_argument("--lengths", type=float, nargs="+", default=[0.05, 0.25])
     ap.add_argument("--contact", action="store_true", help="penalty contact mode")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per case (best is shown)")
     a = ap.parse_args()
     dt = a.dt or load_scenario().simulation.time_step_s
     print(f"{'h m':>6} {'DOF':>7} {'dt s':>8} {'steps':>6} {'wall s':>7} {'sim s':>6} "
           f"{'RTF':>6} {'us/step':>8} {'floor us':>9} {'ratio':>6}")
     for h in a.lengths:
-        r = run(h, dt, a.contact)
+        r = run(h, dt, a.contact, a.repeat)
         print(f"{r['element_length_m']:6.2f} {r['n_dof']:7d} {r['dt_s']:8.5f} {r['steps']:6d} "
               f"{r['wall_s']:7.2f} {r['simulated_s']:6.2f} {r['real_time_factor']:6.2f} "
               f"{r['us_per_step']:8.1f} {r['floor_us']:9.1f} {r['ratio']:6.2f}")

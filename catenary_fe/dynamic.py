@@ -56,6 +56,7 @@ class StepperState:
     r: np.ndarray  # Newmark predictor cu*u + cv*v + a
     slack: np.ndarray
     in_contact: bool
+    contact_force_N: float
 
 
 try:  # y += A @ x into a preallocated y (scipy's own kernel behind A @ x)
@@ -429,7 +430,7 @@ class Stepper:
     # ------------------------------------------------------------------ state
     def save(self) -> StepperState:
         return StepperState(self.k, self.u.copy(), self.v.copy(), self._r.copy(),
-                            self.slack.copy(), self.in_contact)
+                            self.slack.copy(), self.in_contact, self.last_contact_force)
 
     def restore(self, s: StepperState) -> None:
         self.k = s.k
@@ -438,6 +439,7 @@ class Stepper:
         np.copyto(self._r, s.r)
         self.slack = s.slack.copy()
         self.in_contact = s.in_contact
+        self.last_contact_force = s.contact_force_N
 
     # ------------------------------------------------------------------ energy
     def energy(self) -> dict:

@@ -480,9 +480,7 @@ class CoSimFMU:
         except FMICallException as exc:
             raise self._error("fmi2SetReal", exc.status, self._t) from None
         if st:
-            if st > 1:
-                raise self._error("fmi2SetReal", st, self._t)
-            self._warned("fmi2SetReal")
+            self._nonzero_status(st, "fmi2SetReal", self._t)
 
     def do_step(self, t_s: float, h_s: float) -> None:
         """Advance the FMU from ``t_s`` by ``h_s`` (s)."""
@@ -492,9 +490,7 @@ class CoSimFMU:
         except FMICallException as exc:
             raise self._error("fmi2DoStep", exc.status, t_s, f"step h = {h_s:g} s") from None
         if st:
-            if st > 1:
-                raise self._error("fmi2DoStep", st, t_s, f"step h = {h_s:g} s")
-            self._warned("fmi2DoStep")
+            self._nonzero_status(st, "fmi2DoStep", t_s, f"step h = {h_s:g} s")
 
     def head(self) -> tuple[float, float]:
         """Head position (m) and velocity (m/s), upward positive, at the current time."""
@@ -503,11 +499,15 @@ class CoSimFMU:
         except FMICallException as exc:
             raise self._error("fmi2GetReal", exc.status, self._t) from None
         if st:
-            if st > 1:
-                raise self._error("fmi2GetReal", st, self._t)
-            self._warned("fmi2GetReal")
+            self._nonzero_status(st, "fmi2GetReal", self._t)
         v = self._val_out
         return v[0] * self._z_scale, v[1] * self._v_scale
+
+    def _nonzero_status(self, st: int, function: str, t: float, detail: str = "") -> None:
+        """A hot-path call returned non-OK: Discard and worse raise, Warning is logged."""
+        if st > 1:
+            raise self._error(function, st, t, detail)
+        self._warned(function)
 
     def _warned(self, function: str) -> None:
         msgs = list(self._log)
