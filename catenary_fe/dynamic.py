@@ -157,7 +157,6 @@ class Stepper:
         self._GZ = self._Z[self._dm, :] - self._Z[self._dc, :]
         self._kd = model.dropper_stiffness_N_m
         self._E_minus_l = model.params.encumbrance_m - model.dropper_length_m
-        self._ab0 = to_banded_upper(A0)
         self._contact_window_nodes = self._measure_contact_window()
 
         # Newmark coefficients folded with the mass-proportional damping (per DOF):
@@ -181,6 +180,7 @@ class Stepper:
         self._r[:] = self._cu * self.u + self._cv * self.v + self._initial_acceleration(f0)
         self.last_contact_force = 0.0
         self.last_active_set_iterations = 0
+        self.active_set_failures = 0  # steps whose dropper/contact sets did not settle
 
     # ------------------------------------------------------------------ basics
     @property
@@ -248,6 +248,8 @@ class Stepper:
         # (the load is zero before the window) and, for the backward sweep, drops only
         # what lies below round-off beyond the window: no factorisation per step.
         z, info = dpbtrs(self._cb[:, d0:d1], rhs, lower=0, overwrite_b=1)
+        if info != 0:
+            raise ModelError(f"local contact solve failed (LAPACK info {info})")
         return d0, z
 
     # ------------------------------------------------------------------ contact row
@@ -395,6 +397,11 @@ class Stepper:
             new_slack = self._E_minus_l + u_d <= 0.0
             new_contact = has_row and F > 0.0
             if new_contact == contact and np.array_equal(new_slack, slack):
+                break
+            if it == MAX_ACTIVE_SET_ITERATIONS:
+                # The sets cycle: keep the solution of the last sets tried (it is consistent
+                # with them) and count the step, rather than mixing two sets.
+                self.active_set_failures += 1
                 break
             slack, contact = new_slack, new_contact
         self.last_active_set_iterations = it

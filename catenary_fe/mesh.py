@@ -20,6 +20,15 @@ W_M, TH_M, W_C, TH_C = 0, 1, 2, 3
 _TOL = 1e-9
 
 
+def check_dropper_order(x) -> list[str]:
+    """The dropper positions must increase strictly (needs nothing else of the scenario)."""
+    x = np.asarray(x, dtype=float)
+    if np.any(np.diff(x) <= 0):
+        return [f"catenary.dropper_x_m: positions must be strictly increasing, got "
+                f"{[float(v) for v in x]}"]
+    return []
+
+
 def check_geometry(cat: CatenaryParams) -> list[str]:
     """Problems with the geometry, each naming its key (empty list when all is well)."""
     p: list[str] = []
@@ -27,8 +36,7 @@ def check_geometry(cat: CatenaryParams) -> list[str]:
     if len(x) == 0:
         p.append("catenary.dropper_x_m: at least one dropper is needed")
         return p
-    if np.any(np.diff(x) <= 0):
-        p.append(f"catenary.dropper_x_m: positions must be strictly increasing, got {[float(v) for v in x]}")
+    p.extend(check_dropper_order(x))
     if x[0] <= 0 or x[-1] >= cat.span_m:
         p.append(f"catenary.dropper_x_m: positions must lie inside the span (0, "
                  f"{cat.span_m:g}) m, got {[float(v) for v in x]}")

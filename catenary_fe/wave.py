@@ -61,8 +61,8 @@ def wave_speed_test(cat: CatenaryParams, *, dt_s: float = 2e-4, force_N: float =
     x0 = L / 2 if impact_x_m is None else impact_x_m
     probes = np.asarray(probes_m, dtype=float)
     if np.any(probes <= x0) or np.any(probes >= L) or np.any(np.diff(probes) <= 0):
-        raise ModelError(f"probes {list(probes)} must increase and lie between the impact "
-                         f"({x0:g} m) and the line end ({L:g} m)")
+        raise ModelError(f"probes {[float(p) for p in probes]} must increase and lie between "
+                         f"the impact ({x0:g} m) and the line end ({L:g} m)")
     c_ref = uic_wave_speed(cat)
     if duration_s is None:  # until the slowest plausible wave passed the last probe
         duration_s = 1.35 * (probes[-1] - x0) / c_ref + 2 * pulse_s

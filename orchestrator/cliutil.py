@@ -23,6 +23,8 @@ def scenario_from_args(args) -> Scenario:
     if h is not None:
         from catenary_fe.errors import InputError
 
+        if not (h > 0 and h < float("inf")):
+            raise InputError(f"--element-length: must be a length > 0 m, got {h:g}")
         try:
             sc = sc.with_overrides(element_length_m=h)
         except InputError as exc:

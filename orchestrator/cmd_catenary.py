@@ -56,7 +56,11 @@ def cmd_scenario_doc(args) -> None:
 def register_static(sub) -> None:
     p = sub.add_parser("static", help="static equilibrium of the FE catenary under gravity",
                        description="Static equilibrium under gravity with tension-only "
-                       "droppers; reports the presag of the middle span against the design.")
+                       "droppers; reports the presag of the middle span against the design. "
+                       "presag_max_m is measured at the droppers, below the chord through the "
+                       "first and last droppers (the design's definition of d_i); "
+                       "presag_span_max_m is the deepest point between them, which adds the "
+                       "wire's own sag between two droppers.")
     add_scenario_args(p)
     p.add_argument("--dropper-lengths", choices=["none", "stretch", "iterate"], default=None,
                    help="override catenary.dropper_length_correction")

@@ -54,6 +54,10 @@ def cmd_build_fmu(args) -> dict:
     out = args.out if args.out is not None else build.builtin_fmu_path().parent
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out: cannot create {out} ({exc.strerror})") from None
     if args.kind == "pythonfmu":
         path = build.build_fmu(out)
     else:

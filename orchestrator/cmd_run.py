@@ -30,14 +30,23 @@ def register(sub) -> None:
     register_study(sub)
 
 
+def check_speed(speed_kmh: float | None) -> None:
+    """--speed must be a finite positive number of km/h (None: the scenario's)."""
+    import math
+
+    from catenary_fe.errors import InputError
+
+    if speed_kmh is not None and not (math.isfinite(speed_kmh) and speed_kmh > 0):
+        raise InputError(f"--speed: must be a finite speed > 0 km/h, got {speed_kmh:g}")
+
+
 def cmd_run(args) -> dict:
     from catenary_fe.errors import InputError
 
     from .run import execute_run
 
     sc = scenario_from_args(args)
-    if args.speed is not None and not args.speed > 0:
-        raise InputError(f"--speed: must be > 0 km/h, got {args.speed:g}")
+    check_speed(args.speed)
     return execute_run(sc, speed_kmh=args.speed,
                        out_parent=Path(args.out) if args.out else None,
                        fmu_override=args.fmu, show_progress=not args.json,
@@ -127,13 +136,14 @@ def cmd_study(args) -> dict:
             schemes.append((name, int(order)))
     if any(m < 1 for m in args.multiples):
         raise InputError("--multiples: each must be >= 1")
+    check_speed(args.speed)
     log = None
     if not args.json:
         def log(r):
             print(f"  {r['scheme']:>12} p={r['extrapolation_order']} H={r['macro_step_s']:.5f} s"
                   f"  rms {r['rms_error_N']:.3g} N  std err {r['std_error_pct']:.3g} %",
                   file=sys.stderr, flush=True)
-    return coupling_study(sc, speed_kmh=args.speed or sim.speed_kmh,
+    return coupling_study(sc, speed_kmh=sim.speed_kmh if args.speed is None else args.speed,
                           multiples=args.multiples, schemes=schemes, fmu_override=args.fmu,
                           log=log)
 

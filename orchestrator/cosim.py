@@ -91,12 +91,16 @@ class Kinematics:
 
 
 def lateral_position(x_m: np.ndarray | float, span_m: float, stagger_m: float):
-    """Zig-zag of the contact wire: +stagger at even supports, -stagger at odd ones."""
+    """Zig-zag of the contact wire: +stagger at even supports, -stagger at odd ones, linear
+    in between (m). Scalars stay Python floats: the master calls this every step."""
+    if isinstance(x_m, float):
+        s = x_m / span_m
+        i = math.floor(s)
+        return stagger_m * (1.0 if i % 2 == 0 else -1.0) * (1.0 - 2.0 * (s - i))
     s = np.asarray(x_m, dtype=float) / span_m
     i = np.floor(s)
-    frac = s - i
     sign = np.where(i % 2 == 0, 1.0, -1.0)
-    return stagger_m * sign * (1.0 - 2.0 * frac)
+    return stagger_m * sign * (1.0 - 2.0 * (s - i))
 
 
 # ---------------------------------------------------------------------------- set-up
@@ -234,12 +238,19 @@ def _record(row, setup: RunSetup, stepper: Stepper, t, x, F, F_in, z_head, v_hea
     row[4] = z_head
     row[5] = v_head
     row[6] = stepper.wire_at(x)[0]
-    s = x / span_m
-    i = math.floor(s)
-    row[7] = stagger * (1.0 if i % 2 == 0 else -1.0) * (1.0 - 2.0 * (s - i))
+    row[7] = lateral_position(x, span_m, stagger)
     up = row[8:]
     np.subtract(stepper.u[setup.support_dofs], setup.u_gravity_supports, out=up)
     up *= 1e3
+
+
+def _start(setup: RunSetup, H: float, sink) -> tuple[Stepper, _Rows, list[str]]:
+    """The stepper at the raised static state and the row store, for either run path."""
+    sc = setup.scenario
+    stepper = Stepper(setup.model, sc.simulation.time_step_s, setup.u_lift, contact=sc.contact,
+                      f0=setup.f_lift)
+    cols = columns_for(setup)
+    return stepper, _Rows(int(round(setup.t_end_s / H)) + 1, len(cols), sink), cols
 
 
 # ---------------------------------------------------------------------------- extrapolation
@@ -279,9 +290,7 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
         raise InputError(f"macro step {H:g} s must be a whole multiple of the time step "
                          f"{dt:g} s")
     n_macro = int(round(setup.t_end_s / H))
-    cols = columns_for(setup)
-    rows = _Rows(n_macro + 1, len(cols), sink)
-    stepper = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact, f0=setup.f_lift)
+    stepper, rows, cols = _start(setup, H, sink)
     span, stagger = sc.catenary.span_m, sc.catenary.stagger_m
     kin = setup.kin
     z, v = fmu.head()
@@ -386,7 +395,8 @@ def _catenary_macro(stepper: Stepper, kin: Kinematics, t_k: float, dt: float, m:
 # ---------------------------------------------------------------------------- monolithic
 
 def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = None,
-                   record_every_s: float | None = None) -> RunResult:
+                   record_every_s: float | None = None,
+                   sink: Callable[[np.ndarray], None] | None = None) -> RunResult:
     """The reference: the 3-DOF pantograph of ``[pantograph.parameters]`` integrated with the
     catenary's own Newmark rule and solved together with it at every time step (the head's
     compliance folded into the penalty contact), no FMI and no macro step."""
@@ -417,35 +427,36 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
     Ap = 4 / dt**2 * M + 2 / dt * C + K
     Ainv = np.linalg.inv(Ap)
     g = float(-(Ainv @ bc)[0])  # head compliance: z_head = z_free - g*F
-    stepper = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact, f0=setup.f_lift)
     n_macro = int(round(setup.t_end_s / H))
-    cols = columns_for(setup)
-    rows = _Rows(n_macro + 1, len(cols), None)
+    stepper, rows, cols = _start(setup, H, sink)
     span, stagger = sc.catenary.span_m, sc.catenary.stagger_m
     kin = setup.kin
     F = F_s
     _record(rows.next(), setup, stepper, 0.0, kin.position(0.0), F, F, y[0], yv[0], span,
             stagger)
     t_wall = time.perf_counter()
-    for k in range(n_macro):
-        acc = 0.5 * F
-        for j in range(1, m + 1):
-            t = (k * m + j) * dt
-            rhs0 = f_const + M @ (4 / dt**2 * y + 4 / dt * yv + ya) + C @ (2 / dt * y + yv)
-            y_free = Ainv @ rhs0
-            v_free = 2 / dt * (y_free[0] - y[0]) - yv[0]
-            F = stepper.step(x_m=kin.position(t), z_head=float(y_free[0]), v_head=v_free,
-                             head_compliance_m_N=g)
-            y1 = y_free + Ainv @ (bc * F)
-            v1 = 2 / dt * (y1 - y) - yv
-            ya = 4 / dt**2 * (y1 - y) - 4 / dt * yv - ya
-            y, yv = y1, v1
-            acc += F if j < m else 0.5 * F
-        t1 = (k + 1) * H
-        _record(rows.next(), setup, stepper, t1, kin.position(t1), F, acc / m, y[0], yv[0],
-                span, stagger)
-        if progress is not None and (k + 1) % 250 == 0:
-            progress(k + 1)
+    try:
+        for k in range(n_macro):
+            acc = 0.5 * F
+            for j in range(1, m + 1):
+                t = (k * m + j) * dt
+                rhs0 = f_const + M @ (4 / dt**2 * y + 4 / dt * yv + ya) + C @ (2 / dt * y + yv)
+                y_free = Ainv @ rhs0
+                v_free = 2 / dt * (y_free[0] - y[0]) - yv[0]
+                F = stepper.step(x_m=kin.position(t), z_head=float(y_free[0]), v_head=v_free,
+                                 head_compliance_m_N=g)
+                y1 = y_free + Ainv @ (bc * F)
+                v1 = 2 / dt * (y1 - y) - yv
+                ya = 4 / dt**2 * (y1 - y) - 4 / dt * yv - ya
+                y, yv = y1, v1
+                acc += F if j < m else 0.5 * F
+            t1 = (k + 1) * H
+            _record(rows.next(), setup, stepper, t1, kin.position(t1), F, acc / m, y[0], yv[0],
+                    span, stagger)
+            if progress is not None and (k + 1) % 250 == 0:
+                progress(k + 1)
+    finally:
+        rows.flush()
     return RunResult(columns=cols, data=rows.data[:rows.n],
                      wall_s=time.perf_counter() - t_wall, scheme="monolithic",
                      macro_step_s=H, time_step_s=dt, extrapolation_order=0)

@@ -335,7 +335,8 @@ def _source_revision() -> dict[str, Any]:
 
 
 def write_manifest(run_dir: Path, scenario_text: str, scenario_source: str,
-                   fmu_path: Path | None, fmu_sha256: str | None, argv: list[str]) -> dict:
+                   fmu_path: Path | None, fmu_sha256: str | None, argv: list[str],
+                   overrides: dict | None = None) -> dict:
     """Write ``manifest.json`` and a copy of the scenario (``scenario.toml``) into a run.
 
     Parameters
@@ -352,6 +353,9 @@ def write_manifest(run_dir: Path, scenario_text: str, scenario_source: str,
         Its SHA-256 in hex (computed by the caller, which has read the file anyway).
     argv : list[str]
         The command line (``sys.argv``).
+    overrides : dict, optional
+        Dotted scenario keys whose effective value differs from the copied file (command-line
+        overrides such as ``--element-length``), with the values the run used.
 
     Returns
     -------
@@ -370,7 +374,8 @@ def write_manifest(run_dir: Path, scenario_text: str, scenario_source: str,
         "packages": _package_versions(),
         "pcsim_source": _source_revision(),
         "scenario": {"source": scenario_source, "copy": SCENARIO_COPY_NAME,
-                     "sha256": hashlib.sha256(scenario_text.encode("utf-8")).hexdigest()},
+                     "sha256": hashlib.sha256(scenario_text.encode("utf-8")).hexdigest(),
+                     "overrides": dict(overrides or {})},
         "fmu": {"path": None if fmu_path is None else str(fmu_path), "sha256": fmu_sha256},
     }
     write_json(run_dir / MANIFEST_NAME, manifest)

@@ -15,7 +15,7 @@ import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
 
-from .cosim import RunResult, RunSetup, prepare, run_cosim, run_monolithic
+from .cosim import RunResult, RunSetup, columns_for, prepare, run_cosim, run_monolithic
 from .scenario import Scenario, resolve_relative, scenario_text
 
 BUILTIN_PREFIX = "builtin:"
@@ -57,13 +57,24 @@ def resolve_fmu(sc: Scenario, override: str | Path | None = None) -> Path:
     return p
 
 
+def _is_our_pythonfmu(path: Path) -> bool:
+    """Our pythonfmu pantograph, by its model description (a renamed copy counts)."""
+    try:
+        from fmpy import read_model_description
+
+        md = read_model_description(str(path))
+    except Exception:  # unreadable: CoSimFMU.open reports it properly
+        return False
+    return md.modelName == "Pantograph3DOF" and "pythonfmu" in (md.generationTool or "").lower()
+
+
 def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup):
     """Open, check and initialise the FMU at the raised static state; returns the FMU and
     the offset from its head frame to the wire's (0 when it honoured the initial position)."""
     from .fmu import CoSimFMU
 
     pan = sc.pantograph
-    if fmu_path.name == "Pantograph3DOF.fmu":
+    if _is_our_pythonfmu(fmu_path):
         # Our pythonfmu FMU would reject bad values itself, but pythonfmu 0.7's error path
         # leaves the host process to crash later (docs/pantograph.md): check them first.
         from pantograph_fmu.fmi_driver import prevalidate_parameters
@@ -148,37 +159,46 @@ def write_plots(run_dir: Path, setup: RunSetup, r: RunResult, summary: dict) -> 
 def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Path | None = None,
                 fmu_override: str | None = None, show_progress: bool = True,
                 argv: list[str] | None = None, reference: bool = False) -> dict[str, Any]:
-    """Run a study and write its run folder; returns the summary (also in summary.json)."""
+    """Run a study and write its run folder; returns the summary (also in summary.json).
+
+    Everything that can fail on the input (scenario, FMU file and its checks, FMU set-up)
+    is done before the run folder is made. A run that fails or is interrupted afterwards
+    still leaves its rows and a summary.json whose status says so."""
     from .results import RunWriter, make_run_dir, write_json, write_manifest
+    from .scenario import scenario_overrides
 
     setup = prepare(sc, speed_kmh)
     fmu_path = None if reference else resolve_fmu(sc, fmu_override)
-    parent = Path(out_parent) if out_parent is not None else Path(sc.output.directory)
-    run_dir = make_run_dir(parent, sc.name, setup.kin.speed_m_s * 3.6)
-    fmu = None
+    fmu, z_off = (None, 0.0) if reference else open_pantograph(sc, fmu_path, setup)
     try:
-        if not reference:
-            fmu, z_off = open_pantograph(sc, fmu_path, setup)
+        parent = Path(out_parent) if out_parent is not None else Path(sc.output.directory)
+        try:
+            run_dir = make_run_dir(parent, sc.name, setup.kin.speed_m_s * 3.6)
+        except OSError as exc:
+            raise InputError(f"output directory {parent}: cannot create a run folder "
+                             f"({exc.strerror})") from None
+        overrides = scenario_overrides(sc)
+        if speed_kmh is not None and speed_kmh != sc.simulation.speed_kmh:
+            overrides["simulation.speed_kmh"] = speed_kmh
         write_manifest(run_dir, scenario_text(sc), sc.source, fmu_path,
                        fmu.sha256 if fmu is not None else None,
-                       list(argv) if argv is not None else sys.argv)
-        from .cosim import columns_for
-
+                       list(argv) if argv is not None else sys.argv, overrides=overrides)
         n_macro = int(round(setup.t_end_s / sc.simulation.macro_step_s))
         bar = _progress(n_macro, show_progress, f"{sc.name} {setup.kin.speed_m_s * 3.6:.0f} km/h")
         with RunWriter(run_dir, columns_for(setup)) as writer:
             try:
                 if reference:
-                    r = run_monolithic(setup, progress=bar.update_to)
-                    writer.append_block(r.data)
+                    r = run_monolithic(setup, sink=writer.append_block, progress=bar.update_to)
                 else:
                     r = run_cosim(setup, fmu, z_offset_m=z_off, sink=writer.append_block,
                                   progress=bar.update_to)
-            except KeyboardInterrupt:
+            except (KeyboardInterrupt, PcsimError) as exc:
                 bar.close()
+                writer.flush()
+                status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
                 write_json(run_dir / "summary.json",
-                           {"status": "interrupted", "run_dir": str(run_dir),
-                            "rows_written": writer.n_rows})
+                           {"status": status, "error": str(exc) or None,
+                            "run_dir": str(run_dir), "rows_written": writer.n_rows})
                 raise
             finally:
                 bar.close()

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from catenary_fe.errors import InputError
-from catenary_fe.mesh import check_geometry
+from catenary_fe.mesh import check_dropper_order, check_geometry
 from catenary_fe.params import CatenaryParams, ContactParams, _f
 
 
@@ -92,8 +92,6 @@ class SimulationSection:
                              check="positive")
     tolerance_N: float = _f(1.0e-3, unit="N", doc="Iterative scheme: convergence tolerance on "
                             "the contact force.", check="positive")
-    hht_alpha: float = _f(0.0, unit="-", doc="HHT-alpha parameter in [-1/3, 0]; 0 is Newmark's "
-                          "average acceleration (no numerical damping).")
     settle_s: float = _f(0.5, unit="s", doc="Standstill with the pantograph raised before the "
                          "run (step 3 of the paper's procedure).", check="nonnegative")
     ramp_s: float = _f(0.5, unit="s", doc="Time to reach full speed (linear ramp).",
@@ -246,8 +244,11 @@ def _check_cross(sc: Scenario) -> list[str]:
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         p.append(f"simulation.macro_step_s: must be a whole multiple of simulation.time_step_s "
                  f"({sim.time_step_s:g} s), got {sim.macro_step_s:g} s")
-    if not -1.0 / 3.0 <= sim.hht_alpha <= 0.0:
-        p.append(f"simulation.hht_alpha: must be in [-1/3, 0], got {sim.hht_alpha}")
+    nyquist = 0.5 / sim.macro_step_s
+    if sc.output.lowpass_hz >= nyquist:
+        p.append(f"output.lowpass_hz: {sc.output.lowpass_hz:g} Hz is at or above the Nyquist "
+                 f"frequency {nyquist:g} Hz of the macro step; choose a lower cut-off (or 0 "
+                 "for no filter)")
     n = sc.catenary.n_spans
     if not 1 <= sim.eval_first_span <= sim.eval_last_span <= n:
         p.append(f"simulation.eval_first_span/eval_last_span: need 1 <= first <= last <= "
@@ -258,20 +259,40 @@ def _check_cross(sc: Scenario) -> list[str]:
     return p
 
 
-def _geometry_of_raw(raw) -> list[str]:
-    """Geometry checks on a catenary table that failed elsewhere, so all problems show at once."""
+def _cross_of_raw(data: dict) -> list[str]:
+    """The cross-key checks on a file that failed elsewhere, on whatever values parsed, so
+    all problems show at once. Each check runs only when the values it needs are sound."""
     from types import SimpleNamespace
 
-    default_h = next(f.default for f in fields(CatenaryParams) if f.name == "element_length_m")
-    try:
-        ns = SimpleNamespace(span_m=float(raw["span_m"]),
-                             dropper_x_m=tuple(float(v) for v in raw["dropper_x_m"]),
-                             element_length_m=float(raw.get("element_length_m", default_h)))
-    except (KeyError, TypeError, ValueError):
-        return []
-    if ns.span_m <= 0 or ns.element_length_m <= 0:
-        return []
-    return check_geometry(ns)
+    def num(table, key, default=None):
+        v = table.get(key, default) if isinstance(table, dict) else default
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+    def default(cls, name):
+        return next(f.default for f in fields(cls) if f.name == name)
+
+    out: list[str] = []
+    cat = data.get("catenary") if isinstance(data.get("catenary"), dict) else {}
+    x = cat.get("dropper_x_m")
+    x_ok = isinstance(x, list) and x and all(isinstance(v, (int, float)) and
+                                             not isinstance(v, bool) for v in x)
+    if x_ok:
+        out += check_dropper_order(x)
+    span = num(cat, "span_m")
+    h = num(cat, "element_length_m", default(CatenaryParams, "element_length_m"))
+    if x_ok and span and span > 0 and h and h > 0:
+        ns = SimpleNamespace(span_m=span, dropper_x_m=tuple(float(v) for v in x),
+                             element_length_m=h)
+        out += [m for m in check_geometry(ns) if "strictly increasing" not in m]
+    simt = data.get("simulation") if isinstance(data.get("simulation"), dict) else {}
+    first = simt.get("eval_first_span", default(SimulationSection, "eval_first_span"))
+    last = simt.get("eval_last_span", default(SimulationSection, "eval_last_span"))
+    n = cat.get("n_spans", default(CatenaryParams, "n_spans"))
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in (first, last, n)) and \
+            not 1 <= first <= last <= n:
+        out.append(f"simulation.eval_first_span/eval_last_span: need 1 <= first <= last <= "
+                   f"catenary.n_spans ({n}), got {first}..{last}")
+    return out
 
 
 def parse_scenario(data: dict, source: str = "<memory>") -> Scenario:
@@ -281,7 +302,7 @@ def parse_scenario(data: dict, source: str = "<memory>") -> Scenario:
     if sc is not MISSING:
         errors.extend(_check_cross(sc))
     else:
-        errors.extend(_geometry_of_raw(data.get("catenary")))
+        errors.extend(_cross_of_raw(data))
     if errors:
         raise InputError([f"{source}: {e}" for e in errors])
     return replace(sc, source=source)
@@ -383,3 +404,27 @@ def scenario_text(sc: Scenario) -> str:
     if sc.source == "<memory>":
         return ""
     return Path(sc.source).read_text()
+
+
+def scenario_overrides(sc: Scenario) -> dict[str, Any]:
+    """Dotted keys whose value in ``sc`` differs from the file it was loaded from (the
+    command-line overrides), with the effective values; empty for an unmodified scenario."""
+    text = scenario_text(sc)
+    if not text:
+        return {}
+    base = parse_scenario(tomllib.loads(text), sc.source)
+    out: dict[str, Any] = {}
+
+    def walk(a, b, prefix):
+        for f in fields(a):
+            if f.metadata.get("internal"):
+                continue
+            va, vb = getattr(a, f.name), getattr(b, f.name)
+            key = f"{prefix}{f.name}"
+            if is_dataclass(va):
+                walk(va, vb, key + ".")
+            elif va != vb:
+                out[key] = list(va) if isinstance(va, tuple) else va
+
+    walk(sc, base, "")
+    return out

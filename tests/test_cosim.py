@@ -171,6 +171,8 @@ def test_pcsim_run_json_and_run_folder(run_cli, tmp_path):
     assert len(json.dumps(man)) > 100 and "pcsim" in json.dumps(man)
     assert json.loads((run_dir / "summary.json").read_text())["std_N"] == r["std_N"]
     assert r["speed_kmh"] == 305 and r["status"] == "completed"
+    # the copied scenario says 0.05 m; the manifest records what the run used
+    assert man["scenario"]["overrides"] == {"catenary.element_length_m": 0.25}
 
 
 def test_interrupted_run_keeps_what_it_computed(quick_paper, tmp_path, monkeypatch):
@@ -240,3 +242,43 @@ def test_paper_370_kmh_targets(paper_scenario, tmp_path):
     assert r["mean_N"] == pytest.approx(TABLE9_370["mean_N"], rel=0.03)
     assert r["std_N"] == pytest.approx(TABLE9_370["std_N"], rel=0.20)
     assert math.isfinite(r["uplift_support_max_mm"])
+
+
+def test_failed_run_leaves_rows_and_a_failed_summary(quick_paper, tmp_path, monkeypatch):
+    import orchestrator.run as runmod
+    from catenary_fe.errors import ModelError
+
+    def fail(self, n):
+        if n >= 1000:
+            raise ModelError("simulated failure in the stepper")
+
+    monkeypatch.setattr(runmod._Bar, "update_to", fail)
+    with pytest.raises(ModelError):
+        execute_run(quick_paper, out_parent=tmp_path, show_progress=False)
+    (run_dir,) = list(tmp_path.iterdir())
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "failed" and "simulated failure" in summary["error"]
+    assert len(read_timeseries(run_dir / "timeseries.csv")["t_s"]) >= 1000
+
+
+def test_input_errors_leave_no_run_folder(paper_scenario, tmp_path):
+    sc = quick(paper_scenario)
+    sc = replace(sc, pantograph=replace(sc.pantograph,
+                                        parameters={**sc.pantograph.parameters, "k2": -5.0}))
+    with pytest.raises(InputError):
+        execute_run(sc, out_parent=tmp_path, show_progress=False)
+    assert not list(tmp_path.iterdir())
+
+
+def test_renamed_pythonfmu_is_still_prevalidated(paper_scenario, tmp_path):
+    """Our pythonfmu FMU is recognised by its model description, not its file name."""
+    import shutil
+
+    copy = tmp_path / "vendor_supplied.fmu"
+    shutil.copy(resolve_fmu(paper_scenario), copy)
+    sc = quick(paper_scenario)
+    sc = replace(sc, pantograph=replace(sc.pantograph, fmu=str(copy),
+                                        parameters={**sc.pantograph.parameters, "m1": -1.0}))
+    with pytest.raises(InputError) as exc:
+        execute_run(sc, out_parent=tmp_path / "runs", show_progress=False)
+    assert "pantograph.parameters.m1" in str(exc.value)

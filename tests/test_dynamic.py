@@ -264,3 +264,23 @@ def test_static_solution_is_the_dynamic_rest_state(small_cat):
     st = solve_static(model)
     s = Stepper(model, 1e-3, st.u)
     assert np.max(np.abs(s.a)) < 1e-6  # equation of motion satisfied at rest
+
+
+def test_cycling_active_set_keeps_a_consistent_state(small_cat, monkeypatch):
+    """If the dropper/contact sets do not settle, the step keeps the solution of the last
+    sets tried (no mixing) and counts the step."""
+    import catenary_fe.dynamic as dyn
+
+    monkeypatch.setattr(dyn, "MAX_ACTIVE_SET_ITERATIONS", 1)
+    model, st, _ = static_catenary(small_cat)
+    s = Stepper(model, 1e-3, st.u)
+    z0, _ = s.wire_at(60.0)
+    for i in range(40):
+        F = s.step(x_m=60 + 85 * (i + 1) * 1e-3, z_head=z0 + 0.03 * math.sin(0.2 * i))
+        assert F >= 0.0 and np.all(np.isfinite(s.u))
+        # the displacement is the one of the sets the stepper reports
+        if s.in_contact:
+            w, _ = s.wire_at(60 + 85 * (i + 1) * 1e-3)
+            assert F == pytest.approx(s.contact.stiffness_N_m *
+                                      (z0 + 0.03 * math.sin(0.2 * i) - w), abs=1e-6)
+    assert s.active_set_failures > 0

@@ -111,3 +111,26 @@ def test_every_shipped_scenario_loads():
     assert files
     for f in files:
         load_scenario(f)
+
+
+def test_cross_checks_reported_with_other_problems():
+    d = paper_data()
+    d["catenary"]["span_mm"] = d["catenary"].pop("span_m")
+    d["catenary"]["dropper_x_m"] = [4.5, 11.25, 11.0, 45.0]
+    d["catenary"]["n_spans"] = 2
+    d["pantograph"]["static_force_N"] = "x"
+    text = "\n".join(problems_of(d))
+    assert "span_mm: unknown key" in text and "strictly increasing" in text
+    assert "eval_first_span/eval_last_span" in text and "static_force_N" in text
+
+
+def test_lowpass_must_be_below_nyquist():
+    d = paper_data()
+    d["output"]["lowpass_hz"] = 600.0  # macro step 1 ms: Nyquist 500 Hz
+    assert any("output.lowpass_hz" in m and "Nyquist" in m for m in problems_of(d))
+
+
+def test_unknown_integrator_key_is_rejected():
+    d = paper_data()
+    d["simulation"]["hht_alpha"] = -0.1  # not offered: Newmark only (docs/model.md)
+    assert any("simulation.hht_alpha: unknown key" in m for m in problems_of(d))
