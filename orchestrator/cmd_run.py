@@ -41,7 +41,6 @@ def check_speed(speed_kmh: float | None) -> None:
 
 
 def cmd_run(args) -> dict:
-    from catenary_fe.errors import InputError
 
     from .run import execute_run
 

@@ -180,7 +180,7 @@ def test_energy_conserved_without_damping(small_cat):
         du = s.u - st.u
         return 0.5 * s.v @ (model.M @ s.v) + 0.5 * du @ (model.K @ du)
 
-    for i in range(30):  # a short upward push puts energy in
+    for _ in range(30):  # a short upward push puts energy in
         s.step(x_m=70.3, force_N=40.0)
     s.step()  # the trapezoidal rule books half the last step's force work here
     assert not s.slack.any()
@@ -237,7 +237,7 @@ def test_droppers_slacken_without_compression_and_reengage(small_cat):
     assert max_slack >= 2
     was_slack = s.slack.copy()
     assert np.all(model.dropper_force(s.u) >= 0)
-    for k in range(1000):  # release: the wire falls back and the droppers take load again
+    for _ in range(1000):  # release: the wire falls back and the droppers take load again
         s.step()
         if not s.slack.any():
             break
