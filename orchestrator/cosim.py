@@ -33,7 +33,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from catenary_fe.dynamic import Stepper, contact_row, row_dofs
-from catenary_fe.errors import InputError, ModelError, PcsimError
+from catenary_fe.errors import InputError
 from catenary_fe.mesh import W_C
 from catenary_fe.model import CatenaryModel
 from catenary_fe.static import solve_static, static_catenary
@@ -195,7 +195,7 @@ class RunResult:
     completed: bool = True
     iterations_mean: float = 1.0
     not_converged_steps: int = 0
-    info: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)  # e.g. active_set_failures of the stepper
 
     def col(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
@@ -367,7 +367,8 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
                      macro_step_s=H, time_step_s=dt, extrapolation_order=order,
                      completed=completed,
                      iterations_mean=iters_total / max(n_macro, 1),
-                     not_converged_steps=not_conv)
+                     not_converged_steps=not_conv,
+                     info={"active_set_failures": stepper.active_set_failures})
 
 
 def _catenary_macro(stepper: Stepper, kin: Kinematics, t_k: float, dt: float, m: int,
@@ -459,8 +460,9 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
         rows.flush()
     return RunResult(columns=cols, data=rows.data[:rows.n],
                      wall_s=time.perf_counter() - t_wall, scheme="monolithic",
-                     macro_step_s=H, time_step_s=dt, extrapolation_order=0)
+                     macro_step_s=H, time_step_s=dt, extrapolation_order=0,
+                     info={"active_set_failures": stepper.active_set_failures})
 
 
 __all__ = ["Kinematics", "RunSetup", "RunResult", "prepare", "run_cosim", "run_monolithic",
-           "lateral_position", "PantographPort", "columns_for", "ModelError", "PcsimError"]
+           "lateral_position", "PantographPort", "columns_for"]

@@ -6,7 +6,6 @@ interrupted run keeps everything up to the last block, and its ``summary.json`` 
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -132,6 +131,8 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
                 "scheme": r.scheme, "extrapolation_order": r.extrapolation_order,
                 "iterations_mean": r.iterations_mean,
                 "not_converged_steps": r.not_converged_steps,
+                # steps whose dropper/contact sets cycled (kept the last consistent set)
+                "active_set_failures": r.info.get("active_set_failures", 0),
                 "n_dof": setup.model.n_dof,
                 "element_length_m": sc.catenary.element_length_m})
     return out
@@ -241,4 +242,4 @@ def _progress(total: int, enabled: bool, desc: str) -> _Bar:
     return _Bar(total, enabled and sys.stderr.isatty(), desc)
 
 
-__all__ = ["execute_run", "resolve_fmu", "open_pantograph", "summarize", "math", "PcsimError"]
+__all__ = ["execute_run", "resolve_fmu", "ensure_builtin", "open_pantograph", "summarize"]
