@@ -24,14 +24,15 @@ from catenary_fe.static import static_catenary
 from orchestrator.scenario import load_scenario
 
 
-def bare_solve_us(stepper: Stepper, repeats: int = 300) -> float:
+def bare_solve_us(stepper: Stepper, repeats: int = 600) -> float:
+    """Best of 20 batches: the floor is the least this machine takes for one solve."""
     b = np.random.default_rng(0).standard_normal(stepper.model.n_dof)
     best = np.inf
-    for _ in range(5):
+    for _ in range(20):
         t = time.perf_counter()
-        for _ in range(repeats // 5):
+        for _ in range(repeats // 20):
             dpbtrs(stepper._cb, b, lower=0)
-        best = min(best, (time.perf_counter() - t) / (repeats // 5))
+        best = min(best, (time.perf_counter() - t) / (repeats // 20))
     return best * 1e6
 
 

@@ -24,6 +24,7 @@ one sparse product with M, and O(n) vector updates into preallocated arrays.
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +53,7 @@ class StepperState:
 
     k: int
     u: np.ndarray
-    v: np.ndarray
+    q: np.ndarray  # v + 2/dt u
     r: np.ndarray  # Newmark predictor cu*u + cv*v + a
     slack: np.ndarray
     in_contact: bool
@@ -155,16 +156,21 @@ class Stepper:
             self._zlo[j], self._zhi[j] = lo, hi
         # g_i^T Z_j: the droppers' Gram matrix under A0^-1
         self._GZ = self._Z[self._dm, :] - self._Z[self._dc, :]
+        # row-major copy for n^T Z (4 rows a step; the column-major Z serves the windows)
+        self._Zrows = np.ascontiguousarray(self._Z)
+        self._dm_list = self._dm.tolist()
         self._kd = model.dropper_stiffness_N_m
         self._E_minus_l = model.params.encumbrance_m - model.dropper_length_m
         self._contact_window_nodes = self._measure_contact_window()
 
         # Newmark coefficients folded with the mass-proportional damping (per DOF):
-        # b = M r + f with r = cu*u + cv*v + a, and r obeys a recurrence without a:
-        # r1 = cr*u1 - 8/dt^2 u0 - 4/dt v0 - r0, cr = 16/dt^2 + 4*alpha/dt.
+        # b = M r + f with r = cu*u + cv*v + a. The state kept is (u, q, r) with
+        # q = v + 2/dt u; the trapezoidal rule then gives recurrences that need neither a
+        # nor u_n:  q1 = 4/dt u1 - q0,  r1 = 4/dt q1 - r0 + (4 alpha/dt) u1.
         self._cu = 4.0 / dt**2 + (2.0 / dt) * alpha
         self._cv = 4.0 / dt + alpha
-        self._cr = 16.0 / dt**2 + (4.0 / dt) * alpha
+        self._ca = (4.0 / dt) * alpha
+        self._mass_damp = bool(np.any(alpha != 0))
         # work arrays (no allocation of n-vectors in the hot loop beyond the sparse product)
         self._r = np.empty(n)
         self._tmp = np.empty(n)
@@ -174,10 +180,10 @@ class Stepper:
 
         self.k = 0
         self.u = np.zeros(n) if u0 is None else np.array(u0, dtype=float)
-        self.v = np.zeros(n)
+        self._q = (2.0 / dt) * self.u  # v = 0 at the start
         self.slack = self.model.dropper_stretch(self.u) <= 0.0
         self.in_contact = False
-        self._r[:] = self._cu * self.u + self._cv * self.v + self._initial_acceleration(f0)
+        self._r[:] = self._cu * self.u + self._initial_acceleration(f0)
         self.last_contact_force = 0.0
         self.last_active_set_iterations = 0
         self.active_set_failures = 0  # steps whose dropper/contact sets did not settle
@@ -199,7 +205,7 @@ class Stepper:
         f = self.model.f_gravity + self._dropper_forces_vector(self.u)
         if f0 is not None:
             f = f + f0
-        res = f - self.model.K_wires @ self.u - self.C @ self.v
+        res = f - self.model.K_wires @ self.u  # at rest: no damping force
         return splu(self.model.M.tocsc()).solve(res)
 
     def _dropper_forces_vector(self, u: np.ndarray) -> np.ndarray:
@@ -263,7 +269,8 @@ class Stepper:
         """Contact-wire displacement (m) and velocity (m/s) at x, now."""
         first, vals = self.contact_row(x_m)
         idx = self._idx(first)
-        return float(vals @ self.u[idx]), float(vals @ self.v[idx])
+        u = self.u[idx]
+        return float(vals @ u), float(vals @ (self._q[idx] - (2.0 / self.dt) * u))
 
     # ------------------------------------------------------------------ stepping
     def step(self, x_m: float | None = None, z_head: float | None = None,
@@ -286,11 +293,8 @@ class Stepper:
         b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
         np.copyto(b, self._f_const)
         _matvec_add(self._M, self._r, b)
-        if self._stiff_damp:
-            tmp = self._tmp
-            np.copyto(tmp, self.v)
-            daxpy(self.u, tmp, a=2.0 / dt)
-            _matvec_add(self._Kb, tmp, b)
+        if self._stiff_damp:  # C_K (2/dt u + v) = C_K q
+            _matvec_add(self._Kb, self._q, b)
 
         use_contact = x_m is not None and z_head is not None
         if x_m is not None and (use_contact or force_N is not None):
@@ -306,7 +310,7 @@ class Stepper:
             kc, cc = self.contact.stiffness_N_m, self.contact.damping_N_s_m
             k_eff = kc + 2.0 * cc / dt
             nu_n = float(nvals @ self.u[idx])
-            nv_n = float(nvals @ self.v[idx])
+            nv_n = float(nvals @ (self._q[idx] - (2.0 / dt) * self.u[idx]))
             F0 = kc * z_head + cc * v_head + cc * (2.0 / dt * nu_n + nv_n)
             if head_compliance_m_N:
                 # F = F0 - k_eff*(n.u) - k_eff*g*F  =>  scale both by 1/(1 + k_eff*g)
@@ -337,13 +341,14 @@ class Stepper:
         if has_row:
             d0, z = zwin
             d1 = d0 + len(z)
-            lo, hi = np.searchsorted(dm, (d0, d1))  # droppers inside the window
+            lo = bisect_left(self._dm_list, d0)  # droppers inside the window
+            hi = bisect_left(self._dm_list, d1, lo)
             z_d = self._zd
             z_d[:] = 0.0
             z_d[lo:hi] = z[dm[lo:hi] - d0] - z[dc[lo:hi] - d0]  # g^T z
             zi = z[idx - d0]
             nz = float(nvals @ zi)
-            nZ = nvals @ Z[idx, :]  # n^T Z_j
+            nZ = nvals @ self._Zrows[idx]  # n^T Z_j
             ny0 = float(nvals @ y0[idx])
         slack = self.slack
         contact = self.in_contact and has_row
@@ -396,7 +401,7 @@ class Stepper:
                     F = F0 - k_eff * nu  # with or without the contact row active
             new_slack = self._E_minus_l + u_d <= 0.0
             new_contact = has_row and F > 0.0
-            if new_contact == contact and np.array_equal(new_slack, slack):
+            if new_contact == contact and not (new_slack ^ slack).any():
                 break
             if it == MAX_ACTIVE_SET_ITERATIONS:
                 # The sets cycle: keep the solution of the last sets tried (it is consistent
@@ -416,18 +421,22 @@ class Stepper:
             u_new[d0:d1] += (F0 - c_contact) * z
         self.last_contact_force = float(F) if contact else 0.0
         self.slack, self.in_contact = slack, contact
-        # Newmark: r1 = cr*u1 - 8/dt^2 u0 - 4/dt v0 - r0 ; v1 = 2/dt (u1 - u0) - v0
+        # Newmark: q1 = 4/dt u1 - q0 ; r1 = 4/dt q1 - r0 + (4 alpha/dt) u1
         dt = self.dt
-        u0, v, r, tmp = self.u, self.v, self._r, self._tmp
+        q, r = self._q, self._r
+        dscal(-1.0, q)
+        daxpy(u_new, q, a=4.0 / dt)
         dscal(-1.0, r)
-        daxpy(u0, r, a=-8.0 / dt**2)
-        daxpy(v, r, a=-4.0 / dt)
-        np.multiply(self._cr, u_new, out=tmp)
-        daxpy(tmp, r)
-        dscal(-1.0, v)
-        daxpy(u_new, v, a=2.0 / dt)
-        daxpy(u0, v, a=-2.0 / dt)
-        self.u, self._spare = u_new, u0
+        daxpy(q, r, a=4.0 / dt)
+        if self._mass_damp:
+            np.multiply(self._ca, u_new, out=self._tmp)
+            daxpy(self._tmp, r)
+        self.u, self._spare = u_new, self.u
+
+    @property
+    def v(self) -> np.ndarray:
+        """Velocities (m/s): v = q - 2/dt u."""
+        return self._q - (2.0 / self.dt) * self.u
 
     @property
     def a(self) -> np.ndarray:
@@ -436,13 +445,13 @@ class Stepper:
 
     # ------------------------------------------------------------------ state
     def save(self) -> StepperState:
-        return StepperState(self.k, self.u.copy(), self.v.copy(), self._r.copy(),
+        return StepperState(self.k, self.u.copy(), self._q.copy(), self._r.copy(),
                             self.slack.copy(), self.in_contact, self.last_contact_force)
 
     def restore(self, s: StepperState) -> None:
         self.k = s.k
         np.copyto(self.u, s.u)
-        np.copyto(self.v, s.v)
+        np.copyto(self._q, s.q)
         np.copyto(self._r, s.r)
         self.slack = s.slack.copy()
         self.in_contact = s.in_contact
