@@ -77,7 +77,7 @@ def test_force_balance_at_rest(paper_scenario):
 
 
 def test_presag_mesh_convergence(paper_scenario):
-    """Presag converges with element length at a fitted rate of at least 2."""
+    """Presag converges with element length at a fitted rate above 2.5 (3.0 measured)."""
     base = replace(paper_scenario.catenary, n_spans=3)
     hs = [0.25, 0.125, 0.0625]
     vals = []
@@ -87,7 +87,7 @@ def test_presag_mesh_convergence(paper_scenario):
         vals.append(span_presag(model, st.u, 1)["presag_span_max_m"])
     err = np.abs(np.array(vals[:-1]) - vals[-1])
     rate = np.polyfit(np.log(hs), np.log(err), 1)[0]
-    assert rate > 1.8, (err, rate)
+    assert rate > 2.5, (err, rate)  # measured 3.0
 
 
 def test_paper_presag_and_corrections(paper_scenario):
