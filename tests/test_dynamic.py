@@ -22,8 +22,9 @@ def small_cat(paper_scenario):
     return replace(paper_scenario.catenary, element_length_m=0.25, n_spans=4)
 
 
-def reference_step(model, C, dt, u, v, a, row, zh, kc):
-    """Brute force: assemble the full matrix with the current sets, solve, iterate."""
+def reference_step(model, C, dt, u, v, a, row, zh, kc, cc=0.0, vh=0.0):
+    """Brute force: assemble the full matrix with the current sets, solve, iterate.
+    Penalty contact F = kc (zh - w) + cc (vh - w'), with w' from the trapezoidal rule."""
     idx, nv = row
     nvec = np.zeros(model.n_dof)
     nvec[idx] = nv
@@ -34,10 +35,10 @@ def reference_step(model, C, dt, u, v, a, row, zh, kc):
         b = (model.f_gravity + dropper_preload(model, ~slack)
              + M @ (4 / dt**2 * u + 4 / dt * v + a) + C @ (2 / dt * u + v))
         if contact:
-            A = A + kc * sp.csr_matrix(np.outer(nvec, nvec))
-            b = b + kc * zh * nvec
+            A = A + (kc + 2 * cc / dt) * sp.csr_matrix(np.outer(nvec, nvec))
+            b = b + (kc * zh + cc * vh + cc * (2 / dt * nvec @ u + nvec @ v)) * nvec
         u1 = spla.spsolve(A.tocsc(), b)
-        F = kc * (zh - nvec @ u1)
+        F = kc * (zh - nvec @ u1) + cc * (vh - nvec @ (2 / dt * (u1 - u) - v))
         new_slack, new_contact = model.dropper_stretch(u1) <= 0, F > 0
         if (new_slack == slack).all() and new_contact == contact:
             break
@@ -45,22 +46,30 @@ def reference_step(model, C, dt, u, v, a, row, zh, kc):
     return u1, 2 / dt * (u1 - u) - v, 4 / dt**2 * (u1 - u) - 4 / dt * v - a, F * contact
 
 
-def test_matches_brute_force_active_set_newmark(small_cat):
+@pytest.mark.parametrize("beta_s, cc", [(0.0, 0.0), (2e-4, 0.0), (0.0, 150.0)])
+def test_matches_brute_force_active_set_newmark(small_cat, beta_s, cc):
     """Woodbury updates and windowed columns give the brute-force solution to round-off,
-    through contact loss, slack droppers and re-contact."""
+    through contact loss, slack droppers and re-contact; with and without stiffness-
+    proportional damping (which takes a path of its own in the right-hand side)."""
+    if beta_s:
+        small_cat = replace(small_cat,
+                            messenger=replace(small_cat.messenger, damping_stiffness_s=beta_s),
+                            contact_wire=replace(small_cat.contact_wire,
+                                                 damping_stiffness_s=beta_s / 2))
     model, st, _ = static_catenary(small_cat)
     dt = 1e-3
-    s = Stepper(model, dt, st.u)
+    s = Stepper(model, dt, st.u, contact=ContactParams(damping_N_s_m=cc))
     u, v, a = s.u.copy(), s.v.copy(), s.a.copy()
     z0, _ = s.wire_at(60.0)
     seen_slack = seen_loss = False
     for i in range(40):
         x = 60 + 85 * (i + 1) * dt
         zh = z0 + 0.03 * math.sin(0.2 * i)
-        F = s.step(x_m=x, z_head=zh)
+        vh = 0.03 * 0.2 / dt * math.cos(0.2 * i)
+        F = s.step(x_m=x, z_head=zh, v_head=vh)
         first, nv = s.contact_row(x)
         u, v, a, Fr = reference_step(model, s.C, dt, u, v, a, (s._idx(first), nv), zh,
-                                     s.contact.stiffness_N_m)
+                                     s.contact.stiffness_N_m, cc, vh)
         assert F == pytest.approx(Fr, abs=1e-8)
         np.testing.assert_allclose(s.u, u, atol=1e-12)
         seen_slack |= bool(s.slack.any())
