@@ -13,13 +13,14 @@ changes from step to step is a low-rank correction applied by the Woodbury ident
 - a slack dropper removes ``k_d g g^T`` (``g = e_m - e_c``); ``A0^-1 g`` of every dropper
   is precomputed, so a dropper going slack or taut costs no solve;
 - the penalty contact adds ``k n n^T`` with ``n`` the shape-function row of the contact
-  wire under the pan head; ``A0^-1 n`` comes from the same banded solve as the load
-  (two right-hand sides, one pass over the factor).
+  wire under the pan head; ``A0^-1 n`` decays within metres (length ~ c*dt), so it is
+  solved on a window around the head with the slice of the global factor.
 
 The taut/slack state of every dropper and the contact state are found by an active-set
 iteration inside the step on the small capacitance system only; the full displacement
-vector is formed once per step. Per step: one banded solve with two right-hand sides,
-one sparse product with M, and O(n) vector updates into preallocated arrays.
+vector is formed once per step. Per step: one global banded solve (the floor), one sparse
+product with M, the windowed contact solve, and six BLAS vector passes for the Newmark
+update, all into preallocated arrays.
 """
 
 from __future__ import annotations
