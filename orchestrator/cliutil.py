@@ -42,3 +42,20 @@ def format_table(headers: list[str], rows: list[list], floatfmt: str = "{:.4f}")
     out = [line, "-" * len(line)]
     out += ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells]
     return "\n".join(out)
+
+
+def collect(*checks):
+    """Run each check (a callable); gather every InputError so all problems show at once.
+    Returns the checks' results in order."""
+    from catenary_fe.errors import InputError
+
+    problems, results = [], []
+    for check in checks:
+        try:
+            results.append(check())
+        except InputError as exc:
+            problems.extend(exc.problems)
+            results.append(None)
+    if problems:
+        raise InputError(problems)
+    return results

@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-from .cliutil import add_scenario_args, format_table, scenario_from_args
+from .cliutil import add_scenario_args, collect, format_table, scenario_from_args
 
 
 def register(sub) -> None:
@@ -46,8 +46,7 @@ def cmd_run(args) -> dict:
 
     from .run import execute_run
 
-    sc = scenario_from_args(args)
-    check_speed(args.speed)
+    sc, _ = collect(lambda: scenario_from_args(args), lambda: check_speed(args.speed))
     return execute_run(sc, speed_kmh=args.speed,
                        out_parent=Path(args.out) if args.out else None,
                        fmu_override=args.fmu, show_progress=not args.json,
@@ -190,11 +189,12 @@ def cmd_sweep(args) -> dict:
 
     from .sweep import progress_line, run_sweep
 
-    sc = scenario_from_args(args)
-    for v in args.speeds:
-        check_speed(v)
-    if args.jobs < 1:
-        raise InputError(f"--jobs: must be >= 1, got {args.jobs}")
+    def jobs_ok():
+        if args.jobs < 1:
+            raise InputError(f"--jobs: must be >= 1, got {args.jobs}")
+
+    sc, *_ = collect(lambda: scenario_from_args(args), jobs_ok,
+                     *[(lambda v=v: check_speed(v)) for v in args.speeds])
     out = Path(args.out) if args.out else Path(sc.output.directory) / f"sweep_{sc.name}"
     return run_sweep(sc, args.speeds, out_parent=out, jobs=args.jobs, fmu_override=args.fmu,
                      reference=args.reference, log=None if args.json else progress_line)

@@ -147,13 +147,18 @@ def write_plots(run_dir: Path, setup: RunSetup, r: RunResult, summary: dict) -> 
     fs = 1.0 / r.macro_step_s
     Ff = lowpass_zero_phase(F, fs, sc.output.lowpass_hz)
     title = f"{sc.name}: {summary['speed_kmh']:.0f} km/h, {r.scheme}"
+    # the arms the pantograph passes: not the anchored line ends, not those beyond the run
+    passed = (setup.support_x_m > 0) & (setup.support_x_m <= setup.x_end_m)
     files = [plot_contact_force(run_dir / "contact_force.png", x, F, Ff, sc.catenary.span_m,
                                 setup.window_m, title, lowpass_hz=sc.output.lowpass_hz),
-             plot_uplift(run_dir / "uplift.png", x, r.uplift_mm, setup.support_x_m,
-                         window_m=setup.window_m)]
+             plot_uplift(run_dir / "uplift.png", x, r.uplift_mm[:, passed],
+                         setup.support_x_m[passed], window_m=setup.window_m,
+                         title=f"Uplift at the registration arms: {title}")]
     if "mean_N" in summary:
         w = (x >= setup.window_m[0]) & (x <= setup.window_m[1])
-        files.append(plot_force_histogram(run_dir / "force_histogram.png", Ff[w], summary))
+        files.append(plot_force_histogram(
+            run_dir / "force_histogram.png", Ff[w], summary,
+            title=f"Contact force in the window, low-pass {sc.output.lowpass_hz:g} Hz: {title}"))
     return [str(Path(f).name) for f in files]
 
 

@@ -60,9 +60,11 @@ class FmuMapping:
 class PantographSection:
     """Which pantograph FMU to use and how to set it up."""
 
-    fmu: str = _f("builtin:Pantograph3DOF", unit="-", doc="'builtin:Pantograph3DOF' (built "
-                  "into fmus/ on first use) or a path to an FMI 2.0 co-simulation FMU, relative "
-                  "to the scenario file.")
+    fmu: str = _f("builtin:Pantograph3DOF", unit="-", doc="A built-in FMU, built into fmus/ "
+                  "on first use: 'builtin:Pantograph3DOF' (ours, pythonfmu), "
+                  "'builtin:Panto3DOF_C' (the same model as a vendor-style C FMU, kN) or "
+                  "'builtin:Panto2Mass_C' (a two-mass C FMU); or a path to an FMI 2.0 "
+                  "co-simulation FMU, relative to the scenario file.")
     static_force_N: float = _f(145.0, unit="N", doc="Static uplift force on the lower frame.",
                                check="positive")
     parameters: dict[str, float] = _f(default_factory=dict, unit="FMU units", doc="FMU parameters set by name before "
