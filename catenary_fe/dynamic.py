@@ -139,9 +139,7 @@ class Stepper:
             raise ModelError(f"dynamic matrix not positive definite ({exc})") from None
 
         # Constant load: gravity plus every dropper taut at zero stretch offset.
-        pre = model.dropper_stiffness_N_m * (model.params.encumbrance_m -
-                                             model.dropper_length_m)
-        self._pre = pre  # a slack dropper j gives back +pre_j * g_j
+        self._pre = model.dropper_pretension_N  # a slack dropper j gives back +pre_j * g_j
         self._f_const = model.f_gravity + model.dropper_preload()
         self._dm, self._dc = model.dropper_m_dof, model.dropper_c_dof
         nd = model.n_droppers
@@ -457,13 +455,3 @@ class Stepper:
         self.slack = s.slack.copy()
         self.in_contact = s.in_contact
         self.last_contact_force = s.contact_force_N
-
-    # ------------------------------------------------------------------ energy
-    def energy(self) -> dict:
-        """Kinetic and strain energy (J); the droppers' strain energy counts taut ones."""
-        m = self.model
-        ke = 0.5 * float(self.v @ (m.M @ self.v))
-        se = 0.5 * float(self.u @ (m.K_wires @ self.u))
-        s = np.maximum(m.dropper_stretch(self.u), 0.0)
-        se += 0.5 * m.dropper_stiffness_N_m * float(s @ s)
-        return {"kinetic_J": ke, "strain_J": se, "gravity_J": -float(m.f_gravity @ self.u)}

@@ -58,12 +58,19 @@ class CatenaryModel:
         """Tension of every dropper (N), zero when slack."""
         return self.dropper_stiffness_N_m * np.maximum(self.dropper_stretch(u), 0.0)
 
-    def dropper_preload(self) -> np.ndarray:
-        """Load vector of all droppers active at zero displacement: k_d*(E - l) pulls the
-        messenger down and the contact wire up. An inactive dropper's share is removed by
-        the solvers together with its stiffness."""
+    @property
+    def dropper_pretension_N(self) -> np.ndarray:
+        """k_d*(E - l) of every dropper: the tension it would carry at zero displacement."""
+        return self.dropper_stiffness_N_m * (self.params.encumbrance_m - self.dropper_length_m)
+
+    def dropper_preload(self, active: np.ndarray | None = None) -> np.ndarray:
+        """Load vector of the taut droppers (all by default) at zero displacement: the
+        pretension pulls the messenger down and the contact wire up. A slack dropper's
+        share goes together with its stiffness."""
         f = np.zeros(self.n_dof)
-        pre = self.dropper_stiffness_N_m * (self.params.encumbrance_m - self.dropper_length_m)
+        pre = self.dropper_pretension_N
+        if active is not None:
+            pre = np.where(active, pre, 0.0)
         np.add.at(f, self.dropper_m_dof, -pre)
         np.add.at(f, self.dropper_c_dof, pre)
         return f
@@ -105,6 +112,14 @@ def assemble_tensioned_beam(n_el: int, L: float, EI: float, T: float, rho: float
     for k, (node_shift, dof) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
         np.add.at(f, (nodes + node_shift) * dof_per_node + offset + dof, fe[k])
     return K, M, f
+
+
+def dropper_stiffness(dm: np.ndarray, dc: np.ndarray, kd: float, n_dof: int) -> sp.coo_matrix:
+    """Stiffness k_d g g^T (g = e_m - e_c) of the droppers joining DOFs ``dm`` and ``dc``."""
+    rows = np.concatenate([dm, dc, dm, dc])
+    cols = np.concatenate([dm, dc, dc, dm])
+    k = np.full(len(dm), float(kd))
+    return sp.coo_matrix((np.concatenate([k, k, -k, -k]), (rows, cols)), shape=(n_dof, n_dof))
 
 
 def _diag(n_dof: int, dofs: np.ndarray, values) -> sp.coo_matrix:
@@ -150,11 +165,7 @@ def build_model(cat: CatenaryParams, dropper_lengths_m: np.ndarray | None = None
     dm = mesh.dof(mesh.dropper_nodes, W_M)
     dc = mesh.dof(mesh.dropper_nodes, W_C)
     kd = cat.dropper_stiffness_N_m
-    rows = np.concatenate([dm, dc, dm, dc])
-    cols = np.concatenate([dm, dc, dc, dm])
-    vals = np.concatenate([np.full(len(dm), kd), np.full(len(dm), kd),
-                           np.full(len(dm), -kd), np.full(len(dm), -kd)])
-    K = (K_wires + sp.coo_matrix((vals, (rows, cols)), shape=(n, n))).tocsr()
+    K = (K_wires + dropper_stiffness(dm, dc, kd, n)).tocsr()
 
     # Dropper weight: half on each wire node (the messenger carries it all through the
     # dropper either way), and the same split as lumped mass.

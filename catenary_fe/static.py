@@ -16,7 +16,7 @@ import scipy.sparse as sp
 from .design import design_droppers
 from .errors import ModelError
 from .mesh import W_C
-from .model import CatenaryModel, build_model, to_banded_upper
+from .model import CatenaryModel, build_model, dropper_stiffness, to_banded_upper
 from .params import CatenaryParams
 
 
@@ -33,23 +33,9 @@ def stiffness_with(model: CatenaryModel, active: np.ndarray) -> sp.csr_matrix:
     off = ~np.asarray(active, dtype=bool)
     if not off.any():
         return model.K
-    dm, dc = model.dropper_m_dof[off], model.dropper_c_dof[off]
-    kd = model.dropper_stiffness_N_m
-    rows = np.concatenate([dm, dc, dm, dc])
-    cols = np.concatenate([dm, dc, dc, dm])
-    vals = np.concatenate([np.full(len(dm), -kd), np.full(len(dm), -kd),
-                           np.full(len(dm), kd), np.full(len(dm), kd)])
-    return (model.K + sp.coo_matrix((vals, (rows, cols)), shape=model.K.shape)).tocsr()
-
-
-def dropper_preload(model: CatenaryModel, active: np.ndarray) -> np.ndarray:
-    """The droppers' constant load k_d*(E - l) for the active ones only."""
-    f = np.zeros(model.n_dof)
-    pre = model.dropper_stiffness_N_m * (model.params.encumbrance_m - model.dropper_length_m)
-    pre = np.where(active, pre, 0.0)
-    np.add.at(f, model.dropper_m_dof, -pre)
-    np.add.at(f, model.dropper_c_dof, pre)
-    return f
+    slack = dropper_stiffness(model.dropper_m_dof[off], model.dropper_c_dof[off],
+                              model.dropper_stiffness_N_m, model.n_dof)
+    return (model.K - slack).tocsr()
 
 
 def solve_static(model: CatenaryModel, f_ext: np.ndarray | None = None,
@@ -67,7 +53,7 @@ def solve_static(model: CatenaryModel, f_ext: np.ndarray | None = None,
         except np.linalg.LinAlgError as exc:
             raise ModelError(f"static stiffness matrix is not positive definite ({exc}); "
                              "check the support and dropper stiffnesses") from None
-        u = sla.cho_solve_banded((cb, False), f0 + dropper_preload(model, active))
+        u = sla.cho_solve_banded((cb, False), f0 + model.dropper_preload(active))
         new = model.dropper_stretch(u) > 0.0
         if np.array_equal(new, active):
             return StaticState(u=u, active=active, iterations=it,

@@ -124,10 +124,6 @@ class RunSetup:
     support_x_m: np.ndarray
     u_gravity_supports: np.ndarray  # contact wire at the supports, gravity only
 
-    @property
-    def dt_s(self) -> float:
-        return self.scenario.simulation.time_step_s
-
 
 def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
     """Static states and kinematics of the paper's four-step procedure.

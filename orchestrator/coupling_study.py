@@ -47,12 +47,11 @@ def coupling_study(sc: Scenario, *, speed_kmh: float, multiples: list[int],
             H = mlt * dt
             s2 = replace(sc, simulation=replace(sc.simulation, scheme=scheme,
                                                 extrapolation_order=order, macro_step_s=H))
-            # the setup is shared (same model and static states); only the coupling differs
-            setup.scenario = s2
-            setup.t_end_s = round(ref.col("t_s")[-1] / H) * H
-            fmu, z_off = open_pantograph(s2, fmu_path, setup)
+            # same model and static states; only the coupling (and the step count) differs
+            run_setup = replace(setup, scenario=s2, t_end_s=round(t_ref[-1] / H) * H)
+            fmu, z_off = open_pantograph(s2, fmu_path, run_setup)
             try:
-                r = run_cosim(setup, fmu, z_offset_m=z_off)
+                r = run_cosim(run_setup, fmu, z_offset_m=z_off)
             finally:
                 fmu.close()
             t, x, F = r.col("t_s"), r.col("x_m"), r.col("contact_force_N")
@@ -76,7 +75,6 @@ def coupling_study(sc: Scenario, *, speed_kmh: float, multiples: list[int],
             rows.append(row)
             if log:
                 log(row)
-    setup.scenario = sc
     orders = []
     for scheme, order in schemes:
         rs = [r for r in rows if r["scheme"] == scheme and r["extrapolation_order"] == order]

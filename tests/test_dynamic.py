@@ -13,7 +13,7 @@ from catenary_fe.dynamic import Stepper
 from catenary_fe.mesh import W_C
 from catenary_fe.model import assemble_tensioned_beam, build_model
 from catenary_fe.params import ContactParams
-from catenary_fe.static import dropper_preload, solve_static, static_catenary, stiffness_with
+from catenary_fe.static import solve_static, static_catenary, stiffness_with
 from catenary_fe.wave import first_peak_time, wave_speed_test, wire_only
 
 
@@ -32,7 +32,7 @@ def reference_step(model, C, dt, u, v, a, row, zh, kc, cc=0.0, vh=0.0):
     slack, contact = model.dropper_stretch(u) <= 0, False
     for _ in range(50):
         A = 4 / dt**2 * M + 2 / dt * C + stiffness_with(model, ~slack)
-        b = (model.f_gravity + dropper_preload(model, ~slack)
+        b = (model.f_gravity + model.dropper_preload(~slack)
              + M @ (4 / dt**2 * u + 4 / dt * v + a) + C @ (2 / dt * u + v))
         if contact:
             A = A + (kc + 2 * cc / dt) * sp.csr_matrix(np.outer(nvec, nvec))
