@@ -264,6 +264,13 @@ class Stepper:
 
     _idx = staticmethod(lambda first: row_dofs(first))
 
+    def wire_z(self, x_m: float) -> float:
+        """Contact-wire displacement (m) at x, now (the recorder's per-step read)."""
+        first, vals = self.contact_row(x_m)
+        u = self.u
+        return float(vals[0] * u[first] + vals[1] * u[first + 1]
+                     + vals[2] * u[first + DOF_PER_NODE] + vals[3] * u[first + DOF_PER_NODE + 1])
+
     def wire_at(self, x_m: float) -> tuple[float, float]:
         """Contact-wire displacement (m) and velocity (m/s) at x, now."""
         first, vals = self.contact_row(x_m)

@@ -233,7 +233,7 @@ def _record(row, setup: RunSetup, stepper: Stepper, t, x, F, F_in, z_head, v_hea
     row[3] = F_in
     row[4] = z_head
     row[5] = v_head
-    row[6] = stepper.wire_at(x)[0]
+    row[6] = stepper.wire_z(x)
     row[7] = lateral_position(x, span_m, stagger)
     up = row[8:]
     np.subtract(stepper.u[setup.support_dofs], setup.u_gravity_supports, out=up)

@@ -47,8 +47,8 @@ OUTPUTS = {
     "lower_frame_displacement": ("m", "lower frame position y3, upward", 2),
     "frame_velocity": ("m/s", "upper frame velocity, upward", 4),
     "lower_frame_velocity": ("m/s", "lower frame velocity, upward", 5),
-    "head_acceleration": ("m/s2", "head acceleration at the end of the step under the held "
-                          "contact force, upward", None),
+    "head_acceleration": ("m/s2", "head acceleration now, under the contact force currently "
+                          "set (direct feedthrough), upward", None),
 }
 
 
@@ -73,11 +73,15 @@ class Pantograph3DOF(Fmi2Slave):
             variability=Fmi2Variability.continuous,
             description="contact force on the head, compressive positive (pushes the head "
                         "down) [N]"))
-        for name, (unit, meaning, _) in OUTPUTS.items():
-            setattr(self, name, 0.0)
+        # Outputs are read from the state vector when the master asks (getters), so a step
+        # costs one matrix product and no attribute copies; the acceleration is only formed
+        # when it is read.
+        for name, (unit, meaning, i) in OUTPUTS.items():
+            getter = self._acceleration if i is None else (lambda i=i: float(self._x[i]))
             self.register_variable(Real(
                 name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                initial="exact", start=0.0, description=f"{meaning} [{unit}]"))
+                initial="exact", start=0.0, description=f"{meaning} [{unit}]",
+                getter=getter))
         self._x = np.zeros(6)
         self._stepper = None
         self._params = None
@@ -87,17 +91,14 @@ class Pantograph3DOF(Fmi2Slave):
         return _model.PantographParams(**{n: float(getattr(self, n)) for n in PARAMETERS
                                           if n != "head_initial_position"})
 
-    def _publish(self) -> None:
-        """Copy the state vector into the output variables."""
-        x = self._x
-        for name, (_, _, i) in OUTPUTS.items():
-            if i is not None:
-                setattr(self, name, float(x[i]))
-        if self._stepper is not None:
-            dx = self._stepper.A @ x + self._stepper.B @ np.array(
-                [float(self.contact_force), float(self.static_force),
-                 self._params.k3 * self._stepper.ground_offset])
-            self.head_acceleration = float(dx[3])
+    def _acceleration(self) -> float:
+        """Head acceleration now, under the contact force currently set (0 before set-up)."""
+        if self._stepper is None:
+            return 0.0
+        dx = self._stepper.A @ self._x + self._stepper.B @ np.array(
+            [float(self.contact_force), float(self.static_force),
+             self._params.k3 * self._stepper.ground_offset])
+        return float(dx[3])
 
     def _setup(self, p) -> None:
         y0 = float(self.head_initial_position)
@@ -119,7 +120,6 @@ class Pantograph3DOF(Fmi2Slave):
             # The wrapper turns an exception here into fmi2Error and logs its text.
             raise ValueError(msg)
         self._setup(p)
-        self._publish()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         F = float(self.contact_force)
@@ -128,7 +128,6 @@ class Pantograph3DOF(Fmi2Slave):
                      f"(contact_force = {F} N, step = {step_size} s)", Fmi2Status.discard)
             return False
         self._x = self._stepper.step(self._x, F, step_size, float(self.static_force))
-        self._publish()
         return True
 
     # ------------------------------------------------------------------ state
@@ -148,4 +147,3 @@ class Pantograph3DOF(Fmi2Slave):
                 self._x = np.array(state["x"], dtype=float)
         else:
             self._stepper = self._params = None
-        self._publish()

@@ -87,6 +87,27 @@ def test_closed_form_free_head_mass(fmu_path):
     assert v == pytest.approx(-F * t / PAPER["m1"], abs=1e-12)
 
 
+def test_head_acceleration_output_is_the_model_derivative(fmu_path):
+    """The acceleration output is m1^-1 times the net force on the head, for the contact force
+    currently set (direct feedthrough): a free head mass gives -F/m1 exactly."""
+    par = dict(PAPER, k1=0.0, k2=0.0, c1=0.0, c2=0.0, head_initial_position=0.01)
+    with FmuPantograph(fmu_path, par, outputs=("head_acceleration",)) as f:
+        (a,) = f.step([30.0], 1e-3)
+        assert a == pytest.approx(-30.0 / PAPER["m1"], rel=1e-12)
+        (a,) = f.step([-12.0], 1e-3)
+        assert a == pytest.approx(12.0 / PAPER["m1"], rel=1e-12)
+    par = dict(PAPER, static_force=160.0, head_initial_position=0.05)
+    p = PantographParams(**{k: v for k, v in par.items() if k != "head_initial_position"})
+    st = DiscreteStepper(p, ground_offset=ground_offset(p, 0.05, 160.0))
+    x = static_state(p, 0.05, 160.0)
+    with FmuPantograph(fmu_path, par, outputs=("head_acceleration",)) as f:
+        for F in (175.0, 120.0, 150.0):
+            (a,) = f.step([F], 1e-3)
+            x = st.step(x, F, 1e-3, 160.0)
+            want = (st.A @ x + st.B @ np.array([F, 160.0, 0.0]))[3]
+            assert a == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
 def test_closed_form_terminal_velocity_rigid_body_mode(fmu_path):
     """k3 = 0: a net uplift dF drives the whole pantograph at dF/c3 once transients die."""
     dF = 5.0
