@@ -174,6 +174,8 @@ def build_model(cat: CatenaryParams, dropper_lengths_m: np.ndarray | None = None
     M_parts.append(_diag(n, dc, m_d / 2))
     np.add.at(f, dm, -cat.dropper_weight_N / 2)
     np.add.at(f, dc, -cat.dropper_weight_N / 2)
+    # Registration arms: mass only, on the contact wire's vertical DOF at each support.
+    M_parts.append(_diag(n, mesh.dof(sup, W_C), cat.registration_arm_mass_kg))
     M = sum(M_parts[1:], M_parts[0]).tocsr()
     for A in (K, K_wires, M):
         A.sum_duplicates()

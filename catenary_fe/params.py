@@ -73,6 +73,11 @@ class CatenaryParams:
     registration_arm_stiffness_N_m: float = _f(213.0, unit="N/m", doc="Vertical ground spring "
                                                "of the registration arm holding the contact wire "
                                                "at each support.", check="nonnegative")
+    registration_arm_mass_kg: float = _f(0.0, unit="kg", doc="Mass of the registration "
+                                         "arm moving with the contact wire at each support, "
+                                         "lumped on the wire's node (dynamic only: the arm's "
+                                         "weight is carried by its hinge). The paper gives "
+                                         "none: 0.", check="nonnegative")
     end_anchor_stiffness_N_m: float = _f(1.0e7, unit="N/m", doc="Vertical spring holding both "
                                          "wires at the two ends of the line (anchoring).",
                                          check="nonnegative")

@@ -104,6 +104,14 @@ CASES: dict[str, tuple[str, dict]] = {
                           {**zeta_case(1.0, 20.0), "messenger_support_stiffness_N_m": 1e6}),
     "zeta_1_20_start25": ("zeta 5 %/1 % at 1 and 20 Hz, pantograph starting at mid first span",
                           {**zeta_case(1.0, 20.0), "simulation": {"start_position_m": 25.0}}),
+    # third round: effects the paper's model does not describe (figures taken with the
+    # order-2 extrapolation default)
+    **{f"rarm_{m:g}kg": (f"registration arm mass {m:g} kg on the contact wire at each support",
+                         {"registration_arm_mass_kg": m}) for m in (0.5, 0.75, 1.0, 1.25, 1.5)},
+    "rarm_1kg_zeta": ("registration arm mass 1 kg, zeta 5 %/1 % at 1 and 20 Hz",
+                      {**zeta_case(1.0, 20.0), "registration_arm_mass_kg": 1.0}),
+    "presag_iterate": ("dropper lengths corrected against the FE (presag exactly the design)",
+                       {"dropper_length_correction": "iterate"}),
 }
 
 

@@ -121,3 +121,20 @@ def test_cli_static_json(run_cli):
     assert len(r["dropper_forces_N"]) == 8
     # FE dropper forces stay close to the design loads (within 3 %)
     np.testing.assert_allclose(r["dropper_forces_N"], r["design_dropper_loads_N"], rtol=0.03)
+
+
+def test_registration_arm_mass_is_dynamic_only(paper_scenario):
+    """The arm mass sits on the contact wire's vertical DOF at each support, nowhere else,
+    and leaves the static equilibrium untouched (its weight is carried by the hinge)."""
+    cat = paper_scenario.with_overrides(element_length_m=0.25, n_spans=3).catenary
+    m_arm = 1.3
+    base = build_model(cat)
+    arm = build_model(replace(cat, registration_arm_mass_kg=m_arm))
+    dM = (arm.M - base.M).tocoo()
+    dM.eliminate_zeros()
+    want = np.sort(base.mesh.dof(base.mesh.support_nodes, 2))
+    assert np.array_equal(np.sort(dM.row), want) and np.array_equal(dM.row, dM.col)
+    assert np.allclose(dM.data, m_arm, rtol=0, atol=1e-12)
+    assert (arm.K != base.K).nnz == 0
+    assert np.array_equal(arm.f_gravity, base.f_gravity)
+    assert np.array_equal(solve_static(arm).u, solve_static(base).u)
