@@ -5,8 +5,13 @@ run alone on *exactly the same inputs*: the head positions and velocities the ma
 it (its order-2 extrapolation of the FMU's outputs, recomputed from the recorded history
 before the timed loop). Both do the same solves, slack droppers and contact changes, so the
 difference is the FMI calls plus the master's bookkeeping (extrapolation, recording the row,
-the run-folder rows). The monolithic reference (the pantograph inside the FE step) is shown
-for scale.
+the run-folder rows). The co-simulation and the bare replay alternate run by run, so that a
+burst of load on this shared machine hits both alike.
+
+To split the two costs, the master is also run with a *replay port* in place of the FMU: a
+Python object that hands back the recorded head outputs and does nothing else. Its excess
+over the bare stepper is the master's bookkeeping alone. The monolithic reference (the
+pantograph inside the FE step) is shown for scale.
 
     python benchmarks/cosim_overhead.py [--element-length 0.25] [--repeat 3]
 """
@@ -41,6 +46,25 @@ def replay_inputs(r, order: int):
     return zp, vp
 
 
+class ReplayPort:
+    """Stands in for the FMU: hands back the head outputs a co-simulation recorded (in the
+    FMU's own frame), so the master repeats that run exactly with no FMI call at all."""
+
+    def __init__(self, r, z_offset_m: float):
+        self._z = r.col("head_z_m") - z_offset_m
+        self._v = r.col("head_v_m_s")
+        self._k = 0
+
+    def set_contact_force(self, F_N: float) -> None:
+        pass
+
+    def do_step(self, t_s: float, h_s: float) -> None:
+        self._k += 1
+
+    def head(self) -> tuple[float, float]:
+        return float(self._z[self._k]), float(self._v[self._k])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--element-length", type=float, default=None)
@@ -58,9 +82,12 @@ def main() -> None:
     print(f"{h:g} m elements, {setup.model.n_dof} DOF, dt = H = {dt:g} s, {n} steps "
           f"({n * dt:.2f} s simulated), best of {a.repeat}")
     print(f"{'path':>40} {'wall s':>7} {'us/step':>8} {'over bare':>10}")
+    xs = np.array([kin.position(k * H + dt) for k in range(n)])  # as the master does
     for ref, path in FMUS.items():
         sc2 = load_scenario(path).with_overrides(element_length_m=h)
-        walls, r = [], None
+        walls, bares, replay = [], [], None
+        # Co-simulation and bare replay alternate, so that a burst of load on this shared
+        # machine hits both alike; the best of each is compared.
         for _ in range(a.repeat):
             fmu, z_off = open_pantograph(sc2, resolve_fmu(sc2), setup)
             try:
@@ -68,18 +95,27 @@ def main() -> None:
             finally:
                 fmu.close()
             walls.append(r.wall_s)
-        zp, vp = replay_inputs(r, sc2.simulation.extrapolation_order)
-        xs = np.array([kin.position(k * H + dt) for k in range(n)])  # as the master does
-        bares = []
-        for _ in range(a.repeat):
+            if replay is None:
+                replay = r, replay_inputs(r, sc2.simulation.extrapolation_order)
+            zp, vp = replay[1]
             s = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact, f0=setup.f_lift)
             t = time.perf_counter()
             F = [s.step(x_m=xs[k], z_head=zp[k], v_head=vp[k]) for k in range(n)]
             bares.append(time.perf_counter() - t)
-        same = np.allclose(F, r.col("contact_force_N")[1:], rtol=0, atol=1e-9)
+        same = np.allclose(F, replay[0].col("contact_force_N")[1:], rtol=0, atol=1e-9)
+        port_walls = []
+        for _ in range(a.repeat):
+            port = ReplayPort(replay[0], z_off)
+            rp = run_cosim(setup, port, z_offset_m=z_off)
+            port_walls.append(rp.wall_s)
+            same = same and np.allclose(rp.col("contact_force_N"),
+                                        replay[0].col("contact_force_N"), rtol=0, atol=1e-9)
         bare, w = min(bares), min(walls)
         print(f"{'bare stepper, same inputs' + ('' if same else ' (MISMATCH)'):>40} {bare:7.2f} "
               f"{bare / n * 1e6:8.1f}")
+        wp = min(port_walls)
+        print(f"{'master + replay port (bookkeeping only)':>40} {wp:7.2f} {wp / n * 1e6:8.1f} "
+              f"{100 * (wp / bare - 1):+9.1f}%")
         print(f"{'co-simulation ' + ref:>40} {w:7.2f} {w / n * 1e6:8.1f} "
               f"{100 * (w / bare - 1):+9.1f}%")
     w = min(run_monolithic(setup).wall_s for _ in range(a.repeat))
