@@ -110,6 +110,10 @@ CASES: dict[str, tuple[str, dict]] = {
                          {"registration_arm_mass_kg": m}) for m in (0.5, 0.75, 1.0, 1.25, 1.5)},
     "rarm_1kg_zeta": ("registration arm mass 1 kg, zeta 5 %/1 % at 1 and 20 Hz",
                       {**zeta_case(1.0, 20.0), "registration_arm_mass_kg": 1.0}),
+    # the paper's 3-D model staggers the wire by +-0.2 m between fixed ends: the zig-zag
+    # stretches it by 0.4^2/(2*50^2) = 3.2e-5, i.e. +864 N at EA = 27 MN
+    "tc_stagger": ("contact wire tension raised by the stagger's stretch, 20 864 N (dropper "
+                   "lengths designed with it too)", {"contact_wire": {"tension_N": 20864.0}}),
     "presag_iterate": ("dropper lengths corrected against the FE (presag exactly the design)",
                        {"dropper_length_correction": "iterate"}),
 }
