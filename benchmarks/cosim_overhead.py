@@ -5,8 +5,9 @@ run alone on *exactly the same inputs*: the head positions and velocities the ma
 it (its order-2 extrapolation of the FMU's outputs, recomputed from the recorded history
 before the timed loop). Both do the same solves, slack droppers and contact changes, so the
 difference is the FMI calls plus the master's bookkeeping (extrapolation, recording the row,
-the run-folder rows). The co-simulation and the bare replay alternate run by run, so that a
-burst of load on this shared machine hits both alike.
+the run-folder rows). The co-simulation, the bare replay and the replay port (below) alternate
+run by run, so that a burst of load on this shared machine hits all of them alike. The
+contact forces of all three paths are checked equal to 1e-9 N.
 
 To split the two costs, the master is also run with a *replay port* in place of the FMU: a
 Python object that hands back the recorded head outputs and does nothing else. Its excess
@@ -85,9 +86,10 @@ def main() -> None:
     xs = np.array([kin.position(k * H + dt) for k in range(n)])  # as the master does
     for ref, path in FMUS.items():
         sc2 = load_scenario(path).with_overrides(element_length_m=h)
-        walls, bares, replay = [], [], None
-        # Co-simulation and bare replay alternate, so that a burst of load on this shared
-        # machine hits both alike; the best of each is compared.
+        walls, bares, port_walls, replay = [], [], [], None
+        same = True
+        # Co-simulation, bare replay and replay port alternate, so that a burst of load on
+        # this shared machine hits all three alike; the best of each is compared.
         for _ in range(a.repeat):
             fmu, z_off = open_pantograph(sc2, resolve_fmu(sc2), setup)
             try:
@@ -97,19 +99,17 @@ def main() -> None:
             walls.append(r.wall_s)
             if replay is None:
                 replay = r, replay_inputs(r, sc2.simulation.extrapolation_order)
+            F_ref = replay[0].col("contact_force_N")
             zp, vp = replay[1]
             s = Stepper(setup.model, dt, setup.u_lift, contact=sc.contact, f0=setup.f_lift)
             t = time.perf_counter()
             F = [s.step(x_m=xs[k], z_head=zp[k], v_head=vp[k]) for k in range(n)]
             bares.append(time.perf_counter() - t)
-        same = np.allclose(F, replay[0].col("contact_force_N")[1:], rtol=0, atol=1e-9)
-        port_walls = []
-        for _ in range(a.repeat):
-            port = ReplayPort(replay[0], z_off)
-            rp = run_cosim(setup, port, z_offset_m=z_off)
+            rp = run_cosim(setup, ReplayPort(replay[0], z_off), z_offset_m=z_off)
             port_walls.append(rp.wall_s)
-            same = same and np.allclose(rp.col("contact_force_N"),
-                                        replay[0].col("contact_force_N"), rtol=0, atol=1e-9)
+            # the same contact forces to 1e-9 N on every path
+            same = (same and np.allclose(F, F_ref[1:], rtol=0, atol=1e-9)
+                    and np.allclose(rp.col("contact_force_N"), F_ref, rtol=0, atol=1e-9))
         bare, w = min(bares), min(walls)
         print(f"{'bare stepper, same inputs' + ('' if same else ' (MISMATCH)'):>40} {bare:7.2f} "
               f"{bare / n * 1e6:8.1f}")

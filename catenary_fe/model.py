@@ -174,7 +174,9 @@ def build_model(cat: CatenaryParams, dropper_lengths_m: np.ndarray | None = None
     M_parts.append(_diag(n, dc, m_d / 2))
     np.add.at(f, dm, -cat.dropper_weight_N / 2)
     np.add.at(f, dc, -cat.dropper_weight_N / 2)
-    # Registration arms: mass only, on the contact wire's vertical DOF at each support.
+    # Registration arms: mass on the contact wire's vertical DOF at each support, no weight
+    # (the hinge carries it). Like the dropper masses it takes that DOF's alpha damping,
+    # since the damping is formed from M.
     M_parts.append(_diag(n, mesh.dof(sup, W_C), cat.registration_arm_mass_kg))
     M = sum(M_parts[1:], M_parts[0]).tocsr()
     for A in (K, K_wires, M):

@@ -76,8 +76,9 @@ class CatenaryParams:
     registration_arm_mass_kg: float = _f(0.0, unit="kg", doc="Mass of the registration "
                                          "arm moving with the contact wire at each support, "
                                          "lumped on the wire's node (dynamic only: the arm's "
-                                         "weight is carried by its hinge). The paper gives "
-                                         "none: 0.", check="nonnegative")
+                                         "weight is carried by its hinge; it shares the "
+                                         "contact wire's mass-proportional damping). The paper "
+                                         "gives none: 0.", check="nonnegative")
     end_anchor_stiffness_N_m: float = _f(1.0e7, unit="N/m", doc="Vertical spring holding both "
                                          "wires at the two ends of the line (anchoring).",
                                          check="nonnegative")

@@ -182,14 +182,17 @@ def main(argv=None) -> int:
             rec = {"case": case, "description": desc, "speed_kmh": v,
                    "element_length_m": a.element,
                    "scheme": "monolithic" if a.reference else sc.simulation.scheme,
+                   "extrapolation_order": None if a.reference
+                   else sc.simulation.extrapolation_order,
                    **{k: s[k] for k in FIELDS},
                    "stat_max_N": s["stat_max_N"], "stat_min_N": s["stat_min_N"],
                    "unfiltered": s["unfiltered"],
                    "uplift_per_support": s["uplift_per_support"],
                    "overrides": ov, "wall_s": time.perf_counter() - t0}
-            results = [r for r in results if not (r["case"] == case and r["speed_kmh"] == v
-                                                   and r["element_length_m"] == a.element
-                                                   and r["scheme"] == rec["scheme"])]
+            results = [r for r in results if not (
+                r["case"] == case and r["speed_kmh"] == v and r["element_length_m"] == a.element
+                and r["scheme"] == rec["scheme"]
+                and r.get("extrapolation_order") == rec["extrapolation_order"])]
             results.append(rec)
             print(row_text(case, v, s), flush=True)
             a.json.write_text(json.dumps({"paper": PAPER, "results": results}, indent=1,
