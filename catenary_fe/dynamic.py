@@ -123,6 +123,7 @@ class Stepper:
         mesh = model.mesh
         self._h = mesh.element_length_m
         self._n_el = mesh.n_elements
+        self._row_x, self._row = None, None  # contact_row's last position and row
 
         alpha = model.mass_damping
         beta = model.stiffness_damping
@@ -259,8 +260,12 @@ class Stepper:
 
     # ------------------------------------------------------------------ contact row
     def contact_row(self, x_m: float) -> tuple[int, np.ndarray]:
-        """See :func:`contact_row` (this stepper's mesh)."""
-        return contact_row(self._h, self._n_el, x_m)
+        """See :func:`contact_row` (this stepper's mesh). The last row is kept, so that the
+        recorder's read at the step's own position does not form it again."""
+        if x_m != self._row_x:
+            self._row = contact_row(self._h, self._n_el, x_m)
+            self._row_x = x_m
+        return self._row
 
     _idx = staticmethod(lambda first: row_dofs(first))
 
@@ -274,7 +279,9 @@ class Stepper:
     def wire_at(self, x_m: float) -> tuple[float, float]:
         """Contact-wire displacement (m) and velocity (m/s) at x, now."""
         first, vals = self.contact_row(x_m)
-        idx = self._idx(first)
+        return self._wire_on_row(self._idx(first), vals)
+
+    def _wire_on_row(self, idx: np.ndarray, vals: np.ndarray) -> tuple[float, float]:
         u = self.u[idx]
         return float(vals @ u), float(vals @ (self._q[idx] - (2.0 / self.dt) * u))
 
@@ -315,8 +322,7 @@ class Stepper:
             d0, z = self._contact_solve(first, nvals)
             kc, cc = self.contact.stiffness_N_m, self.contact.damping_N_s_m
             k_eff = kc + 2.0 * cc / dt
-            nu_n = float(nvals @ self.u[idx])
-            nv_n = float(nvals @ (self._q[idx] - (2.0 / dt) * self.u[idx]))
+            nu_n, nv_n = self._wire_on_row(idx, nvals)  # the wire under the head, at t_n
             F0 = kc * z_head + cc * v_head + cc * (2.0 / dt * nu_n + nv_n)
             if head_compliance_m_N:
                 # F = F0 - k_eff*(n.u) - k_eff*g*F  =>  scale both by 1/(1 + k_eff*g)

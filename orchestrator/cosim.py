@@ -309,12 +309,12 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
                 F_in = _extrapolate(Fh[0], Fh[1], Fh[2], n_hist, order, 1.0)
                 fmu.set_contact_force(F_in)
                 fmu.do_step(t_k, H)
-                F_mean, F_end = _catenary_macro(stepper, kin, t_k, dt, m, F_end, zh, vh,
-                                                n_hist, order, None)
+                F_mean, F_end, x1 = _catenary_macro(stepper, kin, t_k, dt, m, F_end, zh, vh,
+                                                    n_hist, order, None)
                 iters = 1
             elif scheme == "gauss-seidel":
-                F_mean, F_end = _catenary_macro(stepper, kin, t_k, dt, m, F_end, zh, vh,
-                                                n_hist, order, None)
+                F_mean, F_end, x1 = _catenary_macro(stepper, kin, t_k, dt, m, F_end, zh, vh,
+                                                    n_hist, order, None)
                 F_in = F_mean
                 fmu.set_contact_force(F_in)
                 fmu.do_step(t_k, H)
@@ -329,8 +329,8 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
                         if iters > 1:
                             stepper.restore(snap)
                             fmu.set_state(fsnap)
-                        F_mean, F_new = _catenary_macro(stepper, kin, t_k, dt, m, F_end, zh,
-                                                        vh, n_hist, order, end)
+                        F_mean, F_new, x1 = _catenary_macro(stepper, kin, t_k, dt, m, F_end,
+                                                            zh, vh, n_hist, order, end)
                         fmu.set_contact_force(F_mean)
                         fmu.do_step(t_k, H)
                         zn, vn = fmu.head()
@@ -350,8 +350,8 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
             vh[2], vh[1], vh[0] = vh[1], vh[0], v
             Fh[2], Fh[1], Fh[0] = Fh[1], Fh[0], F_in if scheme != "jacobi" else F_mean
             n_hist = min(n_hist + 1, 3)
-            t1 = (k + 1) * H
-            _record(rows.next(), setup, stepper, t1, kin.position(t1), F_end, F_in, z, v, span,
+            # x1: where the last sub-step put the head, so the row reads the wire there
+            _record(rows.next(), setup, stepper, (k + 1) * H, x1, F_end, F_in, z, v, span,
                     stagger)
             if progress is not None and (k + 1) % 250 == 0:
                 progress(k + 1)
@@ -368,8 +368,10 @@ def run_cosim(setup: RunSetup, fmu: PantographPort, *, z_offset_m: float = 0.0,
 
 
 def _catenary_macro(stepper: Stepper, kin: Kinematics, t_k: float, dt: float, m: int,
-                    F_start: float, zh, vh, n_hist: int, order: int, end) -> tuple[float, float]:
-    """Advance the catenary over one macro step; return (trapezoidal mean force, end force).
+                    F_start: float, zh, vh, n_hist: int, order: int,
+                    end) -> tuple[float, float, float]:
+    """Advance the catenary over one macro step; return (trapezoidal mean force, end force,
+    end position of the head).
 
     The head motion at each sub-step is extrapolated from the FMU's history, or, when
     ``end = (z, v)`` is known (iterations), interpolated linearly towards it."""
@@ -383,10 +385,10 @@ def _catenary_macro(stepper: Stepper, kin: Kinematics, t_k: float, dt: float, m:
         else:
             zp = zh[0] + s * (end[0] - zh[0])
             vp = vh[0] + s * (end[1] - vh[0])
-        t = t_k + j * dt
-        F = stepper.step(x_m=kin.position(t), z_head=zp, v_head=vp)
+        x = kin.position(t_k + j * dt)
+        F = stepper.step(x_m=x, z_head=zp, v_head=vp)
         acc += F if j < m else 0.5 * F
-    return acc / m, F
+    return acc / m, F, x
 
 
 # ---------------------------------------------------------------------------- monolithic
@@ -436,19 +438,18 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
         for k in range(n_macro):
             acc = 0.5 * F
             for j in range(1, m + 1):
-                t = (k * m + j) * dt
+                x = kin.position((k * m + j) * dt)
                 rhs0 = f_const + M @ (4 / dt**2 * y + 4 / dt * yv + ya) + C @ (2 / dt * y + yv)
                 y_free = Ainv @ rhs0
                 v_free = 2 / dt * (y_free[0] - y[0]) - yv[0]
-                F = stepper.step(x_m=kin.position(t), z_head=float(y_free[0]), v_head=v_free,
+                F = stepper.step(x_m=x, z_head=float(y_free[0]), v_head=v_free,
                                  head_compliance_m_N=g)
                 y1 = y_free + Ainv @ (bc * F)
                 v1 = 2 / dt * (y1 - y) - yv
                 ya = 4 / dt**2 * (y1 - y) - 4 / dt * yv - ya
                 y, yv = y1, v1
                 acc += F if j < m else 0.5 * F
-            t1 = (k + 1) * H
-            _record(rows.next(), setup, stepper, t1, kin.position(t1), F, acc / m, y[0], yv[0],
+            _record(rows.next(), setup, stepper, (k + 1) * H, x, F, acc / m, y[0], yv[0],
                     span, stagger)
             if progress is not None and (k + 1) % 250 == 0:
                 progress(k + 1)
