@@ -114,6 +114,21 @@ def _steps_and_forces(n: int, fs_N: float, seed: int):
     return steps, forces
 
 
+def _drive(fmu_path, params, steps, forces) -> tuple[np.ndarray, np.ndarray]:
+    """The FMU's outputs before the first step, and after each step of ``steps`` (s) under
+    ``forces`` (N, sent in kN)."""
+    fmu = RawFmu(fmu_path, params)
+    try:
+        out0 = np.array(fmu.outputs())
+        t, got = 0.0, []
+        for h, fc in zip(steps, forces):
+            got.append(fmu.step(t, h, fc / 1000.0))
+            t += h
+    finally:
+        fmu.close()
+    return out0, np.array(got)
+
+
 # --------------------------------------------------------------------------- tests
 
 @pytest.mark.parametrize("kind", vendor.KINDS)
@@ -148,16 +163,8 @@ def test_c3dof_matches_scipy_exact_zoh(c3dof_fmu, params):
     assert np.abs(A @ x0 + B @ w0).max() < 1e-9
     steps, forces = _steps_and_forces(400, w0[0], seed=1)
     ref = exact_run(A, B, x0, w0, steps, forces)
-    fmu = RawFmu(c3dof_fmu, params)
-    try:
-        assert np.allclose(fmu.outputs(), [x0[0], 0.0, x0[2]], rtol=0, atol=1e-15)
-        t, got = 0.0, []
-        for h, fc in zip(steps, forces):
-            got.append(fmu.step(t, h, fc / 1000.0))
-            t += h
-    finally:
-        fmu.close()
-    got = np.array(got)
+    out0, got = _drive(c3dof_fmu, params, steps, forces)
+    assert np.allclose(out0, [x0[0], 0.0, x0[2]], rtol=0, atol=1e-15)
     pos_scale = np.abs(ref[:, 0] - x0[0]).max()  # size of the motion, m
     vel_scale = np.abs(ref[:, 3]).max()
     assert pos_scale > 1e-3  # the test signal really moves the head
@@ -174,15 +181,7 @@ def test_c2mass_matches_scipy_exact_zoh(c2mass_fmu):
     assert np.abs(A @ x0 + B @ w0).max() < 1e-9
     steps, forces = _steps_and_forces(300, w0[0], seed=2)
     ref = exact_run(A, B, x0, w0, steps, forces)
-    fmu = RawFmu(c2mass_fmu, params)
-    try:
-        t, got = 0.0, []
-        for h, fc in zip(steps, forces):
-            got.append(fmu.step(t, h, fc / 1000.0))
-            t += h
-    finally:
-        fmu.close()
-    got = np.array(got)
+    _, got = _drive(c2mass_fmu, params, steps, forces)
     pos_scale = np.abs(ref[:, 0] - x0[0]).max()
     err = max(np.abs(got[:, 0] - ref[:, 0]).max() / pos_scale,
               np.abs(got[:, 1] - ref[:, 2]).max() / np.abs(ref[:, 2]).max())

@@ -87,17 +87,18 @@ def test_rollback_through_wrapper_is_bit_for_bit(c3dof_fmu, vendor_mapping):
             f.set_contact_force(145.0 + 10 * k)
             f.do_step(k * 1e-3, 1e-3)
         s = f.get_state()
-        first = []
-        for k in range(10, 20):
-            f.set_contact_force(145.0 + 10 * k)
-            f.do_step(k * 1e-3, 1e-3)
-            first.append(f.head())
+
+        def ten_steps():
+            out = []
+            for k in range(10, 20):
+                f.set_contact_force(145.0 + 10 * k)
+                f.do_step(k * 1e-3, 1e-3)
+                out.append(f.head())
+            return out
+
+        first = ten_steps()
         f.set_state(s)
-        again = []
-        for k in range(10, 20):
-            f.set_contact_force(145.0 + 10 * k)
-            f.do_step(k * 1e-3, 1e-3)
-            again.append(f.head())
+        again = ten_steps()
         f.free_state(s)
         f.free_state(s)  # freeing twice is harmless
     assert first[0] != first[-1]
