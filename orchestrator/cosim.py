@@ -70,10 +70,26 @@ def lateral_position(x_m: np.ndarray | float, span_m: float, stagger_m: float):
 
 # ---------------------------------------------------------------------------- set-up
 
+@dataclass(frozen=True)
+class PantographRun:
+    """One pantograph of a run. ``name`` prefixes its columns when the run has several;
+    ``offset_m`` is its distance behind the leading pantograph (0 for the leading one);
+    ``z_head0_m`` its head position in the raised static state (same frame as the wire)."""
+
+    name: str
+    offset_m: float
+    static_force_N: float
+    z_head0_m: float
+
+
 @dataclass
 class RunSetup:
     """Everything built once before a run and shared by the co-simulation and the
-    monolithic reference: the model, its static states and the run's timing."""
+    monolithic reference: the model, its static states and the run's timing.
+
+    ``pantographs`` lists the run's pantographs, leading first; ``kin`` is the leading
+    one's motion (a pantograph ``offset_m`` behind it is at ``kin.position(t) - offset_m``);
+    ``z_head0_m`` is the leading pantograph's head position."""
 
     scenario: Scenario
     model: CatenaryModel
@@ -88,6 +104,13 @@ class RunSetup:
     support_dofs: np.ndarray
     support_x_m: np.ndarray
     u_gravity_supports: np.ndarray  # contact wire at the supports, gravity only
+    pantographs: tuple[PantographRun, ...] = ()
+
+    def __post_init__(self):
+        if not self.pantographs:  # one pantograph: the scenario's [pantograph]
+            self.pantographs = (PantographRun("pantograph", 0.0,
+                                              self.scenario.pantograph.static_force_N,
+                                              self.z_head0_m),)
 
 
 def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
@@ -143,11 +166,25 @@ def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
 
 BASE_COLUMNS = ["t_s", "x_m", "contact_force_N", "force_to_pantograph_N", "head_z_m",
                 "head_v_m_s", "wire_z_m", "lateral_m"]
+PANTOGRAPH_COLUMNS = BASE_COLUMNS[1:]  # one set per pantograph; t_s and the uplift are shared
+
+
+def pantograph_column(names, i: int, column: str) -> str:
+    """Name of pantograph ``i``'s ``column`` (one of :data:`PANTOGRAPH_COLUMNS`) in a run of
+    the pantographs ``names``: as it is with one pantograph, so one-pantograph runs keep
+    their columns, and ``"NAME.column"`` with several (e.g. ``trailing.contact_force_N``)."""
+    if column not in PANTOGRAPH_COLUMNS:
+        raise KeyError(f"{column!r} is not a pantograph column ({', '.join(PANTOGRAPH_COLUMNS)})")
+    return column if len(names) == 1 else f"{names[i]}.{column}"
 
 
 def columns_for(setup: RunSetup) -> list[str]:
+    """t_s, each pantograph's :data:`PANTOGRAPH_COLUMNS`, then the uplift at each support."""
+    names = [p.name for p in setup.pantographs]
     n = len(setup.support_x_m)
-    return BASE_COLUMNS + [f"uplift_support_{i:02d}_mm" for i in range(n)]
+    return (["t_s"] + [pantograph_column(names, i, c) for i in range(len(names))
+                       for c in PANTOGRAPH_COLUMNS]
+            + [f"uplift_support_{i:02d}_mm" for i in range(n)])
 
 
 @dataclass
@@ -165,13 +202,18 @@ class RunResult:
     iterations_mean: float = 1.0
     not_converged_steps: int = 0
     info: dict = field(default_factory=dict)  # e.g. active_set_failures of the stepper
+    pantograph_names: tuple[str, ...] = ("pantograph",)  # leading first
 
     def col(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
 
+    def pcol(self, i: int, column: str) -> np.ndarray:
+        """Pantograph ``i``'s ``column`` (see :func:`pantograph_column`)."""
+        return self.col(pantograph_column(self.pantograph_names, i, column))
+
     @property
     def uplift_mm(self) -> np.ndarray:
-        i = len(BASE_COLUMNS)
+        i = 1 + len(PANTOGRAPH_COLUMNS) * len(self.pantograph_names)
         return self.data[:, i:]
 
 
@@ -498,4 +540,5 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
 
 __all__ = ["Kinematics", "RunSetup", "RunResult", "prepare", "run_cosim", "run_monolithic",
            "reference_pantograph", "new_stepper", "lateral_position", "PantographPort",
-           "columns_for", "SINK_INTERVAL_S"]
+           "columns_for", "SINK_INTERVAL_S", "PantographRun", "PANTOGRAPH_COLUMNS",
+           "pantograph_column"]
