@@ -294,6 +294,17 @@ class Stepper:
             raise ModelError(f"local contact solve failed (LAPACK info {info})")
         return d0, z
 
+    # ------------------------------------------------------------------ dropper columns
+    def _gz_cols(self, S: np.ndarray) -> np.ndarray:
+        """The droppers' Gram columns ``g_i^T A0^-1 g_j`` for every dropper i and each j in
+        ``S`` (dense, n_droppers x len(S))."""
+        return self._GZ[:, S]
+
+    def _add_dropper_columns(self, u: np.ndarray, S: np.ndarray, coef: np.ndarray) -> None:
+        """``u += sum_j coef_j A0^-1 g_j`` over the droppers j in ``S``, each on its window."""
+        for j, cj in zip(S, coef):
+            u[self._zlo[j]:self._zhi[j]] += cj * self._zcols[j]
+
     # ------------------------------------------------------------------ contact row
     def contact_row(self, x_m: float) -> tuple[int, np.ndarray]:
         """See :func:`contact_row` (this stepper's mesh). The last row is kept, so that the
@@ -381,7 +392,7 @@ class Stepper:
         there is no contact row). Only dropper rows and the contact row of the solution
         are formed while the sets settle; the full vector is formed once at the end. The
         common case, no slack dropper, is a rank-0 or rank-1 update done in scalars."""
-        pre, GZ = self._pre, self._GZ
+        pre = self._pre
         dm, dc = self._dm, self._dc
         y0_d = y0[dm]
         y0_d -= y0[dc]  # g^T y0 for every dropper
@@ -419,7 +430,7 @@ class Stepper:
                 S = np.flatnonzero(slack)
                 ns = len(S)
                 m = ns + (1 if contact else 0)
-                GZ_S = GZ[:, S]
+                GZ_S = self._gz_cols(S)
                 pre_S = pre[S]
                 if self._bkd:  # a slack dropper also gives back its damping force
                     q = self._q
@@ -464,8 +475,7 @@ class Stepper:
         # form the full new displacement once: y0 + windowed corrections
         u_new = y0
         if ns:
-            for j, cj in zip(S, pre_S - coef[:ns]):
-                u_new[self._zlo[j]:self._zhi[j]] += cj * self._zcols[j]
+            self._add_dropper_columns(u_new, S, pre_S - coef[:ns])
         if contact:
             c_contact = coef[ns] if ns else coef
             u_new[d0:d1] += (F0 - c_contact) * z
