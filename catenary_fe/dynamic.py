@@ -77,8 +77,8 @@ class StepperState:
     q: np.ndarray  # v + 2/dt u
     r: np.ndarray  # Newmark predictor cu*u + cv*v + a
     slack: np.ndarray
-    in_contact: bool
-    contact_force_N: float
+    in_contact: bool | np.ndarray  # one contact: a bool; several: one per contact
+    contact_force_N: float | np.ndarray  # the same shape
 
 
 try:  # y += A @ x into a preallocated y (scipy's own kernel behind A @ x)
@@ -218,7 +218,9 @@ class Stepper:
         self.u = np.zeros(n) if u0 is None else np.array(u0, dtype=float)
         self._q = (2.0 / dt) * self.u  # v = 0 at the start
         self.slack = self.model.dropper_stretch(self.u) <= 0.0
-        self.in_contact = False
+        self._nc = -1
+        self._set_contacts(0)
+        self._x1, self._z1, self._v1, self._g1 = [0.0], [0.0], [0.0], [0.0]  # step()'s one
         self._r[:] = self._cu * self.u + self._initial_acceleration(f0)
         self.last_contact_force = 0.0
         self.last_active_set_iterations = 0
@@ -333,6 +335,24 @@ class Stepper:
         return float(vals @ u), float(vals @ (self._q[idx] - (2.0 / self.dt) * u))
 
     # ------------------------------------------------------------------ stepping
+    def _free_solve(self, force_idx: np.ndarray | None = None,
+                    force_vals: np.ndarray | None = None) -> np.ndarray:
+        """``y0 = A0^-1 b``: the step's right-hand side (constant load, Newmark predictor,
+        stiffness-proportional damping, an optional prescribed point force ``force_vals`` on
+        the DOFs ``force_idx``) and its one global banded solve. Shared by :meth:`step` and
+        :meth:`step_contacts` (the block the contact logic builds on and never changes)."""
+        b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
+        np.copyto(b, self._f_const)
+        _matvec_add(self._M, self._r, b)
+        if self._stiff_damp:  # C_K (2/dt u + v) = C_K q
+            _matvec_add(self._Kb, self._q, b)
+        if force_idx is not None:
+            b[force_idx] += force_vals
+        y0, info = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
+        if info != 0:
+            raise ModelError(f"banded solve failed (LAPACK info {info})")
+        return y0
+
     def step(self, x_m: float | None = None, z_head: float | None = None,
              v_head: float = 0.0, force_N: float | None = None,
              head_compliance_m_N: float = 0.0) -> float:
@@ -348,139 +368,202 @@ class Stepper:
         ``z_head - g*F`` at the end of the step (``z_head``, ``v_head`` being its motion
         without contact force, g its Newmark compliance under the same rule), so the
         contact force and both structures are solved together in this step.
-        """
-        dt = self.dt
-        b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
-        np.copyto(b, self._f_const)
-        _matvec_add(self._M, self._r, b)
-        if self._stiff_damp:  # C_K (2/dt u + v) = C_K q
-            _matvec_add(self._Kb, self._q, b)
 
-        use_contact = x_m is not None and z_head is not None
-        if x_m is not None and (use_contact or force_N is not None):
+        The contact case is :meth:`step_contacts` with one contact (the same code).
+        """
+        if x_m is not None and z_head is not None:
+            self._x1[0], self._z1[0], self._v1[0], self._g1[0] = (x_m, z_head, v_head,
+                                                                  head_compliance_m_N)
+            self._step_contacts(self._x1, self._z1, self._v1, self._g1)
+            return self.last_contact_force
+        if x_m is not None and force_N is not None:
             first, nvals = self.contact_row(x_m)
-            idx = self._idx(first)
-            if force_N is not None and not use_contact:
-                b[idx] += force_N * nvals
-        y0, info = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
-        if info != 0:
-            raise ModelError(f"banded solve failed (LAPACK info {info})")
-        if use_contact:
-            d0, z = self._contact_solve(first, nvals)
-            kc, cc = self.contact.stiffness_N_m, self.contact.damping_N_s_m
-            k_eff = kc + 2.0 * cc / dt
-            nu_n, nv_n = self._wire_on_row(idx, nvals)  # the wire under the head, at t_n
-            F0 = kc * z_head + cc * v_head + cc * (2.0 / dt * nu_n + nv_n)
-            if head_compliance_m_N:
-                # F = F0 - k_eff*(n.u) - k_eff*g*F  =>  scale both by 1/(1 + k_eff*g)
-                scale = 1.0 / (1.0 + k_eff * head_compliance_m_N)
-                F0 *= scale
-                k_eff *= scale
-            self._advance_with_sets(y0, (d0, z), idx, nvals, k_eff, F0)
-            F = self.last_contact_force
+            y0 = self._free_solve(self._idx(first), force_N * nvals)
         else:
-            self._advance_with_sets(y0, None, None, None, 0.0, 0.0)
-            F = 0.0 if force_N is None else float(force_N)
-            self.last_contact_force = F
+            y0 = self._free_solve()
+        self._set_contacts(0)
+        self._advance_with_sets(y0)
+        F = 0.0 if force_N is None else float(force_N)
+        self.last_contact_force = F
         self.k += 1
         return F
 
-    def _advance_with_sets(self, y0, zwin, idx, nvals, k_eff, F0) -> None:
+    def step_contacts(self, xs, z_heads, v_heads, compliances=None) -> np.ndarray:
+        """Advance one time step with several penalty contacts: pan head i at ``z_heads[i]``
+        (m) moving with ``v_heads[i]`` (m/s) at ``xs[i]`` at the end of the step, its
+        monolithic head compliance ``compliances[i]`` (m/N, or None: all 0; see
+        :meth:`step`). Returns the contact forces, one per contact, compressive positive
+        (N; a new array).
+
+        All contacts and all droppers are solved together in this step: the capacitance
+        system of the Woodbury update has a row per slack dropper and per closed contact;
+        two contacts are coupled by ``n_i^T A0^-1 n_j``, read off the overlap of their
+        solve windows (zero when the windows do not overlap, i.e. contacts more than a
+        window apart interact only through the waves the global solve carries)."""
+        self._step_contacts(xs, z_heads, v_heads, compliances)
+        return np.array(self._Fout)
+
+    def _set_contacts(self, nc: int) -> None:
+        """Per-contact work arrays for ``nc`` contacts (reallocated only when nc changes;
+        a new number of contacts starts with every contact open)."""
+        if nc == self._nc:
+            return
+        nd = self.model.n_droppers
+        # the per-contact scalars are Python lists: with one or two contacts, float
+        # arithmetic on list items costs a fraction of NumPy's per-call overhead
+        self._nc = nc
+        self._closed = [False] * nc
+        self._Fout = [0.0] * nc
+        self._Zd = np.zeros((nc, nd))  # g_j^T A0^-1 n_i (row i)
+        self._nz = [[0.0] * nc for _ in range(nc)]  # n_i^T A0^-1 n_j
+        self._ny0 = [0.0] * nc
+        self._keff = [0.0] * nc
+        self._F0 = [0.0] * nc
+        self._cfirst = [0] * nc
+        self._cidx: list = [None] * nc
+        self._cvals: list = [None] * nc
+        self._cwin: list = [None] * nc  # (d0, A0^-1 n on d0:d0+len)
+
+    def _step_contacts(self, xs, z_heads, v_heads, compliances) -> None:
+        nc = len(xs)
+        self._set_contacts(nc)
+        y0 = self._free_solve()
+        dt = self.dt
+        kc, cc = self.contact.stiffness_N_m, self.contact.damping_N_s_m
+        dm, dc = self._dm, self._dc
+        Zd, nz = self._Zd, self._nz
+        for i in range(nc):
+            if i == 0:
+                first, nvals = self.contact_row(xs[0])
+            else:
+                first, nvals = contact_row(self._h, self._n_el, xs[i])
+            idx = self._idx(first)
+            d0, z = self._contact_solve(first, nvals)
+            k_eff = kc + 2.0 * cc / dt
+            nu_n, nv_n = self._wire_on_row(idx, nvals)  # the wire under head i, at t_n
+            F0 = kc * z_heads[i] + cc * v_heads[i] + cc * (2.0 / dt * nu_n + nv_n)
+            g = compliances[i] if compliances is not None else 0.0
+            if g:
+                # F = F0 - k_eff*(n.u) - k_eff*g*F  =>  scale both by 1/(1 + k_eff*g)
+                scale = 1.0 / (1.0 + k_eff * g)
+                F0 *= scale
+                k_eff *= scale
+            self._keff[i], self._F0[i] = k_eff, F0
+            self._cfirst[i], self._cidx[i], self._cvals[i] = first, idx, nvals
+            self._cwin[i] = (d0, z)
+            d1 = d0 + len(z)
+            lo = bisect_left(self._dm_list, d0)  # droppers inside the window
+            hi = bisect_left(self._dm_list, d1, lo)
+            z_d = Zd[i]
+            z_d[:] = 0.0
+            z_d[lo:hi] = z[dm[lo:hi] - d0] - z[dc[lo:hi] - d0]  # g^T z
+            nz[i][i] = float(nvals @ z[idx - d0])
+            self._ny0[i] = float(nvals @ y0[idx])
+        for i in range(nc):  # contact-contact terms, from the overlap of the windows
+            idx, nvals = self._cidx[i], self._cvals[i]
+            for j in range(nc):
+                if j != i:
+                    d0, z = self._cwin[j]
+                    inside = idx[0] >= d0 and idx[3] < d0 + len(z)
+                    nz[i][j] = float(nvals @ z[idx - d0]) if inside else 0.0
+        self._advance_with_sets(y0)
+        self.last_contact_force = float(self._Fout[0])
+        self.k += 1
+
+    def _advance_with_sets(self, y0) -> None:
         """Active-set iteration on the small Woodbury system, then the state update.
 
-        ``y0 = A0^-1 b``; ``zwin = (d0, z)`` holds ``A0^-1 n`` on its window (or None when
-        there is no contact row). Only dropper rows and the contact row of the solution
-        are formed while the sets settle; the full vector is formed once at the end. The
-        common case, no slack dropper, is a rank-0 or rank-1 update done in scalars."""
+        ``y0 = A0^-1 b``; the contacts set up by :meth:`_step_contacts` (none after
+        ``_set_contacts(0)``) hold ``A0^-1 n_i`` on their windows. Only dropper rows and the
+        contact rows of the solution are formed while the sets settle; the full vector is
+        formed once at the end. The common case, no slack dropper and at most one closed
+        contact, is a rank-0 or rank-1 update done without a matrix."""
         pre = self._pre
         dm, dc = self._dm, self._dc
         y0_d = y0[dm]
         y0_d -= y0[dc]  # g^T y0 for every dropper
-        has_row = zwin is not None
-        if has_row:
-            d0, z = zwin
-            d1 = d0 + len(z)
-            lo = bisect_left(self._dm_list, d0)  # droppers inside the window
-            hi = bisect_left(self._dm_list, d1, lo)
-            z_d = self._zd
-            z_d[:] = 0.0
-            z_d[lo:hi] = z[dm[lo:hi] - d0] - z[dc[lo:hi] - d0]  # g^T z
-            zi = z[idx - d0]
-            nz = float(nvals @ zi)
-            nZ = z_d  # n^T A0^-1 g_j = g_j^T A0^-1 n (A0 is symmetric)
-            ny0 = float(nvals @ y0[idx])
+        nc = self._nc
+        Zd, nz, ny0, keff, F0 = self._Zd, self._nz, self._ny0, self._keff, self._F0
+        rc = range(nc)
         slack = self.slack
-        contact = self.in_contact and has_row
-        ns, coef, S = 0, None, None
-        F = 0.0
+        closed = self._closed
+        ns, coef, S, C, c1 = 0, None, None, (), 0.0
         for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
-            if not slack.any():
-                ns = 0
-                if contact:  # rank one: c = n^T ybar / (n^T z + 1/k)
-                    ybar_n = ny0 + F0 * nz
-                    c = ybar_n / (nz + 1.0 / k_eff)
-                    u_d = y0_d + (F0 - c) * z_d
-                    F = F0 - k_eff * (ybar_n - nz * c)
-                    coef = c
+            C = [i for i in rc if closed[i]]
+            ncl = len(C)
+            if ncl <= 1 and not slack.any():
+                ns, coef = 0, None
+                if ncl:  # rank one: c = n^T ybar / (n^T z + 1/k)
+                    a = C[0]
+                    F0a = F0[a]
+                    ybar_n = [ny0[i] + F0a * nz[i][a] for i in rc]
+                    c1 = ybar_n[a] / (nz[a][a] + 1.0 / keff[a])
+                    u_d = y0_d + (F0a - c1) * Zd[a]
+                    F = [F0[i] - keff[i] * (ybar_n[i] - nz[i][a] * c1) for i in rc]
                 else:
                     u_d = y0_d
-                    if has_row:
-                        F = F0 - k_eff * ny0
+                    F = [F0[i] - keff[i] * ny0[i] for i in rc]
             else:
                 S = np.flatnonzero(slack)
                 ns = len(S)
-                m = ns + (1 if contact else 0)
+                m = ns + ncl
                 GZ_S = self._gz_cols(S)
                 pre_S = pre[S]
                 if self._bkd:  # a slack dropper also gives back its damping force
                     q = self._q
                     pre_S = pre_S - self._bkd * (q[dm[S]] - q[dc[S]])
                 ybar_d = y0_d + GZ_S @ pre_S
-                ybar_n = ny0 + nZ[S] @ pre_S if has_row else 0.0
-                if contact:
-                    ybar_d += F0 * z_d
-                    ybar_n += F0 * nz
+                ybar_n = [ny0[i] + Zd[i, S] @ pre_S for i in rc]
+                for a in C:
+                    ybar_d += F0[a] * Zd[a]
+                    for i in rc:
+                        ybar_n[i] += F0[a] * nz[i][a]
                 Cm = np.empty((m, m))
                 UtY = np.empty(m)
                 Cm[:ns, :ns] = GZ_S[S]
                 Cm[np.arange(ns), np.arange(ns)] -= 1.0 / self._kd_eff
                 UtY[:ns] = ybar_d[S]
-                if contact:
-                    Cm[:ns, ns] = z_d[S]
-                    Cm[ns, :ns] = nZ[S]
-                    Cm[ns, ns] = nz + 1.0 / k_eff
-                    UtY[ns] = ybar_n
+                for p, a in enumerate(C):
+                    Cm[:ns, ns + p] = Zd[a, S]
+                    Cm[ns + p, :ns] = Zd[a, S]
+                    for r, b in enumerate(C):
+                        Cm[ns + p, ns + r] = nz[a][b]
+                    Cm[ns + p, ns + p] += 1.0 / keff[a]
+                    UtY[ns + p] = ybar_n[a]
                 # LAPACK directly: np.linalg.solve costs ~20 us of overhead on a 3x3
                 _, _, coef, info = dgesv(Cm, UtY, overwrite_a=1, overwrite_b=1)
                 if info != 0:
                     raise ModelError(f"singular dropper/contact update (LAPACK info {info})")
                 u_d = ybar_d - GZ_S @ coef[:ns]
-                nu = ybar_n - (nZ[S] @ coef[:ns] if has_row else 0.0)
-                if contact:
-                    u_d -= z_d * coef[ns]
-                    nu -= nz * coef[ns]
-                if has_row:
-                    F = F0 - k_eff * nu  # with or without the contact row active
+                for p, a in enumerate(C):
+                    u_d -= Zd[a] * coef[ns + p]
+                F = [0.0] * nc
+                for i in rc:  # with or without its contact row active
+                    nu = ybar_n[i] - Zd[i, S] @ coef[:ns]
+                    for p, a in enumerate(C):
+                        nu -= nz[i][a] * coef[ns + p]
+                    F[i] = F0[i] - keff[i] * nu
             new_slack = self._E_minus_l + u_d <= 0.0
-            new_contact = has_row and F > 0.0
-            if new_contact == contact and not (new_slack ^ slack).any():
+            new_closed = [f > 0.0 for f in F]
+            if new_closed == closed and not (new_slack ^ slack).any():
                 break
             if it == MAX_ACTIVE_SET_ITERATIONS:
                 # The sets cycle: keep the solution of the last sets tried (it is consistent
                 # with them) and count the step, rather than mixing two sets.
                 self.active_set_failures += 1
                 break
-            slack, contact = new_slack, new_contact
+            slack, closed = new_slack, new_closed
         self.last_active_set_iterations = it
         # form the full new displacement once: y0 + windowed corrections
         u_new = y0
         if ns:
             self._add_dropper_columns(u_new, S, pre_S - coef[:ns])
-        if contact:
-            c_contact = coef[ns] if ns else coef
-            u_new[d0:d1] += (F0 - c_contact) * z
-        self.last_contact_force = float(F) if contact else 0.0
-        self.slack, self.in_contact = slack, contact
+        for p, a in enumerate(C):
+            c_a = coef[ns + p] if coef is not None else c1
+            d0, z = self._cwin[a]
+            u_new[d0:d0 + len(z)] += (F0[a] - c_a) * z
+        self._Fout = [float(F[i]) if closed[i] else 0.0 for i in rc]
+        self.slack, self._closed = slack, closed
         # Newmark: q1 = 4/dt u1 - q0 ; r1 = 4/dt q1 - r0 + (4 alpha/dt) u1
         dt = self.dt
         q, r = self._q, self._r
@@ -504,9 +587,31 @@ class Stepper:
         return self._r - self._cu * self.u - self._cv * self.v
 
     # ------------------------------------------------------------------ state
+    @property
+    def in_contact(self) -> bool:
+        """Whether any contact is closed (see :attr:`contacts_closed` for each)."""
+        return any(self._closed)
+
+    @property
+    def contacts_closed(self) -> np.ndarray:
+        """Open/closed state of each contact of the last step (a copy)."""
+        return np.array(self._closed, dtype=bool)
+
+    @property
+    def last_contact_forces(self) -> np.ndarray:
+        """Each contact's force at the end of the last step (N, a copy)."""
+        return np.array(self._Fout)
+
     def save(self) -> StepperState:
+        """The state; with one contact (or none) ``in_contact``/``contact_force_N`` are
+        scalars as they always were, with several they are arrays."""
+        if self._nc > 1:
+            closed, forces = np.array(self._closed), np.array(self._Fout)
+        else:
+            closed = bool(self._closed[0]) if self._nc == 1 else False
+            forces = self.last_contact_force
         return StepperState(self.k, self.u.copy(), self._q.copy(), self._r.copy(),
-                            self.slack.copy(), self.in_contact, self.last_contact_force)
+                            self.slack.copy(), closed, forces)
 
     def restore(self, s: StepperState) -> None:
         self.k = s.k
@@ -514,5 +619,11 @@ class Stepper:
         np.copyto(self._q, s.q)
         np.copyto(self._r, s.r)
         self.slack = s.slack.copy()
-        self.in_contact = s.in_contact
-        self.last_contact_force = s.contact_force_N
+        closed = np.array(s.in_contact, dtype=bool, ndmin=1)
+        forces = np.array(s.contact_force_N, dtype=float, ndmin=1)
+        self._nc = -1
+        self._set_contacts(len(closed))
+        self._closed = [bool(c) for c in closed]
+        self._Fout = [float(f) for f in forces] if len(forces) == len(closed) else \
+            [0.0] * len(closed)
+        self.last_contact_force = float(forces[0])

@@ -20,7 +20,7 @@ from catenary_fe.errors import InputError, PcsimError
 from .cosim import (RunResult, RunSetup, columns_for, prepare, reference_pantograph,
                     run_cosim, run_monolithic)
 from .interrupts import sigterm_as_interrupt, signal_name
-from .scenario import Scenario, resolve_relative, scenario_text
+from .scenario import Scenario, pantograph_sections, resolve_relative, scenario_text
 
 BUILTIN_PREFIX = "builtin:"
 # name -> C FMU kind (None: the pythonfmu one). Built on first use into
@@ -45,19 +45,23 @@ def ensure_builtin(name: str) -> Path:
     return path
 
 
-def resolve_fmu(sc: Scenario, override: str | Path | None = None) -> Path:
-    """The FMU file of a scenario (``--fmu`` wins); the built-in one is built on first use."""
-    ref = str(override) if override is not None else sc.pantograph.fmu
+def resolve_fmu(sc: Scenario, override: str | Path | None = None, *, pantograph=None,
+                key: str = "pantograph") -> Path:
+    """The FMU file of a scenario (``--fmu`` wins); the built-in one is built on first use.
+    ``pantograph`` (a ``[[pantographs]]`` entry) and ``key`` (its name in messages) resolve
+    another pantograph's FMU than ``[pantograph]``'s."""
+    pan = sc.pantograph if pantograph is None else pantograph
+    ref = str(override) if override is not None else pan.fmu
     if ref.startswith(BUILTIN_PREFIX):
         name = ref[len(BUILTIN_PREFIX):]
         if name not in BUILTIN_FMUS:
-            where = "--fmu" if override is not None else f"{sc.source}: pantograph.fmu"
+            where = "--fmu" if override is not None else f"{sc.source}: {key}.fmu"
             raise InputError(f"{where}: unknown built-in FMU '{name}'; built-in ones: "
                              + ", ".join(f"builtin:{n}" for n in BUILTIN_FMUS))
         return ensure_builtin(name)
     p = Path(ref) if override is not None else resolve_relative(sc, ref)
     if not p.is_file():
-        where = "--fmu" if override is not None else f"{sc.source}: pantograph.fmu"
+        where = "--fmu" if override is not None else f"{sc.source}: {key}.fmu"
         raise InputError(f"{where}: no FMU file at {p}")
     return p
 
@@ -73,7 +77,8 @@ def _is_our_pythonfmu(path: Path) -> bool:
     return md.modelName == "Pantograph3DOF" and "pythonfmu" in (md.generationTool or "").lower()
 
 
-def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup, fmu_pool=None):
+def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup, fmu_pool=None, *,
+                    index: int = 0, key: str = "pantograph"):
     """Open, check and initialise the FMU at the raised static state; returns the FMU and
     the offset from its head frame to the wire's: ``pantograph.mapping.
     head_displacement_offset_m`` when given, else read at t0 (0 when the FMU honoured the
@@ -81,10 +86,16 @@ def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup, fmu_pool=None
 
     ``fmu_pool`` (e.g. :class:`orchestrator.distributed.FmuPool`) hands out an FMU already
     loaded in this process, reset, instead of opening a new one (its ``acquire`` takes
-    :meth:`CoSimFMU.open`'s arguments; a pool's FMUs run in its worker's process)."""
+    :meth:`CoSimFMU.open`'s arguments; a pool's FMUs run in its worker's process).
+
+    ``index`` picks the run's pantograph (leading first, see
+    :func:`~orchestrator.scenario.pantograph_sections`): its section's mapping, parameters
+    and process mode, its static force and start position; ``key`` names it in messages."""
     from .fmuproc import open_fmu
 
-    pan = sc.pantograph
+    name, _, pan = pantograph_sections(sc)[index]
+    runs = getattr(setup, "pantographs", None)
+    z_head0 = runs[index].z_head0_m if runs else setup.z_head0_m
     if _is_our_pythonfmu(fmu_path):
         # Our pythonfmu FMU would reject bad values itself, but pythonfmu 0.7's error path
         # leaves the host process to crash later (docs/pantograph.md): check them first.
@@ -93,41 +104,46 @@ def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup, fmu_pool=None
         try:
             prevalidate_parameters(fmu_path, pan.parameters)
         except InputError as exc:
-            raise InputError([f"{sc.source}: pantograph.parameters."
+            raise InputError([f"{sc.source}: {key}.parameters."
                               + q.split(": parameter ", 1)[-1] for q in exc.problems]) from None
     need_state = sc.simulation.scheme == "iterative"
     if fmu_pool is not None:
         fmu = fmu_pool.acquire(fmu_path, pan.mapping, pan.parameters, need_state=need_state)
     else:
         fmu = open_fmu(fmu_path, pan.mapping, pan.parameters, need_state=need_state,
-                       process=pan.process, call_timeout_s=pan.call_timeout_s)
+                       process=pan.process, call_timeout_s=pan.call_timeout_s,
+                       instance_name="pantograph" if not sc.pantographs else name)
     offset = pan.mapping.head_displacement_offset_m
     try:
         # the initial position goes to the FMU in its own frame (the mapping's offset off)
-        fmu.setup(0.0, pan.static_force_N, setup.z_head0_m - (offset or 0.0))
+        fmu.setup(0.0, pan.static_force_N, z_head0 - (offset or 0.0))
         z0, _ = fmu.head()
     except BaseException:
         fmu.close()
         raise
     if offset is None:
-        return fmu, setup.z_head0_m - z0
-    gap = offset + z0 - setup.z_head0_m
+        return fmu, z_head0 - z0
+    gap = offset + z0 - z_head0
     if abs(gap) > 1e-6:  # 1 um: far above rounding, far below a pantograph's motion
         import logging
 
         logging.getLogger("pcsim.run").warning(
             "%s: with pantograph.mapping.head_displacement_offset_m = %g m the head starts "
             "at %.6g m, %.3g mm %s the static position %.6g m (the FMU did not start where "
-            "the master put it); the settling time has to absorb that", sc.source, offset,
-            offset + z0, abs(gap) * 1e3, "above" if gap > 0 else "below", setup.z_head0_m)
+            "the master put it); the settling time has to absorb that",
+            sc.source if not sc.pantographs else f"{sc.source}: {key}", offset,
+            offset + z0, abs(gap) * 1e3, "above" if gap > 0 else "below", z_head0)
     return fmu, offset
 
 
 def _with_effects(sc: Scenario, fmu, setup: RunSetup):
     """The FMU's port with the scenario's ``[effects]`` attached (issue 9); checked before
-    the run folder is made."""
+    the run folder is made. Several pantographs (a list of FMUs) take no effects
+    (:func:`_no_effects_on_several` refuses them first)."""
     from .calibration.effects import attach_effects
 
+    if isinstance(fmu, list):
+        return fmu
     return attach_effects(sc, fmu, setup)
 
 
@@ -235,42 +251,89 @@ def check_run_inputs(sc: Scenario, *, speed_kmh: float | None = None,
                      fmu_override: str | None = None, reference: bool = False,
                      fmu_pool=None):
     """Everything about a run that can fail on its input, all problems at once: the sizing
-    and static states (:func:`prepare`), the FMU file, its mapping and parameter checks and
-    its set-up, or the monolithic reference's parameters. Returns ``(setup, fmu_path, fmu,
-    z_offset)`` with the FMU open (the caller closes it); raises one :class:`InputError`
-    with every problem found."""
+    and static states (:func:`prepare`), each pantograph's FMU file, its mapping and
+    parameter checks and its set-up, or the monolithic reference's parameters. Returns
+    ``(setup, fmu_path, fmu, z_offset)`` with the FMU open (the caller closes it); with
+    several pantographs each of the last three is a list, one item per pantograph (leading
+    first, each its own FMU instance, set up with its own static force and start position).
+    Raises one :class:`InputError` with every problem found, those of an entry of
+    ``[[pantographs]]`` prefixed with ``pantographs[i] (NAME)``."""
     problems: list[str] = []
 
-    def grab(fn):
+    def grab(fn, prefix: str = ""):
         try:
             return fn()
         except InputError as exc:
-            problems.extend(exc.problems)
+            problems.extend(prefix + q for q in exc.problems)
             return None
 
     setup = grab(lambda: prepare(sc, speed_kmh))
-    fmu_path = fmu = None
-    z_off = 0.0
+    pans = pantograph_sections(sc)
+    several = len(pans) > 1
+    paths: list = []
+    fmus: list = []
+    z_offs: list = []
+    if several:
+        grab(lambda: _no_effects_on_several(sc))
+        if fmu_override is not None:
+            problems.append(f"--fmu: {sc.source} has {len(pans)} pantographs; give each its "
+                            f"fmu in [[pantographs]] instead")
     if reference:
-        grab(lambda: reference_pantograph(sc))
+        from .cosim import reference_pantographs
+
+        grab(lambda: reference_pantographs(sc))
         grab(lambda: _no_effects_on_reference(sc))
-    else:
-        fmu_path = grab(lambda: resolve_fmu(sc, fmu_override))
-        if fmu_path is not None:
+    elif not (several and fmu_override is not None):
+        order = list(sc.pantographs)
+        for i, (name, _, pan) in enumerate(pans):
+            key = f"pantographs[{order.index(pan) + 1}]" if sc.pantographs else "pantograph"
+            fmu_path = grab(lambda: resolve_fmu(sc, fmu_override, pantograph=pan, key=key))
+            paths.append(fmu_path)
+            fmus.append(None)
+            z_offs.append(0.0)
+            if fmu_path is None:
+                continue
             # without a setup (bad sizing, say) the FMU is still opened and set up at the
             # origin, so that its own parameter checks are reported with the rest
             probe = setup if setup is not None else _OriginSetup()
-            opened = grab(lambda: open_pantograph(sc, fmu_path, probe, fmu_pool))
+            opened = grab(lambda: open_pantograph(sc, fmu_path, probe, fmu_pool,
+                                                  index=i if setup is not None else 0,
+                                                  key=key),
+                          f"{key} ({name}): " if several else "")
             if opened is not None:
-                fmu, z_off = opened
+                fmus[i], z_offs[i] = opened
                 if setup is None:
-                    _release(fmu, fmu_pool)
-                    fmu = None
+                    _release(fmus[i], fmu_pool)
+                    fmus[i] = None
     if problems:
-        if fmu is not None:
-            _release(fmu, fmu_pool)
+        for f in fmus:
+            if f is not None:
+                _release(f, fmu_pool)
         raise InputError(problems)
-    return setup, fmu_path, fmu, z_off
+    if reference or not several:
+        return (setup, paths[0] if paths else None, fmus[0] if fmus else None,
+                z_offs[0] if z_offs else 0.0)
+    return setup, paths, PantographFmus(fmus), z_offs
+
+
+class PantographFmus(list):
+    """The FMUs of several pantographs, leading first; ``close()`` closes them all."""
+
+    def close(self) -> None:
+        for f in self:
+            f.close()
+
+
+def _no_effects_on_several(sc: Scenario) -> None:
+    """[effects] model one pantograph's ports (and calibration fits one): refused with
+    several pantographs rather than applied to one of them silently."""
+    from .calibration.effects import active_effects
+
+    on = active_effects(sc.effects)
+    if on:
+        raise InputError(f"{sc.source}: effects: [effects] supports one pantograph; this "
+                         f"scenario has {len(sc.pantographs)} and switches on "
+                         + ", ".join(f"effects.{k}" for k in on))
 
 
 def _no_effects_on_reference(sc: Scenario) -> None:
@@ -328,14 +391,22 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
             overrides = scenario_overrides(sc)
             if speed_kmh is not None and speed_kmh != sc.simulation.speed_kmh:
                 overrides["simulation.speed_kmh"] = speed_kmh
-            write_manifest(run_dir, scenario_text(sc), sc.source, fmu_path,
-                           fmu.sha256 if fmu is not None else None,
+            if isinstance(fmu, list):  # several pantographs: each named with its FMU
+                names = [p.name for p in setup.pantographs]
+                fmu_desc = "; ".join(f"{n}: {p}" for n, p in zip(names, fmu_path))
+                sha = "; ".join(f"{n}: {f.sha256}" for n, f in zip(names, fmu))
+                source = [f"the pantograph FMU {p.name}" for p in fmu_path]
+            else:
+                fmu_desc = fmu_path
+                sha = fmu.sha256 if fmu is not None else None
+                source = f"the pantograph FMU {fmu_path.name}" if fmu_path else ""
+            write_manifest(run_dir, scenario_text(sc), sc.source, fmu_desc, sha,
                            list(argv) if argv is not None else sys.argv, overrides=overrides)
             scheme = "monolithic" if reference else sc.simulation.scheme
             base = {"run_dir": str(run_dir), "speed_kmh": setup.kin.speed_m_s * 3.6,
                     "scheme": scheme, "macro_step_s": sc.simulation.macro_step_s,
                     "time_step_s": sc.simulation.time_step_s,
-                    "fmu": str(fmu_path) if fmu_path else "monolithic reference (no FMU)"}
+                    "fmu": str(fmu_desc) if fmu_path else "monolithic reference (no FMU)"}
             write_json(run_dir / "summary.json",
                        {"status": "running", **base,
                         "started": datetime.now().astimezone().isoformat(timespec="seconds"),
@@ -343,7 +414,6 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
             n_macro = int(round(setup.t_end_s / sc.simulation.macro_step_s))
             bar = _progress(n_macro, show_progress,
                             f"{sc.name} {setup.kin.speed_m_s * 3.6:.0f} km/h")
-            source = f"the pantograph FMU {fmu_path.name}" if fmu_path else ""
             with RunWriter(run_dir, columns_for(setup)) as writer:
                 def sink(block):
                     writer.append_block(block)
@@ -370,8 +440,9 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
                 finally:
                     bar.close()
         finally:
-            if fmu is not None:
-                _release(fmu, fmu_pool)
+            for f in (fmu if isinstance(fmu, list) else [fmu]):
+                if f is not None:
+                    _release(f, fmu_pool)
         write_json(run_dir / "summary.json", summary)
     return summary
 

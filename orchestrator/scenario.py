@@ -130,6 +130,28 @@ class PantographSection:
                                "initialisation get at least 60 s).", check="positive")
 
 
+PANTOGRAPH_NAME_RE = r"[A-Za-z_][A-Za-z0-9_-]*"
+
+
+@dataclass(frozen=True)
+class PantographEntry(PantographSection):
+    """One of several pantographs: an entry of the top-level array of tables
+    ``[[pantographs]]``. Besides its name and offset it takes any key of ``[pantograph]``,
+    each defaulting to ``[pantograph]``'s value (``fmu``, ``static_force_N``, ``parameters``,
+    ``mapping``, ``process``, ``call_timeout_s``); an entry that names another ``fmu`` drops
+    the inherited ``parameters`` and ``mapping``, as ``extends`` does."""
+
+    name: str = _f("", unit="-", doc="Name of the pantograph; prefixes its result columns "
+                   "(NAME.contact_force_N). Letters, digits, _ and -, starting with a letter "
+                   "or _; unique. Not given: p1, p2, ... by the entry's place in the file.")
+    offset_m: float = _f(0.0, unit="m", doc="Distance behind the leading pantograph (exactly "
+                         "one entry has 0: the leading one). Entries are kept in order of "
+                         "offset, leading first.", check="nonnegative", required=True)
+    # the entry's own keys as written (after relative FMU paths were rebased): what
+    # scenario_table writes back, so that the other keys keep following [pantograph]
+    given: dict = field(default_factory=dict, compare=False, metadata={"internal": True})
+
+
 @dataclass(frozen=True)
 class SimulationSection:
     """Time integration, coupling and the run procedure."""
@@ -158,8 +180,9 @@ class SimulationSection:
                          "run (step 3 of the paper's procedure).", check="nonnegative")
     ramp_s: float = _f(0.5, unit="s", doc="Time to reach full speed (linear ramp).",
                        check="nonnegative")
-    start_position_m: float = _f(0.0, unit="m", doc="Pantograph position at the start.",
-                                 check="nonnegative")
+    start_position_m: float = _f(0.0, unit="m", doc="Pantograph position at the start (with "
+                                 "several pantographs: the rearmost one's; the leading one "
+                                 "starts its offset ahead).", check="nonnegative")
     eval_first_span: int = _f(3, unit="-", doc="First span (1-based) of the evaluation window.",
                               check="positive", required=True)
     eval_last_span: int = _f(8, unit="-", doc="Last span (1-based, inclusive) of the evaluation "
@@ -185,6 +208,9 @@ class Scenario:
     catenary: CatenaryParams = _f(doc="The catenary.")
     contact: ContactParams = _f(ContactParams(), doc="Pan-head / wire contact.")
     pantograph: PantographSection = _f(PantographSection(), doc="The pantograph FMU.")
+    pantographs: tuple[PantographEntry, ...] = _f((), unit="-", doc="Several pantographs "
+                                                  "(see [[pantographs]]); not given: one, "
+                                                  "the [pantograph].")
     simulation: SimulationSection = _f(SimulationSection(), doc="Simulation settings.")
     output: OutputSection = _f(OutputSection(), doc="Output settings.")
     effects: EffectsSection = _f(EffectsSection(), doc="Effects the plain model lacks "
@@ -361,6 +387,15 @@ def _convert(value, tp, key: str, errors: list[str]):
                 errors.append(f"{key}: contains a NUL character")
                 return MISSING
             return value
+    elif origin is tuple and is_dataclass(typing.get_args(tp)[0]):  # an array of tables
+        if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            n_err = len(errors)
+            items = [_build(typing.get_args(tp)[0], v, f"{key}[{i}]", errors)
+                     for i, v in enumerate(value, 1)]
+            return tuple(items) if len(errors) == n_err else MISSING
+        errors.append(f"{key}: expected an array of tables ([[{key}]] sections), got "
+                      f"{_show_bad(value)}")
+        return MISSING
     elif origin is tuple:
         if isinstance(value, list) and value and all(_finite(v) for v in value):
             return tuple(float(v) for v in value)
@@ -485,6 +520,59 @@ def _check_cross(sc: Scenario) -> list[str]:
     elif sim.start_position_m >= (sim.eval_first_span - 1) * sc.catenary.span_m:
         p.append(f"simulation.start_position_m: must lie before the evaluation window, which "
                  f"starts at {(sim.eval_first_span - 1) * sc.catenary.span_m:g} m")
+    elif sc.pantographs:
+        p += _check_pantographs(sc)
+    return p
+
+
+def _check_pantographs(sc: Scenario) -> list[str]:
+    """``[[pantographs]]``: names, offsets, and a line long enough for the leading one."""
+    import re
+
+    p: list[str] = []
+    ents = sc.pantographs  # in file order here: the keys name the entries as written
+    seen: dict[str, int] = {}
+    for i, e in enumerate(ents, 1):
+        if not re.fullmatch(PANTOGRAPH_NAME_RE, e.name):
+            p.append(f"pantographs[{i}].name: {e.name!r} is not a usable name (letters, "
+                     "digits, _ and -, starting with a letter or _: it prefixes the result "
+                     "columns)")
+        elif e.name in seen:
+            p.append(f"pantographs[{i}].name: {e.name!r} is already the name of "
+                     f"pantographs[{seen[e.name]}]; names must be unique")
+        seen.setdefault(e.name, i)
+    leading = [i for i, e in enumerate(ents, 1) if e.offset_m == 0]
+    if len(leading) != 1:
+        p.append("pantographs: exactly one entry must have offset_m = 0 (the leading "
+                 "pantograph); " + (f"got {len(leading)} (pantographs"
+                                    f"{', pantographs'.join(f'[{i}]' for i in leading)})"
+                                    if leading else "none has"))
+    offs: dict[float, int] = {}
+    for i, e in enumerate(ents, 1):
+        if e.offset_m in offs and e.offset_m != 0:
+            p.append(f"pantographs[{i}].offset_m: {e.offset_m:g} m is also pantographs"
+                     f"[{offs[e.offset_m]}]'s; two pantographs cannot share a position")
+        offs.setdefault(e.offset_m, i)
+    if p:
+        return p
+    cat, sim = sc.catenary, sc.simulation
+    lead = max(e.offset_m for e in ents)
+    w0, w1 = (sim.eval_first_span - 1) * cat.span_m, sim.eval_last_span * cat.span_m
+    if sim.start_position_m + lead >= w0:
+        p.append(f"pantographs: the leading pantograph starts {lead:g} m ahead of "
+                 f"simulation.start_position_m ({sim.start_position_m:g} m), at "
+                 f"{sim.start_position_m + lead:g} m, not before the evaluation window "
+                 f"(from {w0:g} m): its statistics would include the standstill; use "
+                 f"simulation.eval_first_span >= "
+                 f"{math.floor((sim.start_position_m + lead) / cat.span_m) + 2}")
+    margin = 2 * cat.element_length_m  # as prepare keeps the end of the run off the anchor
+    x_end = min(w1 + 0.1 * cat.span_m, cat.length_m - margin) + lead
+    if x_end > cat.length_m - margin + 1e-9:
+        need = math.ceil((w1 + 0.1 * cat.span_m + lead + margin) / cat.span_m - 1e-9)
+        p.append(f"catenary.n_spans: the leading pantograph, {lead:g} m ahead, would run to "
+                 f"{x_end:g} m, past the line's end margin ({cat.length_m - margin:g} m) "
+                 f"when the rearmost leaves the evaluation window; needs catenary.n_spans "
+                 f">= {need} (has {cat.n_spans})")
     return p
 
 
@@ -669,14 +757,16 @@ def _resolve(data: dict, source: str, base_dir: Path | None,
     for k in ("name", "description"):  # they describe the parent file, not this one
         parent.pop(k, None)
         prov.pop(k, None)
-    # a relative FMU path in the parent is relative to the parent's folder
-    pan = parent.get("pantograph")
-    if isinstance(pan, dict) and _is_path_ref(pan.get("fmu")) and pdir is not None and \
-            not Path(pan["fmu"]).is_absolute():
-        import os
+    # a relative FMU path in the parent is relative to the parent's folder ([pantograph]
+    # and each [[pantographs]] entry that gives one)
+    ents = parent.get("pantographs")
+    for pan in [parent.get("pantograph")] + (ents if isinstance(ents, list) else []):
+        if isinstance(pan, dict) and _is_path_ref(pan.get("fmu")) and pdir is not None and \
+                not Path(pan["fmu"]).is_absolute():
+            import os
 
-        target = (pdir / pan["fmu"]).resolve()
-        pan["fmu"] = os.path.relpath(target, (base_dir or Path.cwd()).resolve())
+            target = (pdir / pan["fmu"]).resolve()
+            pan["fmu"] = os.path.relpath(target, (base_dir or Path.cwd()).resolve())
     merged = merge_tables(parent, data, prov, source)
     return merged, prov, [psrc] + chain
 
@@ -684,9 +774,11 @@ def _resolve(data: dict, source: str, base_dir: Path | None,
 def _attribute(errors: list[str], prov: dict[str, str], source: str) -> list[str]:
     """Prefix each ``key: problem`` with the file that gave the key (inherited keys name
     the parent file and the file that inherits them)."""
+    import re
+
     out = []
     for e in errors:
-        key = e.split(": ", 1)[0].replace('"', "")
+        key = re.sub(r"\[\d+\]", "", e.split(": ", 1)[0].replace('"', ""))
         owner = max((q for q in prov if key == q or key.startswith(q + ".")), key=len,
                     default=None)
         src = prov.get(owner, source) if owner else source
@@ -709,6 +801,7 @@ def parse_scenario(data: dict, source: str = "<memory>", *,
     if "name" not in merged and source != "<memory>":
         merged["name"] = Path(source.removeprefix(BUILTIN)).stem
     errors: list[str] = []
+    merged, given = _expand_pantographs(merged)
     sc = _build(Scenario, merged, "", errors)
     problems = _attribute(errors, prov, source)
     if sc is not MISSING:
@@ -717,7 +810,49 @@ def parse_scenario(data: dict, source: str = "<memory>", *,
         problems += [f"{source}: {e}" for e in _cross_of_raw(merged)]
     if problems:
         raise InputError(problems)
+    if sc.pantographs:  # leading first, each remembering the keys it gave itself
+        ents = [replace(p, given=g) for p, g in zip(sc.pantographs, given)]
+        sc = replace(sc, pantographs=tuple(sorted(ents, key=lambda p: p.offset_m)))
     return replace(sc, source=source, extends_chain=tuple(chain))
+
+
+def _expand_pantographs(merged: dict) -> tuple[dict, list[dict]]:
+    """``[[pantographs]]`` entries with ``[pantograph]``'s keys filled in (the FMU-switch
+    rule of :func:`merge_tables` applies per entry) and default names p1, p2, ...; returns
+    the table and each entry's own keys. Anything that is not an array of tables is left
+    for the loader to report."""
+    ents = merged.get("pantographs")
+    if not (isinstance(ents, list) and ents and all(isinstance(e, dict) for e in ents)):
+        return merged, []
+    base = merged.get("pantograph") if isinstance(merged.get("pantograph"), dict) else {}
+    out, given = [], []
+    for i, e in enumerate(ents, 1):
+        own = {k: v for k, v in e.items() if k not in ("name", "offset_m")}
+        full = merge_tables({"pantograph": base}, {"pantograph": own})["pantograph"]
+        full["name"] = e.get("name", f"p{i}")
+        if "offset_m" in e:
+            full["offset_m"] = e["offset_m"]
+        out.append(full)
+        given.append({**e, "name": full["name"]})
+    return {**merged, "pantographs": out}, given
+
+
+def pantograph_sections(sc: Scenario) -> list[tuple[str, float, PantographSection]]:
+    """The run's pantographs, leading first, as ``(name, offset_m, section)``: the
+    ``[[pantographs]]`` entries, or the one ``[pantograph]`` (named "pantograph", offset
+    0) when there are none."""
+    if not sc.pantographs:
+        return [("pantograph", 0.0, sc.pantograph)]
+    return [(p.name, p.offset_m, p) for p in sc.pantographs]
+
+
+def one_pantograph(sc: Scenario, what: str) -> None:
+    """Refuse a scenario with several pantographs where ``what`` supports one (an
+    :class:`InputError` naming the command or feature)."""
+    if len(sc.pantographs) > 1:
+        raise InputError(f"{sc.source}: pantographs: {what} supports one pantograph; this "
+                         f"scenario has {len(sc.pantographs)} "
+                         f"({', '.join(p.name for p in sc.pantographs)})")
 
 
 def load_scenario(path: str | Path | None = None) -> Scenario:
@@ -753,6 +888,10 @@ def scenario_table(sc: Scenario) -> dict[str, Any]:
                 continue
             if is_dataclass(v):
                 out[f.name] = walk(v)
+            elif isinstance(v, tuple) and v and isinstance(v[0], PantographEntry):
+                out[f.name] = [_entry_table(e) for e in v]
+            elif isinstance(v, tuple) and not v and f.name == "pantographs":
+                continue
             elif isinstance(v, tuple):
                 out[f.name] = list(v)
             elif isinstance(v, dict):
@@ -762,6 +901,14 @@ def scenario_table(sc: Scenario) -> dict[str, Any]:
         return out
 
     return walk(sc)
+
+
+def _entry_table(e: PantographEntry) -> dict[str, Any]:
+    """A ``[[pantographs]]`` entry as written: its own keys (the rest follow
+    ``[pantograph]``), with its name and offset."""
+    import copy
+
+    return {**copy.deepcopy(e.given), "name": e.name, "offset_m": e.offset_m}
 
 
 def _toml_key(k: str) -> str:
@@ -788,15 +935,23 @@ def toml_text(table: dict[str, Any]) -> str:
     """A TOML document of a scenario-shaped table (values, arrays, nested tables)."""
     lines: list[str] = []
 
-    def section(t: dict, path: list[str]) -> None:
-        scalars = [(k, v) for k, v in t.items() if not isinstance(v, dict)]
+    def is_aot(v) -> bool:  # an array of tables
+        return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
+
+    def section(t: dict, path: list[str], header: str | None = None) -> None:
+        scalars = [(k, v) for k, v in t.items() if not isinstance(v, dict) and not is_aot(v)]
         subs = [(k, v) for k, v in t.items() if isinstance(v, dict)]
-        if path and (scalars or not subs):
+        if header or path and (scalars or not subs):
             lines.append("")
-            lines.append("[" + ".".join(_toml_key(p) for p in path) + "]")
+            lines.append(header or "[" + ".".join(_toml_key(p) for p in path) + "]")
         lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in scalars)
         for k, v in subs:
             section(v, path + [k])
+        for k, v in t.items():
+            if is_aot(v):
+                for item in v:
+                    section(item, path + [k],
+                            "[[" + ".".join(_toml_key(p) for p in path + [k]) + "]]")
 
     section(table, [])
     return "\n".join(lines).lstrip("\n") + "\n"
@@ -835,7 +990,12 @@ def apply_overrides(sc: Scenario, overrides: dict[str, Any], *,
     (unknown keys, types, ranges, cross-key checks). A table value replaces the whole table
     (``pantograph.parameters={}`` clears it); values merge like an extending file's. Every
     problem is reported at once as ``{origin} KEY=VALUE: ...``; problems not tied to one
-    override name the scenario file."""
+    override name the scenario file.
+
+    Arrays of tables (``[[pantographs]]``) are set whole, as an array of inline tables
+    (``pantographs=[{offset_m=0}, {offset_m=200}]``): a dotted key does not index into an
+    array."""
+    import re
     data = scenario_table(sc)
     errors: list[str] = []
     keys: dict[str, str] = {}  # dotted key as parse_scenario names it -> the user's spelling
@@ -849,6 +1009,12 @@ def apply_overrides(sc: Scenario, overrides: dict[str, Any], *,
         node, base = layer, data
         for i, part in enumerate(parts[:-1]):
             base = base.get(part) if isinstance(base, dict) else None
+            if isinstance(base, list) and base and isinstance(base[0], dict):
+                errors.append(f"{origin} {key}: '{'.'.join(parts[:i + 1])}' is an array of "
+                              f"tables: set it whole, e.g. {'.'.join(parts[:i + 1])}="
+                              "[{offset_m=0}, {offset_m=200}] (a dotted key does not index "
+                              "into an array)")
+                break
             if base is not None and not isinstance(base, dict) or \
                     not isinstance(node.setdefault(part, {}), dict):
                 errors.append(f"{origin} {key}: '{'.'.join(parts[:i + 1])}' is a value, not a "
@@ -874,7 +1040,7 @@ def apply_overrides(sc: Scenario, overrides: dict[str, Any], *,
         mapped = []
         for prob in exc.problems:
             body = prob[len(sc.source) + 2:] if prob.startswith(sc.source + ": ") else prob
-            dotted = body.split(":", 1)[0].replace('"', "")
+            dotted = re.sub(r"\[\d+\]", "", body.split(":", 1)[0].replace('"', ""))
             owner = next((k for k in keys if dotted == k or dotted.startswith(k + ".")), None)
             mapped.append(f"{origin} {keys[owner]}: {body.split(': ', 1)[-1]}" if owner
                           else prob)
@@ -931,15 +1097,21 @@ def schema_markdown() -> str:
            "`--set simulation.speed_kmh=350`, `--set 'pantograph.parameters.\"panto.m1\"=6'`), "
            "repeatable, checked like the file and recorded in the run manifest.", ""]
 
-    def walk(cls, prefix: str):
+    arrays: list = []
+
+    def walk(cls, prefix: str, own_only: bool = False):
         hints = typing.get_type_hints(cls)
         rows, subs = [], []
+        base = {g.name for g in fields(PantographSection)} if own_only else set()
         for f in fields(cls):
-            if f.metadata.get("internal"):
+            if f.metadata.get("internal") or f.name in base:
                 continue
             tp = hints[f.name]
             if is_dataclass(tp):
                 subs.append((tp, f"{prefix}.{f.name}" if prefix else f.name, f))
+                continue
+            if typing.get_origin(tp) is tuple and is_dataclass(typing.get_args(tp)[0]):
+                arrays.append((typing.get_args(tp)[0], f.name))
                 continue
             req = f.metadata.get("required")
             if f.default is MISSING and f.default_factory is MISSING or req is True:
@@ -963,7 +1135,8 @@ def schema_markdown() -> str:
             doc = f.metadata.get("doc", "") + (f" ({check})" if check else "")
             rows.append(f"| `{f.name}` | {f.metadata.get('unit', '')} | {default} | {doc} |")
         if rows:
-            out.append(f"## `[{prefix}]`" if prefix else "## Top level")
+            out.append(f"## `[[{prefix}]]`" if own_only else f"## `[{prefix}]`" if prefix
+                       else "## Top level")
             out.append("")
             out.append((cls.__doc__ or "").strip().split("\n\n")[0].replace("\n", " "))
             out.append("")
@@ -975,6 +1148,29 @@ def schema_markdown() -> str:
             walk(tp, pre)
 
     walk(Scenario, "")
+    for cls, name in arrays:
+        walk(cls, name, own_only=True)
+    out.append("## Several pantographs: `[[pantographs]]`")
+    out.append("")
+    out.append("One pantograph is `[pantograph]` alone. Several are a top-level array of "
+               "tables, one `[[pantographs]]` per pantograph, each with the keys above and "
+               "any key of `[pantograph]` (`fmu`, `static_force_N`, `parameters`, `mapping`, "
+               "`process`, `call_timeout_s`), which default to `[pantograph]`'s values: the "
+               "same FMU twice is two entries that give only `name` and `offset_m`. An "
+               "entry's relative `fmu` path is relative to the file that gives it; an entry "
+               "naming another `fmu` drops the inherited `parameters` and `mapping` (the "
+               "`extends` rule). Through `extends`, a child's `[[pantographs]]` replace the "
+               "parent's whole array. On the command line the array is set whole, as inline "
+               "tables: `--set 'pantographs=[{name=\"lead\", offset_m=0}, {name=\"trail\", "
+               "offset_m=200}]'` (a dotted key such as `pantographs.1.offset_m` does not index "
+               "into an array). Problems name the entry by its place in the file, from 1: "
+               "`pantographs[2].offset_m`.")
+    out.append("")
+    out.append("`simulation.start_position_m` is where the rearmost pantograph starts; "
+               "pantograph i runs `offset_m` behind the leading one, and the run ends when "
+               "the rearmost leaves the evaluation window. All static forces act in the "
+               "raised static state, each at its pantograph's start.")
+    out.append("")
     out.append("## Checks across keys")
     out.append("")
     out.append("- `catenary.dropper_x_m` strictly increasing, inside (0, `span_m`).")
@@ -984,6 +1180,10 @@ def schema_markdown() -> str:
     out.append("- `simulation.macro_step_s` a whole multiple of `simulation.time_step_s`.")
     out.append("- `1 <= eval_first_span <= eval_last_span <= n_spans`; the start position "
                "lies before the evaluation window.")
+    out.append("- `[[pantographs]]`: unique names, exactly one entry at `offset_m = 0`, no two "
+               "at the same offset; the leading pantograph starts before the evaluation "
+               "window and stays off the line's end (two elements) until the rearmost leaves "
+               "the window (the error gives the `catenary.n_spans` needed).")
     out.append("")
     return "\n".join(out)
 
@@ -1021,6 +1221,11 @@ def scenario_overrides(sc: Scenario) -> dict[str, Any]:
                 continue
             va, vb = getattr(a, f.name), getattr(b, f.name)
             key = f"{prefix}{f.name}"
+            if f.name == "pantographs" and not prefix:
+                ta, tb = ([_entry_table(e) for e in x] for x in (va, vb))
+                if ta != tb:  # an array of tables: set whole
+                    out[key] = ta
+                continue
             if is_dataclass(va):
                 walk(va, vb, key + ".")
             elif isinstance(va, dict) and set(va) == set(vb):

@@ -1,0 +1,304 @@
+"""The co-simulation master: pantograph FMUs coupled to the FE catenary at fixed macro steps.
+
+In the style of Ambrosio and Rauter's FE/multibody co-simulation, the catenary and the
+pantograph exchange contact force and pan-head motion every macro step ``H``:
+
+- **gauss-seidel** (sequential, the default): the catenary advances first over ``H`` with its
+  own sub-steps ``dt``, evaluating the penalty contact against the pan-head motion
+  *extrapolated* (order 0, 1 or 2) from the FMU's past outputs; the FMU then advances over
+  the same step with the contact force the catenary produced.
+- **jacobi** (parallel): both advance from the same instant, the catenary with the
+  extrapolated head motion, the FMU with the contact force extrapolated from past steps.
+- **iterative**: the Gauss-Seidel step is repeated with both states restored, the head
+  motion within the step now interpolated between its start and the FMU's latest end
+  value, until the force handed to the FMU changes by less than ``tolerance_N``.
+
+The force handed to the FMU is the step's *mean* contact force, the trapezoidal average of
+the catenary's sub-step forces: the FMU holds its input constant over the step, so the mean
+is the held force whose impulse equals the impulse the catenary received; the end value
+would bias the exchanged momentum by half a step's force change.
+
+Time is ``t = k*H`` from an integer counter. The monolithic reference (:func:`run_monolithic`)
+solves the same 3-DOF pantographs inside the catenary's own Newmark step (no FMI), and is the
+yardstick of the co-simulation error (:mod:`.monolithic`).
+
+With several pantographs each is its own port (its own FMU instance, history,
+extrapolation and frame offset) and its own contact point; the catenary solves all contacts
+together in each sub-step (:meth:`catenary_fe.dynamic.Stepper.step_contacts`). The iterative
+scheme restores and repeats every port together and converges on every pantograph's force.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Protocol, Sequence
+
+from catenary_fe.dynamic import Stepper
+from catenary_fe.errors import InputError, PcsimError
+from catenary_fe.kinematics import Kinematics
+from catenary_fe.kinematics import extrapolate as _extrapolate
+
+from ..guards import locate
+from .setup import RunResult, RunSetup, _guards, _record, _start, check_row
+
+
+class PantographPort(Protocol):
+    """What the master needs of a pantograph (:class:`orchestrator.fmu.CoSimFMU` is one)."""
+
+    def set_contact_force(self, F_N: float) -> None: ...
+    def do_step(self, t_s: float, h_s: float) -> None: ...
+    def head(self) -> tuple[float, float]: ...
+    def get_state(self) -> object: ...
+    def set_state(self, s: object) -> None: ...
+    def free_state(self, s: object) -> None: ...
+
+
+def _per_pantograph(value, n: int, what: str) -> list:
+    """``value`` as one item per pantograph: a sequence of n, or one item for a single
+    pantograph."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != n:
+            raise InputError(f"{what}: {len(value)} given for {n} pantographs")
+        return list(value)
+    if n != 1:
+        raise InputError(f"{what}: one given for {n} pantographs (give one per pantograph)")
+    return [value]
+
+
+def _name_fault(exc: PcsimError, label: str) -> PcsimError:
+    """Prefix an error raised by one pantograph's port with that pantograph, in place."""
+    if getattr(exc, "_pantograph", None) is not None:
+        return exc
+    exc._pantograph = label
+    if isinstance(exc, InputError):
+        exc.problems = [f"{label}: {p}" for p in exc.problems]
+        exc.args = ("\n".join(exc.problems),)
+    else:
+        exc.args = (f"{label}: {exc}",)
+    return exc
+
+
+def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *,
+              z_offset_m: float | Sequence[float] = 0.0,
+              sink: Callable | None = None,
+              progress: Callable[[int], None] | None = None,
+              scheme: str | None = None, macro_step_s: float | None = None,
+              extrapolation_order: int | None = None,
+              source: str | Sequence[str] = "the pantograph FMU",
+              stepper: Stepper | None = None) -> RunResult:
+    """Run the co-simulation from the raised, static state (FMUs already set up at t = 0).
+
+    ``fmu`` is one port, or a sequence of ports, one per ``setup.pantographs`` (leading
+    first; each its own FMU instance); ``z_offset_m`` and ``source`` likewise (one value, or
+    one per pantograph). ``z_offset_m`` converts an FMU's head position into the wire's
+    frame (0 when the FMU honoured the initial-position parameter). ``sink`` receives blocks
+    of finished rows (the run folder writer, every 0.1 s of simulated time), ``progress``
+    the number of macro steps done so far. ``source`` names the FMU in error messages.
+    ``stepper``: reuse one made by :func:`new_stepper` for this set-up and restored to its
+    first state (calibration re-simulations), instead of factorising the dynamic matrix
+    again.
+
+    Every step is guarded (:mod:`orchestrator.guards`): a non-finite or physically
+    impossible value, or energy created by an unstable coupling, stops the run with a
+    :class:`~orchestrator.guards.RunDiverged` / ``NonFiniteValue``; that and any other
+    :class:`PcsimError` raised in the loop carry the simulated time and the leading
+    pantograph's position (``exc.t_s``, ``exc.x_m``) in their message; with several
+    pantographs, an error of one pantograph's FMU or guard names that pantograph.
+    """
+    sc = setup.scenario
+    sim = sc.simulation
+    P = len(setup.pantographs)
+    fmus = _per_pantograph(fmu, P, "run_cosim: pantograph ports")
+    z_offs = [float(z) for z in _per_pantograph(z_offset_m, P, "run_cosim: z_offset_m")]
+    sources = _per_pantograph(source, P, "run_cosim: source") if P == 1 or \
+        isinstance(source, (list, tuple)) else [source] * P
+    names = [p.name for p in setup.pantographs]
+    labels = [f"pantograph {n} ({s})" for n, s in zip(names, sources)]
+    offs = [p.offset_m for p in setup.pantographs]
+    scheme = scheme or sim.scheme
+    H = macro_step_s or sim.macro_step_s
+    order = sim.extrapolation_order if extrapolation_order is None else extrapolation_order
+    dt = sim.time_step_s
+    m = int(round(H / dt))
+    if m < 1 or abs(m * dt - H) > 1e-9 * H:
+        raise InputError(f"macro step {H:g} s must be a whole multiple of the time step "
+                         f"{dt:g} s")
+    n_macro = int(round(setup.t_end_s / H))
+    stepper, rows, cols = _start(setup, H, sink, stepper)
+    guards, guard = _guards(setup, H, sources if P == 1 else labels)
+    state_every = guard.state_every
+    span, stagger = sc.catenary.span_m, sc.catenary.stagger_m
+    kin = setup.kin
+    rp = range(P)
+    zs, vs = [0.0] * P, [0.0] * P
+    for i in rp:
+        z, v = fmus[i].head()
+        zs[i], vs[i] = z + z_offs[i], v
+    zh = [[z, z, z] for z in zs]  # per pantograph, newest first: values at t_k, ..., t_{k-2}
+    vh = [[v, v, v] for v in vs]
+    Fh = [[p.static_force_N] * 3 for p in setup.pantographs]  # means handed to the FMUs
+    n_hist = 1
+    F_end = [p.static_force_N for p in setup.pantographs]
+    F_in = list(F_end)
+    x0 = kin.position(0.0)
+    row = rows.next()
+    _record(row, setup, stepper, 0.0, [x0 - o for o in offs], F_end, F_in, zs, vs, span,
+            stagger)
+    iters_total, not_conv = 0, 0
+    tol, max_it = sim.tolerance_N, sim.max_iterations
+    t_wall = time.perf_counter()
+    completed = False
+    k = 0
+    who = None  # the pantograph whose FMU is being called (names its faults)
+    macro = _CatenaryMacro(stepper, kin, offs, dt, m)
+    try:
+        check_row(guards, row)
+        for k in range(n_macro):
+            t_k = k * H
+            if scheme == "jacobi":
+                for i in rp:
+                    Fi = Fh[i]
+                    F_in[i] = _extrapolate(Fi[0], Fi[1], Fi[2], n_hist, order, 1.0)
+                    who = i
+                    fmus[i].set_contact_force(F_in[i])
+                    fmus[i].do_step(t_k, H)
+                who = None
+                F_mean, F_end, x1, zp1 = macro(t_k, F_end, zh, vh, n_hist, order, None)
+                iters = 1
+            elif scheme == "gauss-seidel":
+                F_mean, F_end, x1, zp1 = macro(t_k, F_end, zh, vh, n_hist, order, None)
+                for i in rp:
+                    F_in[i] = F_mean[i]
+                    who = i
+                    fmus[i].set_contact_force(F_in[i])
+                    fmus[i].do_step(t_k, H)
+                who = None
+                iters = 1
+            else:  # iterative: every port restored and repeated together
+                snap = stepper.save()
+                fsnaps = []
+                end = [None] * P
+                F_prev = None
+                try:
+                    for i in rp:
+                        who = i
+                        fsnaps.append(fmus[i].get_state())
+                    for iters in range(1, max_it + 1):
+                        if iters > 1:
+                            stepper.restore(snap)
+                            for i in rp:
+                                who = i
+                                fmus[i].set_state(fsnaps[i])
+                        F_mean, F_new, x1, zp1 = macro(t_k, F_end, zh, vh, n_hist, order,
+                                                       end if iters > 1 else None)
+                        for i in rp:
+                            who = i
+                            fmus[i].set_contact_force(F_mean[i])
+                            fmus[i].do_step(t_k, H)
+                            zn, vn = fmus[i].head()
+                            end[i] = (zn + z_offs[i], vn)
+                        who = None
+                        if F_prev is not None and all(abs(F_mean[i] - F_prev[i]) < tol
+                                                      for i in rp):
+                            break
+                        F_prev = F_mean
+                    else:
+                        not_conv += 1
+                finally:
+                    for i, fs in enumerate(fsnaps):
+                        fmus[i].free_state(fs)
+                F_end = F_new
+                F_in = list(F_mean)
+            iters_total += iters
+            dE = 0.0
+            for i in rp:
+                who = i
+                z, v = fmus[i].head()
+                who = None
+                z += z_offs[i]
+                zs[i], vs[i] = z, v
+                zhi, vhi, Fhi = zh[i], vh[i], Fh[i]
+                # energy the coupling created this step: work the catenary received through
+                # the head path it was given, minus the work the pantograph gave along its
+                # own path (summed over the pantographs)
+                dE += F_mean[i] * (zp1[i] - zhi[0]) - F_in[i] * (z - zhi[0])
+                zhi[2], zhi[1], zhi[0] = zhi[1], zhi[0], z
+                vhi[2], vhi[1], vhi[0] = vhi[1], vhi[0], v
+                Fhi[2], Fhi[1], Fhi[0] = Fhi[1], Fhi[0], F_in[i] if scheme != "jacobi" \
+                    else F_mean[i]
+            guard.coupling_energy(dE)
+            n_hist = min(n_hist + 1, 3)
+            # x1: where the last sub-step put the heads, so the row reads the wire there
+            row = rows.next()
+            _record(row, setup, stepper, (k + 1) * H, x1, F_end, F_in, zs, vs, span, stagger)
+            check_row(guards, row)
+            if (k + 1) % state_every == 0:
+                guard.check_state(stepper.u)
+            if progress is not None and (k + 1) % 250 == 0:
+                progress(k + 1)
+        guard.check_state(stepper.u)  # the last partial interval too
+        completed = True
+    except PcsimError as exc:
+        if who is not None and P > 1:
+            _name_fault(exc, labels[who])
+        raise locate(exc, k * H, kin.position(k * H), H)
+    finally:
+        rows.flush()
+        wall = time.perf_counter() - t_wall
+    return RunResult(columns=cols, data=rows.data[:rows.n], wall_s=wall, scheme=scheme,
+                     macro_step_s=H, time_step_s=dt, extrapolation_order=order,
+                     completed=completed,
+                     iterations_mean=iters_total / max(n_macro, 1),
+                     not_converged_steps=not_conv,
+                     info={"active_set_failures": stepper.active_set_failures,
+                           "coupling_energy_J": guard.energy_J,
+                           "coupling_energy_window_max_J": guard.window_max_J},
+                     pantograph_names=tuple(names))
+
+
+class _CatenaryMacro:
+    """The catenary over one macro step, for P pantographs (preallocated per-step lists).
+
+    Called as ``(t_k, F_start, zh, vh, n_hist, order, end)``; returns, one item per
+    pantograph, the trapezoidal mean force, the end force, the head's end position and the
+    head displacement given to the catenary at the end. The head motion at each sub-step is
+    extrapolated from the FMU's history, or, when ``end[i] = (z, v)`` is known
+    (iterations), interpolated linearly towards it."""
+
+    def __init__(self, stepper: Stepper, kin: Kinematics, offs: list[float], dt: float,
+                 m: int):
+        self.stepper, self.kin, self.offs, self.dt, self.m = stepper, kin, offs, dt, m
+        self.P = len(offs)
+        self._xs, self._zp, self._vp = [0.0] * self.P, [0.0] * self.P, [0.0] * self.P
+
+    def __call__(self, t_k, F_start, zh, vh, n_hist, order, end):
+        stepper, kin, offs, dt, m, P = self.stepper, self.kin, self.offs, self.dt, self.m, \
+            self.P
+        xs, zp, vp = self._xs, self._zp, self._vp
+        rp = range(P)
+        acc = [0.5 * f for f in F_start]
+        F = list(F_start)
+        for i in rp:
+            zp[i] = zh[i][0]
+        for j in range(1, m + 1):
+            s = j / m
+            for i in rp:
+                zhi, vhi = zh[i], vh[i]
+                if end is None:
+                    zp[i] = _extrapolate(zhi[0], zhi[1], zhi[2], n_hist, order, s)
+                    vp[i] = _extrapolate(vhi[0], vhi[1], vhi[2], n_hist, order, s)
+                else:
+                    zp[i] = zhi[0] + s * (end[i][0] - zhi[0])
+                    vp[i] = vhi[0] + s * (end[i][1] - vhi[0])
+            x = kin.position(t_k + j * dt)
+            if P == 1:
+                xs[0] = x
+                F[0] = stepper.step(x_m=x, z_head=zp[0], v_head=vp[0])
+            else:
+                for i in rp:
+                    xs[i] = x - offs[i]
+                F = stepper.step_contacts(xs, zp, vp).tolist()
+            w = 1.0 if j < m else 0.5
+            for i in rp:
+                acc[i] += w * F[i]
+        return [a / m for a in acc], F, list(xs), list(zp)

@@ -1,0 +1,300 @@
+"""A run's set-up, shared by the co-simulation and the monolithic reference: the model and
+its static states, the pantographs and their kinematics, the columns and the row recording.
+
+Several pantographs run as one train: the leading one's motion is ``setup.kin``, and
+pantograph i, ``offset_m`` behind it, is at ``kin.position(t) - offset_m``.
+``simulation.start_position_m`` is where the rearmost starts; the run ends when the rearmost
+leaves the evaluation window.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from catenary_fe.dynamic import Stepper, contact_row, row_dofs
+from catenary_fe.errors import InputError
+from catenary_fe.kinematics import Kinematics
+from catenary_fe.mesh import W_C
+from catenary_fe.model import CatenaryModel
+from catenary_fe.static import solve_static, static_catenary
+
+from ..guards import RunGuard, bounds_for
+from ..scenario import Scenario, _check_pantographs, pantograph_sections
+
+
+def lateral_position(x_m: np.ndarray | float, span_m: float, stagger_m: float):
+    """Zig-zag of the contact wire: +stagger at even supports, -stagger at odd ones, linear
+    in between (m). Scalars stay Python floats: the master calls this every step."""
+    if isinstance(x_m, float):
+        s = x_m / span_m
+        i = math.floor(s)
+        return stagger_m * (1.0 if i % 2 == 0 else -1.0) * (1.0 - 2.0 * (s - i))
+    s = np.asarray(x_m, dtype=float) / span_m
+    i = np.floor(s)
+    sign = np.where(i % 2 == 0, 1.0, -1.0)
+    return stagger_m * sign * (1.0 - 2.0 * (s - i))
+
+
+# ---------------------------------------------------------------------------- set-up
+
+@dataclass(frozen=True)
+class PantographRun:
+    """One pantograph of a run. ``name`` prefixes its columns when the run has several;
+    ``offset_m`` is its distance behind the leading pantograph (0 for the leading one);
+    ``z_head0_m`` its head position in the raised static state (same frame as the wire)."""
+
+    name: str
+    offset_m: float
+    static_force_N: float
+    z_head0_m: float
+
+
+@dataclass
+class RunSetup:
+    """Everything built once before a run and shared by the co-simulation and the
+    monolithic reference: the model, its static states and the run's timing.
+
+    ``pantographs`` lists the run's pantographs, leading first; ``kin`` is the leading
+    one's motion (a pantograph ``offset_m`` behind it is at ``kin.position(t) - offset_m``);
+    ``z_head0_m`` is the leading pantograph's head position; ``x_end_m`` is where the
+    leading one is at ``t_end_s`` (the farthest any head goes; the rearmost is then
+    ``x_end_m - max offset``, past the evaluation window); ``f_lift`` holds every
+    pantograph's static force at its start position."""
+
+    scenario: Scenario
+    model: CatenaryModel
+    u_gravity: np.ndarray  # static state under gravity (step 1 of the paper's procedure)
+    u_lift: np.ndarray  # static state with the raised pantograph pressing (step 2)
+    f_lift: np.ndarray  # the pantograph's static force on the wire in that state
+    z_head0_m: float  # head position of that state (same frame as the wire)
+    kin: Kinematics
+    t_end_s: float
+    x_end_m: float
+    window_m: tuple[float, float]
+    support_dofs: np.ndarray
+    support_x_m: np.ndarray
+    u_gravity_supports: np.ndarray  # contact wire at the supports, gravity only
+    pantographs: tuple[PantographRun, ...] = ()
+
+    def __post_init__(self):
+        if not self.pantographs:  # one pantograph: the scenario's [pantograph]
+            self.pantographs = (PantographRun("pantograph", 0.0,
+                                              self.scenario.pantograph.static_force_N,
+                                              self.z_head0_m),)
+
+
+
+
+def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
+    """Static states and kinematics of the paper's four-step procedure.
+
+    1. gravity only: the static catenary (presag);
+    2. the pantographs raised: static equilibrium with every static force acting at its
+       pantograph's start position, one static solve (each head then sits ``F_s/k_contact``
+       above the wire under it); the stagger only sets the lateral contact position in this
+       planar model;
+    3. settling at standstill for ``settle_s`` (dynamic, in the run);
+    4. the run, reaching full speed over ``ramp_s``.
+    """
+    from ..sizing import check_fits, rows_for
+
+    cat, sim = sc.catenary, sc.simulation
+    v_kmh = sim.speed_kmh if speed_kmh is None else speed_kmh
+    if not v_kmh > 0:
+        raise InputError(f"speed must be > 0 km/h, got {v_kmh}")
+    if sc.pantographs:  # a Scenario built in code skips the loader's checks
+        problems = _check_pantographs(sc)
+        if problems:
+            raise InputError([f"{sc.source}: {q}" for q in problems])
+    pans = pantograph_sections(sc)
+    lead = max(off for _, off, _ in pans)
+    x0 = sim.start_position_m + lead  # the leading pantograph's start
+    kin = Kinematics(x0, v_kmh / 3.6, sim.settle_s, sim.ramp_s)
+    window = ((sim.eval_first_span - 1) * cat.span_m, sim.eval_last_span * cat.span_m)
+    line_end = cat.length_m
+    # run the rearmost a tenth of a span past the window, so the last arm's uplift peak is
+    # seen (the leading one is then its offset further on: checked against the line's end)
+    x_end = min(window[1] + 0.1 * cat.span_m, line_end - 2 * cat.element_length_m) + lead
+    H = sim.macro_step_s
+    t_end = math.ceil(kin.time_at(x_end) / H) * H
+    # sized before the model is built: a run that cannot fit is an input error, not a
+    # MemoryError after minutes of assembly
+    check_fits(length_m=line_end, element_length_m=cat.element_length_m,
+               n_spans=cat.n_spans, droppers_per_span=cat.n_droppers,
+               n_supports=cat.n_spans + 1, n_rows=rows_for(t_end, H),
+               n_base_columns=1 + len(PANTOGRAPH_COLUMNS) * len(pans),
+               time_step_s=sim.time_step_s)
+    model, st, _ = static_catenary(cat)
+    f = np.zeros(model.n_dof)
+    rows = []
+    for _, off, pan in pans:
+        first, vals = contact_row(cat.element_length_m, model.mesh.n_elements, x0 - off)
+        idx = row_dofs(first)
+        f[idx] += pan.static_force_N * vals
+        rows.append((idx, vals))
+    lift = solve_static(model, f_ext=f)
+    runs = []
+    for (name, off, pan), (idx, vals) in zip(pans, rows):
+        z_wire0 = float(vals @ lift.u[idx])
+        runs.append(PantographRun(name, off, pan.static_force_N,
+                                  z_wire0 + pan.static_force_N / sc.contact.stiffness_N_m))
+    sup = model.mesh.support_nodes
+    return RunSetup(scenario=sc, model=model, u_gravity=st.u, u_lift=lift.u, f_lift=f,
+                    z_head0_m=runs[0].z_head0_m,
+                    kin=kin, t_end_s=t_end, x_end_m=x_end, window_m=window,
+                    support_dofs=model.mesh.dof(sup, W_C),
+                    support_x_m=sup * cat.element_length_m,
+                    u_gravity_supports=st.u[model.mesh.dof(sup, W_C)],
+                    pantographs=tuple(runs))
+
+# ---------------------------------------------------------------------------- recording
+
+BASE_COLUMNS = ["t_s", "x_m", "contact_force_N", "force_to_pantograph_N", "head_z_m",
+                "head_v_m_s", "wire_z_m", "lateral_m"]
+PANTOGRAPH_COLUMNS = BASE_COLUMNS[1:]  # one set per pantograph; t_s and the uplift are shared
+
+
+def pantograph_column(names, i: int, column: str) -> str:
+    """Name of pantograph ``i``'s ``column`` (one of :data:`PANTOGRAPH_COLUMNS`) in a run of
+    the pantographs ``names``: as it is with one pantograph, so one-pantograph runs keep
+    their columns, and ``"NAME.column"`` with several (e.g. ``trailing.contact_force_N``)."""
+    if column not in PANTOGRAPH_COLUMNS:
+        raise KeyError(f"{column!r} is not a pantograph column ({', '.join(PANTOGRAPH_COLUMNS)})")
+    return column if len(names) == 1 else f"{names[i]}.{column}"
+
+
+def columns_for(setup: RunSetup) -> list[str]:
+    """t_s, each pantograph's :data:`PANTOGRAPH_COLUMNS`, then the uplift at each support."""
+    names = [p.name for p in setup.pantographs]
+    n = len(setup.support_x_m)
+    return (["t_s"] + [pantograph_column(names, i, c) for i in range(len(names))
+                       for c in PANTOGRAPH_COLUMNS]
+            + [f"uplift_support_{i:02d}_mm" for i in range(n)])
+
+
+@dataclass
+class RunResult:
+    """Time series of a run (one row per macro step) and its bookkeeping."""
+
+    columns: list[str]
+    data: np.ndarray  # (n_rows, n_columns)
+    wall_s: float
+    scheme: str
+    macro_step_s: float
+    time_step_s: float
+    extrapolation_order: int
+    completed: bool = True
+    iterations_mean: float = 1.0
+    not_converged_steps: int = 0
+    info: dict = field(default_factory=dict)  # e.g. active_set_failures of the stepper
+    pantograph_names: tuple[str, ...] = ("pantograph",)  # leading first
+
+    def col(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
+
+    def pcol(self, i: int, column: str) -> np.ndarray:
+        """Pantograph ``i``'s ``column`` (see :func:`pantograph_column`)."""
+        return self.col(pantograph_column(self.pantograph_names, i, column))
+
+    @property
+    def uplift_mm(self) -> np.ndarray:
+        i = 1 + len(PANTOGRAPH_COLUMNS) * len(self.pantograph_names)
+        return self.data[:, i:]
+
+
+# Finished rows go to the sink (the run folder) at least this often in simulated time, so a
+# killed process leaves its rows up to the last 0.1 s on disk.
+SINK_INTERVAL_S = 0.1
+
+
+class _Rows:
+    """Preallocated rows, handed to an optional sink (the run folder writer) in blocks of
+    ``block`` rows (one per :data:`SINK_INTERVAL_S` of simulated time from :func:`_start`)."""
+
+    def __init__(self, n_rows: int, n_cols: int, sink: Callable[[np.ndarray], None] | None,
+                 block: int = 100):
+        self.data = np.full((n_rows, n_cols), np.nan)
+        self.n = 0
+        self._sink, self._block, self._sent = sink, block, 0
+
+    def next(self) -> np.ndarray:
+        """The next row to fill; finished rows go to the sink in blocks before it."""
+        if self._sink is not None and self.n - self._sent >= self._block:
+            self.flush()
+        row = self.data[self.n]
+        self.n += 1
+        return row
+
+    def flush(self) -> None:
+        if self._sink is not None and self.n > self._sent:
+            self._sink(self.data[self._sent:self.n])
+            self._sent = self.n
+
+
+def _record(row, setup: RunSetup, stepper: Stepper, t, xs, Fs, F_ins, zs, vs, span_m,
+            stagger):
+    """One row: t, then each pantograph's :data:`PANTOGRAPH_COLUMNS` (from the lists
+    ``xs``, ``Fs``, ``F_ins``, ``zs``, ``vs``, one item per pantograph), then the uplift."""
+    row[0] = t
+    j = 1
+    for i in range(len(xs)):
+        x = xs[i]
+        row[j] = x
+        row[j + 1] = Fs[i]
+        row[j + 2] = F_ins[i]
+        row[j + 3] = zs[i]
+        row[j + 4] = vs[i]
+        row[j + 5] = stepper.wire_z(x)
+        row[j + 6] = lateral_position(x, span_m, stagger)
+        j += 7
+    up = row[j:]
+    np.subtract(stepper.u[setup.support_dofs], setup.u_gravity_supports, out=up)
+    up *= 1e3
+
+
+def new_stepper(setup: RunSetup) -> Stepper:
+    """The catenary stepper at the raised static state (factorises the dynamic matrix)."""
+    sc = setup.scenario
+    return Stepper(setup.model, sc.simulation.time_step_s, setup.u_lift, contact=sc.contact,
+                   f0=setup.f_lift)
+
+
+def _start(setup: RunSetup, H: float, sink,
+           stepper: Stepper | None = None) -> tuple[Stepper, _Rows, list[str]]:
+    """The stepper at the raised static state and the row store, for either run path.
+    A given ``stepper`` (from :func:`new_stepper`, restored to its first state) is reused,
+    so repeated runs on the same set-up skip the factorisation."""
+    if stepper is None:
+        stepper = new_stepper(setup)
+    cols = columns_for(setup)
+    block = max(1, int(SINK_INTERVAL_S / H + 1e-9))
+    return stepper, _Rows(int(round(setup.t_end_s / H)) + 1, len(cols), sink, block), cols
+
+
+
+
+def _guards(setup: RunSetup, H: float, sources) -> tuple[list[RunGuard], RunGuard]:
+    """One guard per pantograph (its bounds from its own static force, its messages naming
+    it) and the guard of the coupling energy and the catenary state, whose energy bound
+    follows from the static forces summed (the same guard when there is one pantograph)."""
+    enc = setup.scenario.catenary.encumbrance_m
+    per = [RunGuard(bounds_for(p.static_force_N, enc), p.z_head0_m, H, src)
+           for p, src in zip(setup.pantographs, sources)]
+    if len(per) == 1:
+        return per, per[0]
+    total = sum(p.static_force_N for p in setup.pantographs)
+    return per, RunGuard(bounds_for(total, enc), setup.z_head0_m, H, "the pantographs")
+
+
+def check_row(guards: list[RunGuard], row) -> None:
+    """Each pantograph's guard on its part of the row (its columns start at 1 + 7 i, where
+    :meth:`RunGuard.check_step` reads a one-pantograph row's)."""
+    if len(guards) == 1:
+        guards[0].check_step(row)
+        return
+    for i, g in enumerate(guards):
+        g.check_step(row[7 * i:])
