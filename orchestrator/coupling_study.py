@@ -35,6 +35,9 @@ def coupling_study(sc: Scenario, *, speed_kmh: float, multiples: list[int],
                    schemes: list[tuple[str, int]] = DEFAULT_SCHEMES,
                    fmu_override: str | None = None, log=None) -> dict:
     """Run the study; ``multiples`` are the macro steps as multiples of the time step."""
+    from .scenario import one_pantograph
+
+    one_pantograph(sc, "pcsim coupling-study")
     dt = sc.simulation.time_step_s
     setup = prepare(sc, speed_kmh)
     ref = run_monolithic(setup, record_every_s=dt)

@@ -300,6 +300,9 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     if any(k == SPEED_KEY for k, _ in axes[:-1]):  # speed last: the plot's x axis
         axes = [a for a in axes if a[0] != SPEED_KEY] + [a for a in axes if a[0] == SPEED_KEY]
     points = build_points(base, axes)
+    from .scenario import one_pantograph
+
+    one_pantograph(base, "pcsim sweep")  # each point's worker opens one FMU
     swept = [k for k, _ in axes]
     fmus = _resolve_fmus(points, fmu_override, reference)
     out_dir = Path(out_dir).resolve()

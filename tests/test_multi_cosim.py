@@ -126,3 +126,20 @@ def test_inputs_of_both_pantographs_reported_together():
         check_run_inputs(apply_overrides(scenario(),
                                          {"effects.wire_irregularity.amplitude_m": 0.001}))
     assert any("effects: [effects] supports one pantograph" in p for p in e.value.problems)
+
+
+@pytest.mark.parametrize("args, what", [
+    (["sweep", "{s}", "--speeds", "250", "300", "--out", "{o}"], "pcsim sweep"),
+    (["synth-measurement", "{s}", "--speeds", "250", "--out", "{o}"],
+     "pcsim synth-measurement"),
+    (["export-ssp", "{s}", "--out", "{o}/x.ssp"], "export-ssp"),
+    (["build-fmu", "--kind", "catenary", "{s}", "--out", "{o}"], "build-fmu --kind catenary"),
+    (["coupling-study", "{s}"], "pcsim coupling-study"),
+    (["validate", "--case", "paper", "--set", "pantographs=[{{offset_m=0}}, {{offset_m=50}}]",
+      "--out", "{o}"], "pcsim validate"),
+])
+def test_one_pantograph_commands_refuse_several_cleanly(run_cli, tmp_path, args, what):
+    s = ROOT / "scenarios" / "two_pantographs.toml"
+    code, out, err = run_cli(*[a.format(s=s, o=tmp_path) for a in args])
+    assert code == 2 and "Traceback" not in err
+    assert f"{what} supports one pantograph" in err, err

@@ -24,6 +24,9 @@ def calibrate(data: MeasuredData, sc: Scenario, fmu_path: Path, out_dir: Path,
               say: Callable[[str], None] = lambda m: None) -> dict:
     """Calibrate ``sc`` against ``data``; writes ``out_dir`` and returns calibration.json's
     content."""
+    from ..scenario import one_pantograph
+
+    one_pantograph(sc, "pcsim calibrate")  # one measured pantograph, one set of effects
     t0 = time.perf_counter()
     sim = Simulator(sc, fmu_path)
     series = data.series

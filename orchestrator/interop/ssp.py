@@ -65,6 +65,9 @@ def _pantograph_interface(sc) -> dict[str, str]:
 
 def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
     """Write the scenario's coupled system as an SSP package; returns its path."""
+    from ..scenario import one_pantograph
+
+    one_pantograph(sc, "export-ssp")  # the system has one pantograph component
     from pyssp_standard.common_content_ssc import Annotation, TypeReal
     from pyssp_standard.parameter_types import ParameterType
     from pyssp_standard.ssd import (Component, Connection, Connector, DefaultExperiment,

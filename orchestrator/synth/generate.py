@@ -155,6 +155,9 @@ def synthesize(sc: Scenario, speeds_kmh: list[float], effects: dict[str, dict[st
     Everything that can be wrong with the input is checked before anything is simulated
     or written: speeds, sensor settings, effects against the line, the truth scenario.
     """
+    from ..scenario import one_pantograph
+
+    one_pantograph(sc, "pcsim synth-measurement")  # the synthetic truth is one 3-DOF pantograph
     problems = check_request(speeds_kmh, sensor) + check_effects_fit(effects,
                                                                      sc.catenary.span_m)
     line = sc.catenary.n_spans * sc.catenary.span_m

@@ -81,9 +81,12 @@ def en50318_case(ctx: dict) -> dict:
 
 
 def _load(scen: str, overrides: dict):
+    from ..scenario import one_pantograph
     from .tasks import load
 
-    return load(scen, overrides)
+    sc = load(scen, overrides)
+    one_pantograph(sc, "pcsim validate")  # the cases' references are one pantograph's
+    return sc
 
 
 def paper_case(ctx: dict) -> dict:
