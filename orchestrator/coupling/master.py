@@ -39,7 +39,7 @@ from catenary_fe.kinematics import Kinematics
 from catenary_fe.kinematics import extrapolate as _extrapolate
 
 from ..guards import locate
-from .setup import RunResult, RunSetup, _guards, _record, _start, check_row
+from .setup import RunResult, RunSetup, _guards, _Observer, _start
 
 
 class PantographPort(Protocol):
@@ -126,8 +126,7 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
     n_macro = int(round(setup.t_end_s / H))
     stepper, rows, cols = _start(setup, H, sink, stepper)
     guards, guard = _guards(setup, H, sources if P == 1 else labels)
-    state_every = guard.state_every
-    span, stagger = sc.catenary.span_m, sc.catenary.stagger_m
+    obs = _Observer(setup, stepper, rows, guards, guard, progress)
     kin = setup.kin
     rp = range(P)
     zs, vs = [0.0] * P, [0.0] * P
@@ -141,9 +140,6 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
     F_end = [p.static_force_N for p in setup.pantographs]
     F_in = list(F_end)
     x0 = kin.position(0.0)
-    row = rows.next()
-    _record(row, setup, stepper, 0.0, [x0 - o for o in offs], F_end, F_in, zs, vs, span,
-            stagger)
     iters_total, not_conv = 0, 0
     tol, max_it = sim.tolerance_N, sim.max_iterations
     t_wall = time.perf_counter()
@@ -152,7 +148,7 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
     who = None  # the pantograph whose FMU is being called (names its faults)
     macro = _CatenaryMacro(stepper, kin, offs, dt, m)
     try:
-        check_row(guards, row)
+        obs.row(0, H, [x0 - o for o in offs], F_end, F_in, zs, vs)
         for k in range(n_macro):
             t_k = k * H
             if scheme == "jacobi":
@@ -229,13 +225,7 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
             guard.coupling_energy(dE)
             n_hist = min(n_hist + 1, 3)
             # x1: where the last sub-step put the heads, so the row reads the wire there
-            row = rows.next()
-            _record(row, setup, stepper, (k + 1) * H, x1, F_end, F_in, zs, vs, span, stagger)
-            check_row(guards, row)
-            if (k + 1) % state_every == 0:
-                guard.check_state(stepper.u)
-            if progress is not None and (k + 1) % 250 == 0:
-                progress(k + 1)
+            obs.row(k + 1, H, x1, F_end, F_in, zs, vs)
         guard.check_state(stepper.u)  # the last partial interval too
         completed = True
     except PcsimError as exc:

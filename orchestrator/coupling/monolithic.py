@@ -19,7 +19,7 @@ from catenary_fe.errors import InputError, PcsimError
 
 from ..guards import locate
 from ..scenario import Scenario, pantograph_sections
-from .setup import RunResult, RunSetup, _guards, _record, _start, check_row
+from .setup import RunResult, RunSetup, _guards, _Observer, _start
 
 
 def reference_pantograph(sc: Scenario, purpose: str = "the monolithic reference needs the "
@@ -121,20 +121,17 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
     stepper, rows, cols = _start(setup, H, sink)
     guards, guard = _guards(setup, H, ["the monolithic pantograph"] if P == 1 else
                             [f"the monolithic pantograph {n}" for n in names])
-    state_every = guard.state_every
-    span, stagger = sc.catenary.span_m, sc.catenary.stagger_m
+    obs = _Observer(setup, stepper, rows, guards, guard, progress)
     kin = setup.kin
     F = [run.static_force_N for run in setup.pantographs]
     xs, zf, vf = [0.0] * P, [0.0] * P, [0.0] * P
     x = kin.position(0.0)
-    row = rows.next()
-    _record(row, setup, stepper, 0.0, [x - o for o in offs], F, F,
-            [pn.y[0] for pn in pans], [pn.yv[0] for pn in pans], span, stagger)
     t_wall = time.perf_counter()
     completed = False
     k = 0
     try:
-        check_row(guards, row)
+        obs.row(0, H, [x - o for o in offs], F, F, [pn.y[0] for pn in pans],
+                [pn.yv[0] for pn in pans])
         for k in range(n_macro):
             acc = [0.5 * f for f in F]
             for j in range(1, m + 1):
@@ -151,14 +148,8 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
                 for i in rp:
                     pans[i].finish(F[i])
                     acc[i] += w * F[i]
-            row = rows.next()
-            _record(row, setup, stepper, (k + 1) * H, xs, F, [a / m for a in acc],
-                    [pn.y[0] for pn in pans], [pn.yv[0] for pn in pans], span, stagger)
-            check_row(guards, row)
-            if (k + 1) % state_every == 0:
-                guard.check_state(stepper.u)
-            if progress is not None and (k + 1) % 250 == 0:
-                progress(k + 1)
+            obs.row(k + 1, H, xs, F, [a / m for a in acc], [pn.y[0] for pn in pans],
+                    [pn.yv[0] for pn in pans])
         guard.check_state(stepper.u)  # the last partial interval too
         completed = True
     except PcsimError as exc:

@@ -290,6 +290,32 @@ def _guards(setup: RunSetup, H: float, sources) -> tuple[list[RunGuard], RunGuar
     return per, RunGuard(bounds_for(total, enc), setup.z_head0_m, H, "the pantographs")
 
 
+class _Observer:
+    """What a run loop hands on after each macro step: the row into the store, each
+    pantograph's guard on it, then the periodic state and energy check and the progress
+    (the recording is attached to the loop, not written into it)."""
+
+    def __init__(self, setup: RunSetup, stepper: Stepper, rows: "_Rows",
+                 guards: list[RunGuard], guard: RunGuard,
+                 progress: Callable[[int], None] | None):
+        self.setup, self.stepper, self.rows = setup, stepper, rows
+        self.guards, self.guard, self.progress = guards, guard, progress
+        sc = setup.scenario
+        self.span, self.stagger = sc.catenary.span_m, sc.catenary.stagger_m
+
+    def row(self, k: int, H: float, xs, Fs, F_ins, zs, vs) -> None:
+        """Record and check the row after macro step k (k = 0: the initial state)."""
+        row = self.rows.next()
+        _record(row, self.setup, self.stepper, k * H, xs, Fs, F_ins, zs, vs, self.span,
+                self.stagger)
+        check_row(self.guards, row)
+        if k:
+            if k % self.guard.state_every == 0:
+                self.guard.check_state(self.stepper.u)
+            if self.progress is not None and k % 250 == 0:
+                self.progress(k)
+
+
 def check_row(guards: list[RunGuard], row) -> None:
     """Each pantograph's guard on its part of the row (its columns start at 1 + 7 i, where
     :meth:`RunGuard.check_step` reads a one-pantograph row's)."""
