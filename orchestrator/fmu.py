@@ -32,6 +32,7 @@ from fmpy import fmi2
 from fmpy.fmi1 import FMICallException
 
 from catenary_fe.errors import InputError, PcsimError
+from orchestrator.interrupts import fmu_call
 from orchestrator.scenario import FmuMapping, close_matches
 
 log = logging.getLogger("pcsim.fmu")
@@ -536,7 +537,8 @@ class CoSimFMU:
     def _call(self, function: str, t: float, *args: Any) -> None:
         """A setup-time FMI call through fmpy, turning failures into FmuError."""
         try:
-            st = getattr(self._fmu, function)(*args)
+            with fmu_call:
+                st = getattr(self._fmu, function)(*args)
         except FMICallException as exc:
             raise self._error(function, exc.status, t) from None
         if st == fmi2.fmi2Warning:
@@ -564,7 +566,8 @@ class CoSimFMU:
                 # behind a Fatal status, unless debug logging is on; with no category filter,
                 # since it logs that text under the empty category. OK-status messages are
                 # only logged at DEBUG level here.
-                self._fmu.instantiate(callbacks=self._cb, loggingOn=True)
+                with fmu_call:
+                    self._fmu.instantiate(callbacks=self._cb, loggingOn=True)
             except Exception:
                 raise self._error("fmi2Instantiate", -1, t0_s,
                                   "the FMU returned no instance") from None
@@ -611,7 +614,8 @@ class CoSimFMU:
         """Set the contact force (N, compressive positive) for the next step."""
         self._val_in[0] = F_N * self._fc_per_N
         try:
-            st = self._set_real(self._component, self._vr_in, 1, self._val_in)
+            with fmu_call:
+                st = self._set_real(self._component, self._vr_in, 1, self._val_in)
         except FMICallException as exc:
             raise self._error("fmi2SetReal", exc.status, self._t) from None
         if st:
@@ -621,7 +625,8 @@ class CoSimFMU:
         """Advance the FMU from ``t_s`` by ``h_s`` (s)."""
         self._t = t_s
         try:
-            st = self._do_step(self._component, t_s, h_s, self._no_set_prior)
+            with fmu_call:
+                st = self._do_step(self._component, t_s, h_s, self._no_set_prior)
         except FMICallException as exc:
             raise self._error("fmi2DoStep", exc.status, t_s, f"step h = {h_s:g} s") from None
         if st:
@@ -638,7 +643,8 @@ class CoSimFMU:
             otherwise read as "no contact"); ``variable`` and ``role`` name the output.
         """
         try:
-            st = self._get_real(self._component, self._vr_out, 2, self._val_out)
+            with fmu_call:
+                st = self._get_real(self._component, self._vr_out, 2, self._val_out)
         except FMICallException as exc:
             raise self._error("fmi2GetReal", exc.status, self._t) from None
         if st:
@@ -679,7 +685,8 @@ class CoSimFMU:
         self._require_state()
         state = fmi2.fmi2FMUstate()
         try:
-            self._fmu.fmi2GetFMUstate(self._component, ctypes.byref(state))
+            with fmu_call:
+                self._fmu.fmi2GetFMUstate(self._component, ctypes.byref(state))
         except FMICallException as exc:
             raise self._error("fmi2GetFMUstate", exc.status, self._t) from None
         self._states.append(state)
@@ -690,7 +697,8 @@ class CoSimFMU:
         """Restore a state saved by :meth:`get_state`."""
         self._require_state()
         try:
-            self._fmu.fmi2SetFMUstate(self._component, s)
+            with fmu_call:
+                self._fmu.fmi2SetFMUstate(self._component, s)
         except FMICallException as exc:
             raise self._error("fmi2SetFMUstate", exc.status, self._t) from None
         self._t = self._state_t.get(id(s), self._t)
@@ -702,7 +710,8 @@ class CoSimFMU:
         self._states.remove(s)
         self._state_t.pop(id(s), None)
         try:
-            self._fmu.fmi2FreeFMUstate(self._component, ctypes.byref(s))
+            with fmu_call:
+                self._fmu.fmi2FreeFMUstate(self._component, ctypes.byref(s))
         except FMICallException as exc:
             raise self._error("fmi2FreeFMUstate", exc.status, self._t) from None
 
@@ -722,25 +731,31 @@ class CoSimFMU:
             return
         self._unbind()
         try:
-            if self._component is not None and not self._fatal:
-                for s in self._states:
-                    try:
-                        fmu.fmi2FreeFMUstate(self._component, ctypes.byref(s))
-                    except FMICallException:
-                        pass
-                self._states.clear()
-                if self._initialised:
-                    try:
-                        fmu.fmi2Terminate(self._component)
-                    except FMICallException as exc:
-                        log.warning("%s: fmi2Terminate failed with status %d", self.path.name,
-                                    exc.status)
-                fmu.fmi2FreeInstance(self._component)
-            self._component = None
-            fmu.freeLibrary()
+            with fmu_call:  # an FMU's own teardown code runs to its end too
+                self._teardown(fmu)
         finally:
             _instances.pop(self._env_id, None)
             self._remove_unzip()
+
+    def _teardown(self, fmu) -> None:
+        """fmi2FreeFMUstate, fmi2Terminate and fmi2FreeInstance as far as allowed, then
+        unload the library."""
+        if self._component is not None and not self._fatal:
+            for s in self._states:
+                try:
+                    fmu.fmi2FreeFMUstate(self._component, ctypes.byref(s))
+                except FMICallException:
+                    pass
+            self._states.clear()
+            if self._initialised:
+                try:
+                    fmu.fmi2Terminate(self._component)
+                except FMICallException as exc:
+                    log.warning("%s: fmi2Terminate failed with status %d", self.path.name,
+                                exc.status)
+            fmu.fmi2FreeInstance(self._component)
+        self._component = None
+        fmu.freeLibrary()
 
     def _remove_unzip(self) -> None:
         if self._own_unzip:

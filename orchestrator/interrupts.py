@@ -1,4 +1,4 @@
-"""SIGTERM handled like Ctrl-C: the run's files are closed, its summary marked interrupted.
+"""Ctrl-C and SIGTERM end a run cleanly: its files closed, its summary marked interrupted.
 
 Python turns SIGINT into :class:`KeyboardInterrupt` but lets SIGTERM (what ``kill``, batch
 schedulers and container runtimes send) end the process at once, skipping every
@@ -7,6 +7,14 @@ buffer would be lost and the FMU's extraction folder left in /tmp.
 :func:`sigterm_as_interrupt` raises :class:`Terminated`, a ``KeyboardInterrupt``, instead,
 so the same clean-up paths serve both; the CLI exits 143 (128 + SIGTERM) for it and 130
 for Ctrl-C, as shells do.
+
+Neither may be raised *inside* an FMU. A pythonfmu FMU runs its model in this interpreter,
+so a Python signal handler that raises while the FMU's code runs raises inside that code;
+pythonfmu reports the exception as the call's Fatal status, and a Ctrl-C became a "failed"
+run (exit 1) with a dead FMU instead of an interrupted one (exit 130). Every FMI call pcsim
+makes into an in-process FMU is therefore wrapped in :data:`fmu_call` (a re-entrant
+context, two integer operations): a signal that arrives inside is recorded, the call
+finishes normally, and the interrupt is raised as the call returns, from pcsim's own code.
 """
 
 from __future__ import annotations
@@ -15,7 +23,7 @@ import contextlib
 import signal
 import threading
 
-__all__ = ["Terminated", "sigterm_as_interrupt", "exit_code_for", "signal_name"]
+__all__ = ["Terminated", "sigterm_as_interrupt", "exit_code_for", "signal_name", "fmu_call"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -24,22 +32,61 @@ class Terminated(KeyboardInterrupt):
     signum = signal.SIGTERM
 
 
-def _raise_terminated(signum, frame):
-    raise Terminated()
+def _interrupt_for(signum: int) -> KeyboardInterrupt:
+    return Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+class _FmuCall:
+    """``with fmu_call:`` around a call into an FMU: SIGINT / SIGTERM arriving inside are
+    held and raised on the way out (see the module docstring). Re-entrant; the handlers
+    that honour it are installed by :func:`sigterm_as_interrupt`."""
+
+    __slots__ = ("depth", "pending")
+
+    def __init__(self):
+        self.depth = 0
+        self.pending = 0  # the signal number held, 0 for none
+
+    def __enter__(self):
+        self.depth += 1
+
+    def __exit__(self, exc_type, exc, tb):
+        self.depth -= 1
+        if self.pending and not self.depth:
+            signum, self.pending = self.pending, 0
+            if exc_type is None:  # an error of the call itself goes first; the signal is lost
+                raise _interrupt_for(signum)
+        return False
+
+
+fmu_call = _FmuCall()
+
+
+def _handler(signum, frame):
+    if fmu_call.depth and not fmu_call.pending:
+        fmu_call.pending = signum
+        return
+    # not in an FMU call, or a second signal while one is held (an FMU that never returns
+    # must not make Ctrl-C useless): raise now
+    fmu_call.pending = 0
+    raise _interrupt_for(signum)
 
 
 @contextlib.contextmanager
 def sigterm_as_interrupt():
-    """Within the block, SIGTERM raises :class:`Terminated`; the previous handler is put
-    back afterwards. Outside the main thread (where Python cannot set handlers) a no-op."""
+    """Within the block, SIGTERM raises :class:`Terminated` and SIGINT
+    :class:`KeyboardInterrupt`, except inside an FMU call (:data:`fmu_call`), where they are
+    held until the call returns; the previous handlers are put back afterwards. Outside the
+    main thread (where Python cannot set handlers) a no-op."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous = {s: signal.signal(s, _handler) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def signal_name(exc: BaseException) -> str:

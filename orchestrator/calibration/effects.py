@@ -30,6 +30,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from catenary_fe.errors import InputError
+from orchestrator.interrupts import fmu_call
 
 from . import params as P
 
@@ -379,7 +380,8 @@ def frame_force_setter(fmu, mapping, key: str = "frame_force",
     vr, scale = [var["value_reference"]], 1.0 / getattr(mapping, f"{key}_scale")
 
     def setter(F_N: float) -> None:
-        raw.setReal(vr, [F_N * scale])
+        with fmu_call:  # a signal inside the FMU's code is raised after it (interrupts)
+            raw.setReal(vr, [F_N * scale])
 
     return setter, ""
 
@@ -394,7 +396,11 @@ def output_getter(fmu, name: str, scale: float) -> Callable[[], float] | None:
     if var is None or var["causality"] != "output" or var["type"] != "Real":
         return None
     vr = [var["value_reference"]]
-    return lambda: raw.getReal(vr)[0] * scale
+
+    def getter() -> float:
+        with fmu_call:
+            return raw.getReal(vr)[0] * scale
+    return getter
 
 
 def wrap(fmu, active: dict[str, dict[str, float]], ctx: PortContext, mapping):

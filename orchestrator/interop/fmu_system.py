@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
+from orchestrator.interrupts import fmu_call
 
 
 @dataclass(frozen=True)
@@ -75,13 +76,16 @@ class SystemFMU:
         self._fmu.exitInitializationMode()
 
     def get(self, vrs: list[int]) -> list[float]:
-        return self._fmu.getReal(vrs)
+        with fmu_call:  # a signal inside the FMU's code is raised after it (interrupts)
+            return self._fmu.getReal(vrs)
 
     def set(self, vrs: list[int], values: list[float]) -> None:
-        self._fmu.setReal(vrs, values)
+        with fmu_call:
+            self._fmu.setReal(vrs, values)
 
     def do_step(self, t: float, h: float) -> None:
-        self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        with fmu_call:
+            self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
 
     def close(self) -> None:
         fmu, self._fmu = getattr(self, "_fmu", None), None

@@ -23,7 +23,7 @@ ROOT = HERE.parents[1]
 #: C fault name -> FAULT_KIND code in panto_fault.c
 C_FAULTS = {"error": 1, "discard": 2, "nan": 3, "inf": 4, "abort": 5, "segv": 6, "hang": 7,
             "fatal": 8}
-PY_FAULTS = ("raise", "discard", "nan", "inf")
+PY_FAULTS = ("raise", "discard", "nan", "inf", "slow")
 
 
 def build_c_fault_fmu(fault: str, out_dir: Path, after_steps: int = 200) -> Path:

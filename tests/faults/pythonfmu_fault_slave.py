@@ -14,7 +14,12 @@ discard
     ``do_step`` logs a reason and returns False (fmi2Discard).
 nan / inf
     the head position becomes NaN / +Inf (status OK: only the master can notice).
+slow
+    ``do_step`` spends 2 ms in the model's own Python code first (a signal sent to pcsim
+    then almost surely lands inside the FMU: tests/test_run_signals.py).
 """
+
+import time
 
 from pythonfmu.enums import Fmi2Status
 
@@ -37,6 +42,10 @@ class PcsimFaultPantograph(Pantograph3DOF):
             where = f"step {self._n_steps} at t = {current_time:.4f} s"
             if FAULT == "raise":
                 raise RuntimeError(f"injected fault: the model raised in {where}")
+            if FAULT == "slow":
+                t_end = time.perf_counter() + 0.002
+                while time.perf_counter() < t_end:  # busy, so the handler runs in here
+                    pass
             if FAULT == "discard":
                 self.log(f"injected fault: the model discards {where}", Fmi2Status.discard)
                 return False
