@@ -24,9 +24,8 @@ ROWS_BEFORE_SIGNAL = 400
 def _start(out: Path, tmp: Path) -> subprocess.Popen:
     env = {**os.environ, "TMPDIR": str(tmp), "PYTHONPATH": str(ROOT)}
     return subprocess.Popen(
-        # the C FMU: a SIGINT that lands inside the pythonfmu FMU's own Python code becomes
-        # that FMU's Fatal status ("failed", exit 1) instead of an interrupt; that race is a
-        # known open problem (closing note), not what this test is about
+        # the C FMU, which has no Python of its own: these tests are about pcsim's handling;
+        # a signal landing inside a pythonfmu FMU is the test further down
         [sys.executable, "-m", "orchestrator.cli", "run", str(ROOT / "scenarios" /
                                                             "vendor_c3dof.toml"),
          "--element-length", "0.25", "--out", str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
