@@ -21,14 +21,15 @@ from orchestrator.results import read_timeseries
 ROWS_BEFORE_SIGNAL = 400
 
 
-def _start(out: Path, tmp: Path) -> subprocess.Popen:
+def _start(out: Path, tmp: Path, *run_args: str) -> subprocess.Popen:
+    """``pcsim run RUN_ARGS`` at 0.25 m in a subprocess; by default the C FMU's scenario,
+    which has no Python of its own: those tests are about pcsim's handling (a signal landing
+    inside a pythonfmu FMU is the test further down)."""
     env = {**os.environ, "TMPDIR": str(tmp), "PYTHONPATH": str(ROOT)}
+    args = run_args or (str(ROOT / "scenarios" / "vendor_c3dof.toml"),)
     return subprocess.Popen(
-        # the C FMU, which has no Python of its own: these tests are about pcsim's handling;
-        # a signal landing inside a pythonfmu FMU is the test further down
-        [sys.executable, "-m", "orchestrator.cli", "run", str(ROOT / "scenarios" /
-                                                            "vendor_c3dof.toml"),
-         "--element-length", "0.25", "--out", str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+        [sys.executable, "-m", "orchestrator.cli", "run", *args, "--element-length", "0.25",
+         "--out", str(out)], cwd=ROOT, env=env, stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
 
 
@@ -50,12 +51,28 @@ def _wait_for_rows(proc: subprocess.Popen, out: Path, n: int, timeout_s: float =
     pytest.fail("the run wrote no rows in time")
 
 
+@pytest.fixture(scope="module")
+def slow_py_fmu(tmp_path_factory):
+    """Our pythonfmu pantograph spending 2 ms of Python in every doStep."""
+    from faults.build import build_py_fault_fmu
+
+    return build_py_fault_fmu("slow", tmp_path_factory.mktemp("slow_fmu"), after_steps=0)
+
+
+@pytest.mark.parametrize("fmu", ["c", "pythonfmu"])
 @pytest.mark.parametrize("sig, code, name", [(signal.SIGINT, 130, "SIGINT"),
                                              (signal.SIGTERM, 143, "SIGTERM")])
-def test_signal_mid_run_closes_the_run_folder(tmp_path, sig, code, name):
+def test_signal_mid_run_closes_the_run_folder(tmp_path, request, fmu, sig, code, name):
+    """With the C FMU (no Python of its own) and with a pythonfmu FMU in pcsim's process
+    that spends most of each macro step in its own Python code, so that the signal lands
+    there: it must not become that FMU's exception (pythonfmu's Fatal status, a "failed"
+    run, exit 1) but an interrupt, raised when the FMU call returns
+    (orchestrator.interrupts.fmu_call)."""
     out, tmp = tmp_path / "runs", tmp_path / "tmp"
     tmp.mkdir()
-    proc = _start(out, tmp)
+    args = () if fmu == "c" else ("--fmu", str(request.getfixturevalue("slow_py_fmu")),
+                                  "--fmu-process", "in")
+    proc = _start(out, tmp, *args)
     run_dir = _wait_for_rows(proc, out, ROWS_BEFORE_SIGNAL)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
@@ -68,38 +85,6 @@ def test_signal_mid_run_closes_the_run_folder(tmp_path, sig, code, name):
     assert len(ts["t_s"]) == summary["rows_written"] > ROWS_BEFORE_SIGNAL
     assert ts["t_s"][-1] < 5.5  # stopped mid-run
     assert not list(tmp.glob("pcsim_fmu_*"))  # the FMU's extraction folder went too
-
-
-@pytest.fixture(scope="module")
-def slow_py_fmu(tmp_path_factory):
-    """Our pythonfmu pantograph spending 2 ms of Python in every doStep."""
-    from faults.build import build_py_fault_fmu
-
-    return build_py_fault_fmu("slow", tmp_path_factory.mktemp("slow_fmu"), after_steps=0)
-
-
-@pytest.mark.parametrize("sig, code, name", [(signal.SIGINT, 130, "SIGINT"),
-                                             (signal.SIGTERM, 143, "SIGTERM")])
-def test_signal_inside_a_pythonfmu_fmu_is_an_interrupt(tmp_path, slow_py_fmu, sig, code, name):
-    """The FMU runs in pcsim's process and spends most of each macro step in its own Python
-    code, so the signal lands there. It must not become the FMU's exception (pythonfmu's
-    Fatal status: a "failed" run, exit 1); the interrupt is raised when the FMU call
-    returns (orchestrator.interrupts.fmu_call)."""
-    out, tmp = tmp_path / "runs", tmp_path / "tmp"
-    tmp.mkdir()
-    env = {**os.environ, "TMPDIR": str(tmp), "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "orchestrator.cli", "run", "--element-length", "0.25",
-         "--fmu", str(slow_py_fmu), "--fmu-process", "in", "--out", str(out)], cwd=ROOT,
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    run_dir = _wait_for_rows(proc, out, 150)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == code, err
-    assert "Traceback" not in err and f"interrupted ({name})" in err
-    summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and summary["signal"] == name
-    assert not list(tmp.glob("pcsim_fmu_*"))
 
 
 def test_sigkill_leaves_the_rows_flushed_so_far(tmp_path):
