@@ -102,11 +102,16 @@ def cmd_run(args) -> dict:
 
 def _add_convergence(summary: dict, fine: dict) -> dict:
     """The coarse run's summary with the comparison to the half-step run, also written to
-    its summary.json (the fine run keeps its own folder and summary)."""
+    its summary.json (the fine run keeps its own folder and summary). With several
+    pantographs each pantograph's statistics are compared (``"pantographs"``, one
+    comparison each, the shared uplift in every one); the verdict is theirs together."""
     from .convergence import compare_statistics
     from .results import write_json
 
-    conv = compare_statistics(summary, fine)
+    if "pantographs" in summary:
+        conv = _compare_per_pantograph(summary, fine, compare_statistics)
+    else:
+        conv = compare_statistics(summary, fine)
     conv["fine_run_dir"] = fine.get("run_dir")
     conv["fine_wall_s"] = fine.get("wall_s")
     summary["convergence"] = conv
@@ -114,8 +119,35 @@ def _add_convergence(summary: dict, fine: dict) -> dict:
     return summary
 
 
+def _compare_per_pantograph(coarse: dict, fine: dict, compare) -> dict:
+    """``compare`` (:func:`orchestrator.convergence.compare_statistics`) per pantograph of
+    two several-pantograph summaries, matched by name; a pantograph missing from, or not
+    reached in, either run cannot be judged (None), nor then can the run."""
+    shared = ("uplift_support_max_mm", "time_step_s", "macro_step_s")
+
+    def flat(s: dict, name: str) -> dict:
+        p = next((q for q in s.get("pantographs", []) if q["name"] == name), {})
+        return {**p, **{k: s[k] for k in shared if k in s}}
+
+    per = []
+    for p in coarse["pantographs"]:
+        c = compare(flat(coarse, p["name"]), flat(fine, p["name"]))
+        per.append({"name": p["name"], **c})
+    verdicts = [c["converged"] for c in per]
+    first = per[0]
+    return {"pantographs": per,
+            "converged": None if any(v is None for v in verdicts) else all(verdicts),
+            "not_converged": [f"{c['name']}: {k}" for c in per for k in c["not_converged"]],
+            **{k: first[k] for k in ("tolerance_pct", "loss_tolerance_pct", "time_step_s",
+                                     "macro_step_s")}}
+
+
 def _fmt(v):
     return "-" if v is None else (f"{v:.1f}" if isinstance(v, float) else str(v))
+
+
+_STAT_ROWS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
+              "loss_of_contact_pct")
 
 
 def table_run(r: dict) -> str:
@@ -132,31 +164,90 @@ def table_run(r: dict) -> str:
         lines.append(f"status: {r['status']}")
     for w in r.get("warnings", []):
         lines.append(f"warning: {w}")
-    if "mean_N" in r:
+    if "pantographs" in r:
+        lines += _table_pantographs(r)
+    elif "mean_N" in r:
         w0, w1 = r["window_m"]
-        rows = [[k, _fmt(r[k]), _fmt(r["unfiltered"][k])] for k in
-                ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
-                 "loss_of_contact_pct")]
+        rows = [[k, _fmt(r[k]), _fmt(r["unfiltered"][k])] for k in _STAT_ROWS]
         lines.append(f"\ncontact force over {w0:g}-{w1:g} m (filtered {r['lowpass_hz']:g} Hz "
                      "/ unfiltered):")
         lines.append(format_table(["statistic", "filtered", "unfiltered"], rows))
-        lines.append("\nuplift at the supports: " + ", ".join(
-            f"{s['x_m']:g} m: {s['max_uplift_mm']:.1f}" for s in r["uplift_per_support"])
-            + " mm")
-        lines.append("\nchecks:")
-        for c in r["criteria"]:
-            mark = {True: "pass", False: "FAIL", None: "n/a"}[c["passed"]]
-            lines.append(f"  {mark:4}  {c['name']} ({c['standard']}): {_fmt(c['value'])} "
-                         f"{c['unit']}, limit {_fmt(c['limit'])}")
+        lines += _table_uplift(r)
+        lines += _table_checks(r["criteria"])
     if "convergence" in r:
         lines.append("\n" + table_convergence(r["convergence"]))
     return "\n".join(lines)
 
 
+def _table_pantographs(r: dict) -> list[str]:
+    """The statistics of several pantographs, a filtered and an unfiltered column each,
+    the worst of each statistic, the shared uplift, and every check."""
+    w0, w1 = r["window_m"]
+    ps = r["pantographs"]
+    lines = ["pantographs, leading first: " + ", ".join(
+        p["name"] + ("" if i == 0 else f" ({p['offset_m']:.1f} m behind)")
+        for i, p in enumerate(ps))]
+    head = ["statistic"]
+    for p in ps:
+        head += [f"{p['name']} filtered", f"{p['name']} unfiltered"]
+    rows = []
+    for k in _STAT_ROWS + ("lateral_max_m", "n_samples"):
+        row = [k]
+        for p in ps:
+            unf = p.get("unfiltered", {})
+            v = p.get(k)
+            row += [f"{v:.3f}" if k == "lateral_max_m" and v is not None else _fmt(v),
+                    _fmt(unf.get(k)) if k in _STAT_ROWS else ""]
+        rows.append(row)
+    lines.append(f"\ncontact force over {w0:g}-{w1:g} m, per pantograph (filtered "
+                 f"{r['lowpass_hz']:g} Hz / unfiltered):")
+    lines.append(format_table(head, rows))
+    for p in ps:
+        if not p["reached"]:
+            lines.append(f"{p['name']}: {p['note']}")
+    if r.get("worst"):
+        lines.append("worst over the pantographs: " + ", ".join(
+            f"{k} {_fmt(w['value'])} ({w['pantograph']})" for k, w in r["worst"].items()))
+    lines += _table_uplift(r)
+    lines += _table_checks(r["criteria"])
+    if "passed" not in r:
+        lines.append("  (not judged as a whole: a pantograph did not reach the window's end)")
+    return lines
+
+
+def _table_uplift(r: dict) -> list[str]:
+    if "uplift_per_support" not in r:
+        return []
+    return ["\nuplift at the supports: " + ", ".join(
+        f"{s['x_m']:g} m: {s['max_uplift_mm']:.1f}" for s in r["uplift_per_support"])
+        + " mm"]
+
+
+def _table_checks(criteria: list[dict]) -> list[str]:
+    lines = ["\nchecks:"]
+    for c in criteria:
+        mark = {True: "pass", False: "FAIL", None: "n/a"}[c["passed"]]
+        lines.append(f"  {mark:4}  {c['name']} ({c['standard']}): {_fmt(c['value'])} "
+                     f"{c['unit']}, limit {_fmt(c['limit'])}")
+    return lines
+
+
 def table_convergence(c: dict) -> str:
-    """The --check-convergence section: each statistic at dt and dt/2."""
+    """The --check-convergence section: each statistic at dt and dt/2 (per pantograph
+    when the run has several)."""
     dt0, dt1 = c["time_step_s"]
     verdict = {True: "converged", False: "NOT converged", None: "cannot be judged"}
+    head = (f"time-step convergence: dt {_fmt_s(dt0)} -> {_fmt_s(dt1)} "
+            f"({verdict[c['converged']]}; tolerance {c['tolerance_pct']:g} %, loss of "
+            f"contact {c['loss_tolerance_pct']:g} points); half-step run: "
+            f"{c.get('fine_run_dir')}")
+    if "pantographs" in c:
+        return head + "".join(f"\n{p['name']} ({verdict[p['converged']]}):\n"
+                              + _convergence_rows(p) for p in c["pantographs"])
+    return head + "\n" + _convergence_rows(c)
+
+
+def _convergence_rows(c: dict) -> str:
     rows = []
     for name, s in c["statistics"].items():
         rows.append([name, _fmt(s["coarse"]), _fmt(s["fine"]),
@@ -164,12 +255,8 @@ def table_convergence(c: dict) -> str:
                      "-" if s["change_pct"] is None else f"{s['change_pct']:+.2f}",
                      "-" if s["tolerance"] is None else f"{s['tolerance']:.2f}",
                      {True: "yes", False: "NO", None: "-"}[s["converged"]]])
-    head = (f"time-step convergence: dt {_fmt_s(dt0)} -> {_fmt_s(dt1)} "
-            f"({verdict[c['converged']]}; tolerance {c['tolerance_pct']:g} %, loss of "
-            f"contact {c['loss_tolerance_pct']:g} points); half-step run: "
-            f"{c.get('fine_run_dir')}")
-    return head + "\n" + format_table(["statistic", "dt", "dt/2", "change", "change %",
-                                       "tolerance", "ok"], rows)
+    return format_table(["statistic", "dt", "dt/2", "change", "change %", "tolerance", "ok"],
+                        rows)
 
 
 def _fmt_s(v) -> str:

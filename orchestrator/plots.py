@@ -6,6 +6,7 @@ accumulate open figures. Limits drawn are those of :mod:`orchestrator.stats` (SP
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import matplotlib
@@ -22,7 +23,8 @@ from orchestrator.stats import (  # noqa: E402
     UIC799_UPLIFT_MAX_MM,
 )
 
-__all__ = ["plot_contact_force", "plot_uplift", "plot_force_histogram"]
+__all__ = ["plot_contact_force", "plot_contact_forces", "plot_uplift", "plot_force_histogram",
+           "file_safe"]
 
 _DPI = 150
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
@@ -42,6 +44,12 @@ def _span_boundaries(span_m: float, x_lo: float, x_hi: float) -> np.ndarray:
     """Support positions k * span_m (the first support at x = 0) within [x_lo, x_hi]."""
     k = np.arange(np.ceil(x_lo / span_m - 1e-9), np.floor(x_hi / span_m + 1e-9) + 1)
     return k * span_m
+
+
+def file_safe(name: str) -> str:
+    """``name`` as part of a file name: characters other than letters, digits, ``.``,
+    ``_`` and ``-`` become ``_``."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "pantograph"
 
 
 def plot_contact_force(path: Path, x_m: np.ndarray, force_N: np.ndarray,
@@ -72,33 +80,71 @@ def plot_contact_force(path: Path, x_m: np.ndarray, force_N: np.ndarray,
     Path
         The file written.
     """
-    x_m = np.asarray(x_m, dtype=float)
+    return plot_contact_forces(path, [(None, x_m, force_N, force_filtered_N)], span_m,
+                               window_m, title, lowpass_hz=lowpass_hz)
+
+
+def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float, float],
+                        title: str, lowpass_hz: float | None = None) -> Path:
+    """Contact force against position for one or several pantographs, raw and filtered.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    traces : sequence of (name, x_m, force_N, force_filtered_N)
+        One per pantograph, leading first: its name (None for a run's only pantograph,
+        drawn as :func:`plot_contact_force` always drew it: raw grey, filtered blue), its
+        position in m and its raw and filtered contact force in N. Each pantograph's
+        trace is drawn against its own position, in its own colour, named in the legend.
+    span_m, window_m, title, lowpass_hz
+        As for :func:`plot_contact_force`.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    traces = [(n, np.asarray(x, dtype=float), np.asarray(f, dtype=float),
+               np.asarray(ff, dtype=float)) for n, x, f, ff in traces]
+    x_lo = min(float(np.nanmin(x)) for _, x, _, _ in traces)
+    x_hi = max(float(np.nanmax(x)) for _, x, _, _ in traces)
     fig, ax = plt.subplots(figsize=(12, 5), layout="constrained")
     ax.axvspan(*window_m, **_WINDOW_STYLE, label=f"evaluation window "
                f"{window_m[0]:g}-{window_m[1]:g} m")
-    supports = _span_boundaries(span_m, x_m.min(), x_m.max())
+    supports = _span_boundaries(span_m, x_lo, x_hi)
     for i, xs in enumerate(supports):
         ax.axvline(xs, color="0.55", linestyle=":", linewidth=0.9,
                    label="support (span boundary)" if i == 0 else None)
     # Span numbers at the top, so "the 3rd span" can be found at a glance; a span is
     # labelled when its middle is on the plot, also if the run covers it only in part.
-    for k in range(int(np.floor(x_m.min() / span_m)), int(np.ceil(x_m.max() / span_m))):
+    for k in range(int(np.floor(x_lo / span_m)), int(np.ceil(x_hi / span_m))):
         mid = (k + 0.5) * span_m
-        if x_m.min() <= mid <= x_m.max():
+        if x_lo <= mid <= x_hi:
             ax.text(mid, 1.0, f"span {k + 1}", transform=ax.get_xaxis_transform(),
                     ha="center", va="bottom", fontsize=8, color="0.35")
-    ax.plot(x_m, force_N, color="0.6", linewidth=0.6, label="contact force, raw")
     flt = "filtered" if lowpass_hz is None else f"low-pass {lowpass_hz:g} Hz (zero phase)"
-    ax.plot(x_m, force_filtered_N, color="tab:blue", linewidth=1.3,
-            label=f"contact force, {flt}")
+    for j, (name, x, f, ff) in enumerate(traces):
+        if name is None:
+            raw_style = {"color": "0.6", "linewidth": 0.6}
+            flt_style = {"color": "tab:blue", "linewidth": 1.3}
+            who = ""
+        else:
+            c = f"C{j % 10}"
+            raw_style = {"color": c, "linewidth": 0.5, "alpha": 0.35}
+            flt_style = {"color": c, "linewidth": 1.3}
+            who = f"{name}: "
+        ax.plot(x, f, **raw_style, label=f"{who}contact force, raw")
+        ax.plot(x, ff, **flt_style, label=f"{who}contact force, {flt}")
     ax.axhline(EN50119_STAT_MAX_N, **_LIMIT_STYLE,
                label=f"{EN50119_STAT_MAX_N:g} N: EN 50119 limit of mean + 3σ")
     ax.axhline(EN50119_STAT_MIN_N, color="k", linewidth=1.0,
                label=f"{EN50119_STAT_MIN_N:g} N: loss of contact, limit of mean − 3σ")
-    lo = min(-25.0, float(np.nanmin(force_N)) - 10.0)
-    hi = max(EN50119_STAT_MAX_N + 40.0, float(np.nanmax(force_N)) + 10.0)
+    lo = min(-25.0, min(float(np.nanmin(f)) for _, _, f, _ in traces) - 10.0)
+    hi = max(EN50119_STAT_MAX_N + 40.0, max(float(np.nanmax(f)) for _, _, f, _ in traces)
+             + 10.0)
     ax.set_ylim(lo, hi)
-    ax.set_xlim(x_m.min(), x_m.max())
+    ax.set_xlim(x_lo, x_hi)
     ax.set_xlabel("pantograph position x (m)")
     ax.set_ylabel("contact force (N)")
     ax.set_title(title, pad=18)
@@ -111,7 +157,7 @@ def plot_contact_force(path: Path, x_m: np.ndarray, force_N: np.ndarray,
 def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m: np.ndarray,
                 window_m: tuple[float, float] | None = None,
                 title: str = "Uplift at the registration arms",
-                time_axis: bool = False) -> Path:
+                time_axis: bool = False, x_label: str | None = None) -> Path:
     """Uplift of the contact wire at each support against pantograph position.
 
     Parameters
@@ -132,6 +178,9 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     time_axis : bool
         The abscissa is time in s: no window shading or support markers, which are
         positions.
+    x_label : str, optional
+        Label of the abscissa instead of the default (e.g. which pantograph's position it
+        is, in a run with several).
 
     Returns
     -------
@@ -159,7 +208,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     top = max(UIC799_UPLIFT_MAX_MM * 1.15, float(np.nanmax(uplift_mm)) * 1.1)
     ax.set_ylim(min(-10.0, float(np.nanmin(uplift_mm)) * 1.1), top)
     ax.set_xlim(x_m.min(), x_m.max())
-    ax.set_xlabel("time t (s)" if time_axis else "pantograph position x (m)")
+    ax.set_xlabel(x_label or ("time t (s)" if time_axis else "pantograph position x (m)"))
     ax.set_ylabel("uplift at support (mm)")
     ax.set_title(title)
     ax.grid(True, alpha=0.3)

@@ -4,7 +4,10 @@ A run folder holds
 
 - ``timeseries.csv``: one header line of column names with units (``t_s,x_m,
   contact_force_N,...``), then one row per output step, written incrementally by
-  :class:`RunWriter` so that an interrupted run keeps what it computed;
+  :class:`RunWriter` so that an interrupted run keeps what it computed. With several
+  pantographs each one's columns carry its name (``leading.x_m``, ``trailing.x_m``, ...,
+  :func:`orchestrator.cosim.pantograph_column`); ``t_s`` and the uplift columns are shared
+  and :func:`pantograph_names` reads the pantographs back from the header;
 - ``manifest.json``: how the run was made (command line, package versions, FMU hash);
 - ``scenario.toml``: a byte-exact copy of the scenario text the run used;
 - whatever later steps add (``stats.json``, plots).
@@ -36,7 +39,7 @@ import numpy as np
 from catenary_fe.errors import PcsimError
 
 __all__ = ["RunWriter", "make_run_dir", "write_json", "write_manifest", "read_timeseries",
-           "jsonable",
+           "pantograph_names", "jsonable",
            "TIMESERIES_NAME", "MANIFEST_NAME", "SCENARIO_COPY_NAME"]
 
 TIMESERIES_NAME = "timeseries.csv"
@@ -208,6 +211,27 @@ def read_timeseries(path: Path) -> dict[str, np.ndarray]:
         raise PcsimError(f"{path}: {data.shape[1]} values per row but {len(columns)} columns "
                          f"in the header")
     return {c: data[:, j].copy() for j, c in enumerate(columns)}
+
+
+def pantograph_names(columns) -> tuple[str, ...]:
+    """The pantographs of a run from its time-series columns, leading first (the order
+    their columns come in): ``("pantograph",)`` for a one-pantograph run (unprefixed
+    ``x_m``), else the ``NAME`` of each ``NAME.x_m``. The names then index
+    :class:`orchestrator.cosim.RunResult`'s ``pantograph_names``.
+
+    Raises
+    ------
+    PcsimError
+        No position column at all (not a pcsim time series).
+    """
+    columns = list(columns)
+    if "x_m" in columns:
+        return ("pantograph",)
+    names = tuple(c[:-len(".x_m")] for c in columns if c.endswith(".x_m"))
+    if not names:
+        raise PcsimError("time series: no pantograph position column (x_m or NAME.x_m) "
+                         f"among {', '.join(columns[:12])}")
+    return names
 
 
 def make_run_dir(parent: Path, name: str, speed_kmh: float,

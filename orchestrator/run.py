@@ -131,36 +131,86 @@ def _with_effects(sc: Scenario, fmu, setup: RunSetup):
     return attach_effects(sc, fmu, setup)
 
 
+# The contact-force figures of one pantograph, in the order a one-pantograph summary has
+# always given them (the uplift, shared, sits between them there).
+FORCE_KEYS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
+              "loss_of_contact_pct")
+
+
 def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
-    """Statistics over the evaluation window, the criteria, and the run's bookkeeping."""
-    from .stats import contact_statistics, criteria, support_uplift
+    """Statistics over the evaluation window, the criteria, and the run's bookkeeping.
+
+    One pantograph: the figures at the top level (``mean_N``, ..., ``criteria``,
+    ``passed``), present only when the pantograph reached the window's end.
+
+    Several pantographs (docs/results.md, "Run folder"): ``pantographs`` lists one dict per
+    pantograph, leading first, with ``name``, ``offset_m``, ``reached`` and, when it
+    reached the window's end, the same figures as a one-pantograph summary (statistics,
+    ``unfiltered``, ``lateral_max_m``, ``criteria`` without the uplift, ``passed``,
+    ``n_samples``), each taken over the rows where THAT pantograph is in the window. The
+    uplift at the supports is the wire's: ``uplift_support_max_mm``, ``uplift_per_support``
+    and its criterion stay at the top level, judged once. The one-pantograph keys
+    ``mean_N`` ... ``min_N`` are NOT at the top level (a reader would take the leading
+    pantograph's figure for the run's); ``worst`` gives each statistic's worst value and
+    whose it is. ``criteria`` lists every check of the run, each pantograph's named
+    ``"NAME: ..."`` with ``"pantograph": NAME``, the uplift's with ``"pantograph": None``;
+    ``passed`` (all of them) is there only when every pantograph reached the window's end.
+    """
+    from .stats import support_uplift, uplift_criterion, worst_of
 
     sc = setup.scenario
+    names = tuple(r.pantograph_names)
+    if len(names) != len(setup.pantographs):
+        raise PcsimError(f"summary: the run recorded {len(names)} pantographs "
+                         f"({', '.join(names)}) but its set-up has {len(setup.pantographs)}")
     out: dict[str, Any] = {}
-    t, x, F = r.col("t_s"), r.col("x_m"), r.col("contact_force_N")
-    reached = len(x) and x[-1] >= setup.window_m[1]
+    t = r.col("t_s")
     speed_kmh = setup.kin.speed_m_s * 3.6
-    if reached:
-        st = contact_statistics(t, x, F, setup.window_m, sc.output.lowpass_hz)
-        up = support_uplift(t, x, r.uplift_mm / 1e3, setup.support_x_m, setup.window_m)
-        out.update({k: st[k] for k in ("mean_N", "std_N", "stat_max_N", "stat_min_N",
-                                       "max_N", "min_N", "loss_of_contact_pct")})
-        out["uplift_support_max_mm"] = up["uplift_support_max_mm"]
-        out["uplift_per_support"] = up["per_support"]
-        out["unfiltered"] = st["unfiltered"]
+    x_lead = r.pcol(0, "x_m")
+    # the uplift is judged once the leading pantograph has passed every arm of the window
+    up = (support_uplift(t, x_lead, r.uplift_mm / 1e3, setup.support_x_m, setup.window_m)
+          if _reached(x_lead, setup) else None)
+    up_max = up["uplift_support_max_mm"] if up is not None else None
+    if len(names) == 1:
+        fig = _pantograph_figures(setup, r, 0, speed_kmh, up_max)
+        if fig is not None:
+            out.update({k: fig[k] for k in FORCE_KEYS})
+            out["uplift_support_max_mm"] = up_max
+            out["uplift_per_support"] = up["per_support"]
+            out["unfiltered"] = fig["unfiltered"]
+            out["lowpass_hz"] = sc.output.lowpass_hz
+            out.update({k: fig[k] for k in ("criteria", "lateral_max_m", "passed",
+                                            "n_samples")})
+        out["warnings"] = run_warnings(setup, r, fig["n_samples"] if fig else None)
+    else:
+        figs = [_pantograph_figures(setup, r, i, speed_kmh, None) for i in range(len(names))]
+        entries = []
+        for i, (p, name, fig) in enumerate(zip(setup.pantographs, names, figs)):
+            e: dict[str, Any] = {"name": name, "offset_m": p.offset_m,
+                                 "reached": fig is not None}
+            if fig is None:
+                e.update(_not_reached(setup, r.pcol(i, "x_m")))
+            else:
+                e.update(fig)
+            entries.append(e)
+        out["pantographs"] = entries
+        if up is not None:
+            out["uplift_support_max_mm"] = up_max
+            out["uplift_per_support"] = up["per_support"]
         out["lowpass_hz"] = sc.output.lowpass_hz
-        out["criteria"] = criteria(st, up["uplift_support_max_mm"], speed_kmh)
-        lat = r.col("lateral_m")
-        in_w = (x >= setup.window_m[0]) & (x <= setup.window_m[1])
-        half = sc.contact.collector_half_width_m
-        out["lateral_max_m"] = float(np.max(np.abs(lat[in_w])))
-        out["criteria"].append({"name": "lateral contact position on the collector strip",
-                                "standard": "collector geometry", "value": out["lateral_max_m"],
-                                "limit": half, "unit": "m",
-                                "passed": bool(out["lateral_max_m"] < half)})
-        out["passed"] = all(c["passed"] for c in out["criteria"] if c["passed"] is not None)
-        out["n_samples"] = st["n_samples"]
-    out["warnings"] = run_warnings(setup, r, st["n_samples"] if reached else None)
+        crit = [] if up is None else [{**uplift_criterion(up_max), "pantograph": None}]
+        for name, fig in zip(names, figs):
+            if fig is not None:
+                crit += [{**c, "name": f"{name}: {c['name']}", "pantograph": name}
+                         for c in fig["criteria"]]
+        out["criteria"] = crit
+        judged = {name: fig for name, fig in zip(names, figs) if fig is not None}
+        if judged:
+            out["worst"] = worst_of(judged)
+        if len(judged) == len(names):
+            out["passed"] = all(c["passed"] for c in crit if c["passed"] is not None)
+        out["warnings"] = run_warnings(setup, r, [f["n_samples"] if f else None
+                                                  for f in figs])
     out.update({"status": "completed" if r.completed else "interrupted",
                 "speed_kmh": speed_kmh, "window_m": list(setup.window_m),
                 "wall_s": r.wall_s, "simulated_s": float(t[-1]) if len(t) else 0.0,
@@ -178,19 +228,67 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
     return out
 
 
-def run_warnings(setup: RunSetup, r: RunResult, n_samples: int | None) -> list[str]:
+def _reached(x: np.ndarray, setup: RunSetup) -> bool:
+    """The pantograph with positions ``x`` got to the evaluation window's end."""
+    return bool(len(x) and x[-1] >= setup.window_m[1])
+
+
+def _not_reached(setup: RunSetup, x: np.ndarray) -> dict[str, Any]:
+    """What a pantograph that did not get to the window's end shows instead of figures."""
+    last = float(x[-1]) if len(x) else None
+    where = "no rows" if last is None else f"its last row is at {last:g} m"
+    return {"x_last_m": last,
+            "note": f"did not reach the evaluation window's end {setup.window_m[1]:g} m "
+                    f"({where}): no statistics"}
+
+
+def _pantograph_figures(setup: RunSetup, r: RunResult, i: int, speed_kmh: float,
+                        uplift_max_mm: float | None) -> dict[str, Any] | None:
+    """Pantograph ``i``'s statistics and criteria over the rows where it is in the window
+    (its own position column); None when it did not reach the window's end. The uplift
+    criterion is among them only when ``uplift_max_mm`` is given (one pantograph)."""
+    from .stats import contact_statistics, criteria, criteria_passed, lateral_criterion
+
+    sc = setup.scenario
+    t, x, F = r.col("t_s"), r.pcol(i, "x_m"), r.pcol(i, "contact_force_N")
+    if not _reached(x, setup):
+        return None
+    st = contact_statistics(t, x, F, setup.window_m, sc.output.lowpass_hz)
+    out: dict[str, Any] = {k: st[k] for k in FORCE_KEYS}
+    out["unfiltered"] = st["unfiltered"]
+    crit = criteria(st, uplift_max_mm, speed_kmh)
+    in_w = (x >= setup.window_m[0]) & (x <= setup.window_m[1])
+    out["lateral_max_m"] = float(np.max(np.abs(r.pcol(i, "lateral_m")[in_w])))
+    crit.append(lateral_criterion(out["lateral_max_m"], sc.contact.collector_half_width_m))
+    out["criteria"] = crit
+    out["passed"] = criteria_passed(crit)
+    out["n_samples"] = st["n_samples"]
+    return out
+
+
+def run_warnings(setup: RunSetup, r: RunResult, n_samples) -> list[str]:
     """Why a valid run's figures may still be doubtful (speed at the wave speed, filter
-    near Nyquist, few samples, energy created by the coupling, unsettled steps)."""
+    near Nyquist, few samples, energy created by the coupling, unsettled steps).
+
+    ``n_samples``: the samples in the window (None: not reached), or with several
+    pantographs a sequence of them, one per pantograph; the few-samples warning is then
+    given per pantograph, named ``"NAME: ..."``."""
     from .guards import ENERGY_WARN_SHARE, bounds_for
-    from .stats import result_warnings
+    from .stats import result_warnings, samples_warning
 
     sc = setup.scenario
     cw = sc.catenary.contact_wire
+    several = isinstance(n_samples, (list, tuple))
     out = result_warnings(speed_m_s=setup.kin.speed_m_s,
                           contact_wave_speed_m_s=(cw.tension_N / cw.mass_per_length_kg_m)
                           ** 0.5,
                           lowpass_hz=sc.output.lowpass_hz, sampling_hz=1.0 / r.macro_step_s,
-                          n_samples=n_samples if n_samples is not None else 10**9)
+                          n_samples=None if several else n_samples)
+    if several:
+        for name, n in zip(r.pantograph_names, n_samples):
+            few = samples_warning(n) if n is not None else None
+            if few:
+                out.append(f"{name}: {few}")
     e_max = r.info.get("coupling_energy_window_max_J")
     bound = bounds_for(sc.pantograph.static_force_N,
                        sc.catenary.encumbrance_m).coupling_energy_max_J
@@ -208,26 +306,41 @@ def run_warnings(setup: RunSetup, r: RunResult, n_samples: int | None) -> list[s
 
 
 def write_plots(run_dir: Path, setup: RunSetup, r: RunResult, summary: dict) -> list[str]:
-    from .plots import plot_contact_force, plot_force_histogram, plot_uplift
+    """The run folder's plots: contact force against position (one trace per pantograph),
+    the uplift at the arms (against the leading pantograph's position), and the force
+    histogram with its statistics: ``force_histogram.png`` with one pantograph, one
+    ``force_histogram_NAME.png`` per pantograph that reached the window with several."""
+    from .plots import file_safe, plot_contact_forces, plot_force_histogram, plot_uplift
     from .stats import lowpass_zero_phase
 
     sc = setup.scenario
-    x, F = r.col("x_m"), r.col("contact_force_N")
+    names = tuple(r.pantograph_names)
+    one = len(names) == 1
     fs = 1.0 / r.macro_step_s
-    Ff = lowpass_zero_phase(F, fs, sc.output.lowpass_hz)
+    traces = []
+    for i, name in enumerate(names):
+        x, F = r.pcol(i, "x_m"), r.pcol(i, "contact_force_N")
+        traces.append((None if one else name, x, F,
+                       lowpass_zero_phase(F, fs, sc.output.lowpass_hz)))
     title = f"{sc.name}: {summary['speed_kmh']:.0f} km/h, {r.scheme}"
     # the arms the pantograph passes: not the anchored line ends, not those beyond the run
     passed = (setup.support_x_m > 0) & (setup.support_x_m <= setup.x_end_m)
-    files = [plot_contact_force(run_dir / "contact_force.png", x, F, Ff, sc.catenary.span_m,
-                                setup.window_m, title, lowpass_hz=sc.output.lowpass_hz),
-             plot_uplift(run_dir / "uplift.png", x, r.uplift_mm[:, passed],
+    files = [plot_contact_forces(run_dir / "contact_force.png", traces, sc.catenary.span_m,
+                                 setup.window_m, title, lowpass_hz=sc.output.lowpass_hz),
+             plot_uplift(run_dir / "uplift.png", traces[0][1], r.uplift_mm[:, passed],
                          setup.support_x_m[passed], window_m=setup.window_m,
-                         title=f"Uplift at the registration arms: {title}")]
-    if "mean_N" in summary:
+                         title=f"Uplift at the registration arms: {title}",
+                         x_label=None if one else f"position of the leading pantograph "
+                         f"({names[0]}) x (m)")]
+    hist_title = f"Contact force in the window, low-pass {sc.output.lowpass_hz:g} Hz: {title}"
+    stats = ([(summary, "force_histogram.png", hist_title)] if one and "mean_N" in summary
+             else [(p, f"force_histogram_{file_safe(p['name'])}.png",
+                    f"{p['name']}: {hist_title}")
+                   for p in summary.get("pantographs", []) if p.get("reached")])
+    for st, fname, t in stats:
+        _, x, _, Ff = traces[names.index(st.get("name", names[0]))]
         w = (x >= setup.window_m[0]) & (x <= setup.window_m[1])
-        files.append(plot_force_histogram(
-            run_dir / "force_histogram.png", Ff[w], summary,
-            title=f"Contact force in the window, low-pass {sc.output.lowpass_hz:g} Hz: {title}"))
+        files.append(plot_force_histogram(run_dir / fname, Ff[w], st, title=t))
     return [str(Path(f).name) for f in files]
 
 

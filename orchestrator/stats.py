@@ -32,7 +32,12 @@ __all__ = [
     "support_uplift",
     "criteria",
     "criteria_passed",
+    "uplift_criterion",
+    "lateral_criterion",
+    "worst_of",
+    "WORST",
     "result_warnings",
+    "samples_warning",
     "MIN_WINDOW_SAMPLES",
     "EN50119_MEAN_MAX_N",
     "EN50119_STAT_MAX_N",
@@ -282,7 +287,7 @@ def _record(name: str, standard: str, value: float, limit: float, unit: str,
             "unit": unit, "passed": passed, "note": note}
 
 
-def criteria(stats: dict, uplift_max_mm: float, speed_kmh: float) -> list[dict]:
+def criteria(stats: dict, uplift_max_mm: float | None, speed_kmh: float) -> list[dict]:
     """The acceptance criteria of SPEC Table 7 applied to one run.
 
     Taken on the filtered statistics (the top level of :func:`contact_statistics`), as
@@ -305,8 +310,10 @@ def criteria(stats: dict, uplift_max_mm: float, speed_kmh: float) -> list[dict]:
     stats : dict
         Statistics from :func:`contact_statistics` (``mean_N``, ``stat_max_N``,
         ``stat_min_N`` in N).
-    uplift_max_mm : float
-        Largest uplift at the registration arms in the window, in mm.
+    uplift_max_mm : float or None
+        Largest uplift at the registration arms in the window, in mm. None leaves the
+        uplift record out: with several pantographs the uplift is the wire's, judged once
+        for the run (:func:`uplift_criterion`), not once per pantograph.
     speed_kmh : float
         Running speed in km/h.
 
@@ -337,15 +344,52 @@ def criteria(stats: dict, uplift_max_mm: float, speed_kmh: float) -> list[dict]:
                 "N", bool(smax < EN50119_STAT_MAX_N), "mean + 3 sigma < 350 N"),
         _record("statistical minimum (mean - 3 sigma)", "EN 50119", smin, EN50119_STAT_MIN_N,
                 "N", bool(smin > EN50119_STAT_MIN_N), "mean - 3 sigma > 0 N"),
-        _record("uplift at the registration arm", "UIC 799 OR", uplift_max_mm,
-                UIC799_UPLIFT_MAX_MM, "mm", bool(uplift_max_mm < UIC799_UPLIFT_MAX_MM),
-                "largest uplift of the supports in the window < 120 mm"),
     ]
+    if uplift_max_mm is not None:
+        out.append(uplift_criterion(uplift_max_mm))
     if "loss_of_contact_pct" in stats:
         loss = stats["loss_of_contact_pct"]
         out.append(_record("loss of contact", "EN 50119 (contact kept)", loss, 0.0, "%",
                            bool(loss == 0.0), "share of window samples with the unfiltered "
                            "force <= 0 must be 0"))
+    return out
+
+
+def uplift_criterion(uplift_max_mm: float) -> dict:
+    """The UIC 799 OR check on the largest uplift at the registration arms (mm)."""
+    return _record("uplift at the registration arm", "UIC 799 OR", uplift_max_mm,
+                   UIC799_UPLIFT_MAX_MM, "mm", bool(uplift_max_mm < UIC799_UPLIFT_MAX_MM),
+                   "largest uplift of the supports in the window < 120 mm")
+
+
+def lateral_criterion(lateral_max_m: float, half_width_m: float) -> dict:
+    """The contact point stays on the collector strip: largest |lateral position| in the
+    window below the strip's half width (m). No note, as it always was."""
+    return {"name": "lateral contact position on the collector strip",
+            "standard": "collector geometry", "value": lateral_max_m, "limit": half_width_m,
+            "unit": "m", "passed": bool(lateral_max_m < half_width_m)}
+
+
+# statistic -> which end is the worse one, for the run's "worst" over several pantographs:
+# the limits bound the mean (EN 50119: < 200 N), std, maxima, loss of contact and lateral
+# position from above and the minima from below.
+WORST = {"mean_N": max, "std_N": max, "stat_max_N": max, "stat_min_N": min, "max_N": max,
+         "min_N": min, "loss_of_contact_pct": max, "lateral_max_m": max}
+
+
+def worst_of(figures: dict[str, dict]) -> dict[str, dict]:
+    """The worst value of each :data:`WORST` statistic over several pantographs' figures
+    (``{name: {statistic: value}}``) and whose it is: ``{statistic: {"value", "pantograph"}}``.
+    A value that is not finite is the worst (it cannot pass), so it is never hidden behind a
+    finite one. Statistics no pantograph has are left out."""
+    out: dict[str, dict] = {}
+    for key, pick in WORST.items():
+        have = [(float(f[key]), name) for name, f in figures.items() if key in f]
+        if not have:
+            continue
+        bad = [h for h in have if not math.isfinite(h[0])]
+        value, name = bad[0] if bad else pick(have, key=lambda h: h[0])
+        out[key] = {"value": value, "pantograph": name}
     return out
 
 
@@ -360,7 +404,7 @@ MIN_WINDOW_SAMPLES = 556
 
 
 def result_warnings(*, speed_m_s: float, contact_wave_speed_m_s: float, lowpass_hz: float,
-                    sampling_hz: float, n_samples: int) -> list[str]:
+                    sampling_hz: float, n_samples: int | None) -> list[str]:
     """Reasons to doubt a run's statistics although it is valid (one sentence each).
 
     Parameters
@@ -375,8 +419,9 @@ def result_warnings(*, speed_m_s: float, contact_wave_speed_m_s: float, lowpass_
         The statistics' low-pass cut-off and the sampling frequency 1/H. Past half the
         Nyquist frequency the Butterworth's transition band is folded by the sampling; at
         or past Nyquist no filter is applied at all.
-    n_samples : int
-        Samples in the evaluation window (see :data:`MIN_WINDOW_SAMPLES`).
+    n_samples : int or None
+        Samples in the evaluation window (see :data:`MIN_WINDOW_SAMPLES`); None: not
+        checked here (several pantographs: one :func:`samples_warning` each).
     """
     out = []
     if speed_m_s >= contact_wave_speed_m_s:
@@ -392,8 +437,16 @@ def result_warnings(*, speed_m_s: float, contact_wave_speed_m_s: float, lowpass_
         out.append(f"low-pass cut-off {lowpass_hz:g} Hz is near the Nyquist frequency "
                    f"{nyquist:g} Hz of the {1 / sampling_hz:g} s macro step: the filter's "
                    f"transition band is distorted; use a smaller macro step")
-    if n_samples < MIN_WINDOW_SAMPLES:
-        out.append(f"only {n_samples} samples in the evaluation window (under "
-                   f"{MIN_WINDOW_SAMPLES}, where the std's sampling error alone exceeds 3 %): "
-                   f"use a smaller macro step or a longer window")
+    few = samples_warning(n_samples) if n_samples is not None else None
+    if few:
+        out.append(few)
     return out
+
+
+def samples_warning(n_samples: int) -> str | None:
+    """The sentence for too few samples in the evaluation window, or None."""
+    if n_samples < MIN_WINDOW_SAMPLES:
+        return (f"only {n_samples} samples in the evaluation window (under "
+                f"{MIN_WINDOW_SAMPLES}, where the std's sampling error alone exceeds 3 %): "
+                f"use a smaller macro step or a longer window")
+    return None
