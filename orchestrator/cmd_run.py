@@ -15,7 +15,7 @@ def register(sub) -> None:
         "--speed: static presag, pantograph raised, settling, run with the speed ramp. "
         "Writes a run folder (time series, summary.json, plots, manifest) and prints the "
         "contact-force statistics over the evaluation window with the EN 50119 and UIC 799 "
-        "checks. SCENARIO may also be an SSP package written by `pcsim export-ssp`: it is then "
+        "checks (per pantograph when the scenario has several). SCENARIO may also be an SSP package written by `pcsim export-ssp`: it is then "
         "run with pcsim's master (only --set simulation.scheme / simulation.macro_step_s "
         "apply).")
     add_scenario_args(p)

@@ -143,7 +143,7 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
     One pantograph: the figures at the top level (``mean_N``, ..., ``criteria``,
     ``passed``), present only when the pantograph reached the window's end.
 
-    Several pantographs (docs/results.md, "Run folder"): ``pantographs`` lists one dict per
+    Several pantographs (README, "The run folder"): ``pantographs`` lists one dict per
     pantograph, leading first, with ``name``, ``offset_m``, ``reached`` and, when it
     reached the window's end, the same figures as a one-pantograph summary (statistics,
     ``unfiltered``, ``lateral_max_m``, ``criteria`` without the uplift, ``passed``,
