@@ -385,3 +385,13 @@ def test_run_folder_round_trip_with_two_pantographs(pair, tmp_path):
         for k in FORCE_KEYS:
             assert q[k] == pytest.approx(p[k], rel=1e-9, abs=1e-9)
     assert pantograph_names(["t_s", "x_m", "contact_force_N"]) == ("pantograph",)
+
+
+def test_worst_never_hides_a_value_that_cannot_pass():
+    from orchestrator.stats import worst_of
+
+    w = worst_of({"leading": {"std_N": 40.0, "min_N": 20.0},
+                  "trailing": {"std_N": float("nan"), "min_N": 30.0}})
+    assert w["std_N"]["pantograph"] == "trailing" and w["std_N"]["value"] != 40.0
+    assert w["min_N"] == {"value": 20.0, "pantograph": "leading"}
+    assert "mean_N" not in w
