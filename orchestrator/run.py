@@ -333,12 +333,13 @@ def write_plots(run_dir: Path, setup: RunSetup, r: RunResult, summary: dict) -> 
                          x_label=None if one else f"position of the leading pantograph "
                          f"({names[0]}) x (m)")]
     hist_title = f"Contact force in the window, low-pass {sc.output.lowpass_hz:g} Hz: {title}"
-    stats = ([(summary, "force_histogram.png", hist_title)] if one and "mean_N" in summary
-             else [(p, f"force_histogram_{file_safe(p['name'])}.png",
+    # (pantograph index, its statistics, file, title) of each histogram
+    hists = ([(0, summary, "force_histogram.png", hist_title)] if one and "mean_N" in summary
+             else [(i, p, f"force_histogram_{file_safe(p['name'])}.png",
                     f"{p['name']}: {hist_title}")
-                   for p in summary.get("pantographs", []) if p.get("reached")])
-    for st, fname, t in stats:
-        _, x, _, Ff = traces[names.index(st.get("name", names[0]))]
+                   for i, p in enumerate(summary.get("pantographs", [])) if p.get("reached")])
+    for i, st, fname, t in hists:
+        _, x, _, Ff = traces[i]
         w = (x >= setup.window_m[0]) & (x <= setup.window_m[1])
         files.append(plot_force_histogram(run_dir / fname, Ff[w], st, title=t))
     return [str(Path(f).name) for f in files]
