@@ -46,6 +46,7 @@ import scipy.linalg as sla
 from scipy.linalg.blas import daxpy, dscal
 from scipy.linalg.lapack import dgesv, dpbtrs
 
+from . import kernels
 from .errors import ModelError
 from .mesh import DOF_PER_NODE, W_C
 from .model import CatenaryModel, to_banded_upper
@@ -163,6 +164,12 @@ class Stepper:
             self._cb = sla.cholesky_banded(to_banded_upper(A0))
         except np.linalg.LinAlgError as exc:
             raise ModelError(f"dynamic matrix not positive definite ({exc})") from None
+        # the per-step right-hand side, global solve and Newmark update (catenary_fe/
+        # kernels.py); without numba, scipy's CSR product, LAPACK dpbtrs and BLAS passes
+        self._kern = (kernels.BandedSolver(
+            self._cb, to_banded_upper(model.M),
+            to_banded_upper(self._Kb) if self._stiff_damp else None)
+            if kernels.available() else None)
 
         # Constant load: gravity plus every dropper taut at zero stretch offset.
         self._pre = model.dropper_pretension_N  # a slack dropper j gives back +pre_j * g_j
@@ -351,10 +358,14 @@ class Stepper:
         """
         dt = self.dt
         b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
-        np.copyto(b, self._f_const)
-        _matvec_add(self._M, self._r, b)
-        if self._stiff_damp:  # C_K (2/dt u + v) = C_K q
-            _matvec_add(self._Kb, self._q, b)
+        kern = self._kern
+        if kern is not None:  # b = f + M r (+ C_K q)
+            kern.rhs(self._f_const, self._r, self._q, b)
+        else:
+            np.copyto(b, self._f_const)
+            _matvec_add(self._M, self._r, b)
+            if self._stiff_damp:  # C_K (2/dt u + v) = C_K q
+                _matvec_add(self._Kb, self._q, b)
 
         use_contact = x_m is not None and z_head is not None
         if x_m is not None and (use_contact or force_N is not None):
@@ -362,9 +373,12 @@ class Stepper:
             idx = self._idx(first)
             if force_N is not None and not use_contact:
                 b[idx] += force_N * nvals
-        y0, info = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
-        if info != 0:
-            raise ModelError(f"banded solve failed (LAPACK info {info})")
+        if kern is not None:
+            y0 = kern.solve(b, out=b)
+        else:
+            y0, info = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
+            if info != 0:
+                raise ModelError(f"banded solve failed (LAPACK info {info})")
         if use_contact:
             d0, z = self._contact_solve(first, nvals)
             kc, cc = self.contact.stiffness_N_m, self.contact.damping_N_s_m
@@ -484,13 +498,16 @@ class Stepper:
         # Newmark: q1 = 4/dt u1 - q0 ; r1 = 4/dt q1 - r0 + (4 alpha/dt) u1
         dt = self.dt
         q, r = self._q, self._r
-        dscal(-1.0, q)
-        daxpy(u_new, q, a=4.0 / dt)
-        dscal(-1.0, r)
-        daxpy(q, r, a=4.0 / dt)
-        if self._mass_damp:
-            np.multiply(self._ca, u_new, out=self._tmp)
-            daxpy(self._tmp, r)
+        if self._kern is not None:  # one pass
+            kernels.newmark_update(u_new, q, r, 4.0 / dt, self._ca if self._mass_damp else None)
+        else:
+            dscal(-1.0, q)
+            daxpy(u_new, q, a=4.0 / dt)
+            dscal(-1.0, r)
+            daxpy(q, r, a=4.0 / dt)
+            if self._mass_damp:
+                np.multiply(self._ca, u_new, out=self._tmp)
+                daxpy(self._tmp, r)
         self.u, self._spare = u_new, self.u
 
     @property

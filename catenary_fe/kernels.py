@@ -1,0 +1,228 @@
+"""Compiled per-step kernels of the stepper (numba): the right-hand side and the banded
+solve fused into two passes, and the Newmark update in one.
+
+Why not LAPACK's ``dpbtrs``: at kd = 5 it spends most of its time in loop overhead and in
+the dependency chain of the substitution (each unknown waits for the previous one through a
+multiply, a subtract and a divide). Here the factor ``A0 = U^T U`` is stored as
+``U = D V`` (D its diagonal, V unit upper triangular), row by row:
+
+- forward, ``V^T z = b`` with ``z = D y``: ``z_i = b_i - sum_k V[i-k, i] z_{i-k}``;
+- backward, ``V x = D^-2 z``: ``x_i = z_i / d_i^2 - sum_k V[i, i+k] x_{i+k}``.
+
+The chain from one unknown to the next is then one fused multiply-add (the other four
+terms are summed off the chain), and the two 5-wide tables plus ``1/d^2`` are as many bytes
+as the factor read twice, which is the floor any substitution must stream. The right-hand
+side ``f + M r (+ Kb q)`` is formed row by row inside the forward sweep (M and Kb kept as
+their upper bands), so it is never written out and read back.
+
+Results agree with ``dpbtrs`` to round-off: both are backward stable, so they differ by
+a few units of ``eps * cond(A0)`` relative to ``max |x|`` (tests/test_kernels.py).
+
+``cache=True`` keeps the compiled code in ``__pycache__``; the first use on a machine
+compiles it (:func:`compile_seconds` reports how long that took in this process).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+try:
+    import numba as _nb
+except ImportError:  # pragma: no cover - numba is a dependency (pyproject.toml)
+    _nb = None
+
+KD = 5  # half-bandwidth of the catenary's matrices (catenary_fe.model.HALF_BANDWIDTH)
+# FMA contraction only: no reassociation, so each sum is done in the order written
+_FLAGS = {"contract"}
+
+__all__ = ["available", "BandedSolver", "band_diagonals", "compile_seconds", "newmark_update",
+           "upper_band_rows"]
+
+
+def available() -> bool:
+    """Whether the compiled kernels can be used (numba importable)."""
+    return _nb is not None
+
+
+def upper_band_rows(ab: np.ndarray) -> np.ndarray:
+    """LAPACK upper band storage ``ab[kd + i - j, j] = A[i, j]`` (kd+1 x n) to row storage
+    ``P[i, k] = A[i, i+k]`` (n x kd+1, zero beyond the last row)."""
+    kd1, n = ab.shape
+    P = np.zeros((n, kd1))
+    for k in range(kd1):
+        P[: n - k, k] = ab[kd1 - 1 - k, k:]
+    return P
+
+
+def _jit(fn=None, **kw):
+    if fn is None:
+        return lambda f: _jit(f, **kw)
+    return _nb.njit(cache=True, fastmath=_FLAGS, boundscheck=False, **kw)(fn) if _nb else fn
+
+
+@_jit
+def _rhs(f, D, r, b):
+    """b = f + A r (b may be f) for a symmetric band matrix A held by its diagonals ``D[k, i] =
+    A[i, i+k]`` (k = 0..5). The interior runs on shifted views, so no index is negative
+    and the loop vectorises; the first and last KD rows are done term by term."""
+    n = f.shape[0]
+    m = n - 2 * KD
+    if m > 0:
+        d0, d1, d2, d3, d4, d5 = D[0, 5:], D[1, 5:], D[2, 5:], D[3, 5:], D[4, 5:], D[5, 5:]
+        e1, e2, e3, e4, e5 = D[1, 4:], D[2, 3:], D[3, 2:], D[4, 1:], D[5, 0:]
+        r0, rp1, rp2, rp3, rp4, rp5 = r[5:], r[6:], r[7:], r[8:], r[9:], r[10:]
+        rm1, rm2, rm3, rm4, rm5 = r[4:], r[3:], r[2:], r[1:], r[0:]
+        f0, b0 = f[5:], b[5:]
+        for j in range(m):
+            b0[j] = (f0[j] + d0[j] * r0[j]
+                     + (d1[j] * rp1[j] + d2[j] * rp2[j] + d3[j] * rp3[j] + d4[j] * rp4[j]
+                        + d5[j] * rp5[j])
+                     + (e1[j] * rm1[j] + e2[j] * rm2[j] + e3[j] * rm3[j] + e4[j] * rm4[j]
+                        + e5[j] * rm5[j]))
+    for i in range(min(KD, n)):
+        b[i] = _edge_row(i, f, D, r)
+    for i in range(max(KD, n - KD), n):
+        b[i] = _edge_row(i, f, D, r)
+
+
+@_jit
+def _edge_row(i, f, D, r):
+    """Row i of f + A r term by term (the rows whose band leaves the matrix)."""
+    n = f.shape[0]
+    s = f[i] + D[0, i] * r[i]
+    for k in range(1, KD + 1):
+        if i + k < n:
+            s += D[k, i] * r[i + k]
+        if i - k >= 0:
+            s += D[k, i - k] * r[i - k]
+    return s
+
+
+@_jit
+def _forward(b, Lf, z):
+    """z = V^-T b; in place allowed (z may be b). The last five unknowns are kept in
+    registers, so the chain from one to the next is one multiply-add, not a store and a
+    reload as well."""
+    n = b.shape[0]
+    z1 = z2 = z3 = z4 = z5 = 0.0
+    for i in range(n):
+        t = Lf[i, 4] * z5 + Lf[i, 3] * z4 + Lf[i, 2] * z3 + Lf[i, 1] * z2
+        zi = (b[i] - t) - Lf[i, 0] * z1
+        z[i] = zi
+        z5, z4, z3, z2, z1 = z4, z3, z2, z1, zi
+
+
+@_jit
+def _backward(z, rd2, Lb, x):
+    """x = V^-1 (D^-2 z); in place allowed (x may be z)."""
+    n = z.shape[0]
+    x1 = x2 = x3 = x4 = x5 = 0.0
+    for i in range(n - 1, -1, -1):
+        t = Lb[i, 4] * x5 + Lb[i, 3] * x4 + Lb[i, 2] * x3 + Lb[i, 1] * x2
+        xi = (z[i] * rd2[i] - t) - Lb[i, 0] * x1
+        x[i] = xi
+        x5, x4, x3, x2, x1 = x4, x3, x2, x1, xi
+
+
+@_jit
+def _newmark(u, q, r, c4, ca, use_ca):
+    """q <- 4/dt u - q ;  r <- 4/dt q - r + ca u  (one pass; ca per DOF)."""
+    n = u.shape[0]
+    if use_ca:
+        for i in range(n):
+            qi = c4 * u[i] - q[i]
+            q[i] = qi
+            r[i] = (c4 * qi - r[i]) + ca[i] * u[i]
+    else:
+        for i in range(n):
+            qi = c4 * u[i] - q[i]
+            q[i] = qi
+            r[i] = c4 * qi - r[i]
+
+
+_COMPILE_S: float | None = None
+
+
+def _compile() -> float:
+    """Compile (or load from the cache) every kernel once; seconds it took."""
+    global _COMPILE_S
+    if _COMPILE_S is None:
+        t = time.perf_counter()
+        for n in (3, 2 * KD + 3):  # both paths of _rhs
+            v = np.zeros(n)
+            D = np.zeros((KD + 1, n))
+            L = np.zeros((n, KD))
+            _rhs(v, D, v, v.copy())
+            _forward(v, L, v.copy())
+            _backward(v, v, L, v.copy())
+            _newmark(v.copy(), v.copy(), v.copy(), 1.0, v, True)
+        _COMPILE_S = time.perf_counter() - t
+    return _COMPILE_S
+
+
+def compile_seconds() -> float | None:
+    """Time the first use of the kernels took in this process (compilation, or loading
+    the cached machine code), or None if they have not been used yet."""
+    return _COMPILE_S
+
+
+def band_diagonals(ab: np.ndarray) -> np.ndarray:
+    """LAPACK upper band storage ``ab[kd + i - j, j] = A[i, j]`` to diagonals
+    ``D[k, i] = A[i, i+k]`` (zero beyond the matrix)."""
+    return np.ascontiguousarray(upper_band_rows(ab).T)
+
+
+class BandedSolver:
+    """Solves with a banded Cholesky factor ``A0 = U^T U`` and forms the stepper's
+    right-hand side ``f + M r (+ Kb q)``.
+
+    Parameters
+    ----------
+    cb : LAPACK upper band storage of U (``scipy.linalg.cholesky_banded``), (kd+1) x n.
+    M_band, Kb_band : LAPACK upper band storage of the symmetric mass matrix and of the
+        stiffness-proportional damping matrix (or None), for :meth:`rhs`.
+    """
+
+    def __init__(self, cb: np.ndarray, M_band: np.ndarray | None = None,
+                 Kb_band: np.ndarray | None = None):
+        if cb.shape[0] != KD + 1:
+            raise ValueError(f"the kernels are written for half-bandwidth {KD}")
+        _compile()
+        n = cb.shape[1]
+        rd = 1.0 / cb[KD]
+        self.rd2 = rd * rd
+        U = upper_band_rows(cb)  # U[i, k] = U_{i, i+k}
+        # backward table: V[i, i+k] = U_{i,i+k} / d_i, k = 1..5
+        self.Lb = np.ascontiguousarray(U[:, 1:] * rd[:, None])
+        # forward table: V[i-k, i] = Lb[i-k, k-1], stored on row i (zero for i < k)
+        self.Lf = np.zeros((n, KD))
+        for k in range(1, KD + 1):
+            self.Lf[k:, k - 1] = self.Lb[: n - k, k - 1]
+        self.n = n
+        self.Dm = band_diagonals(M_band) if M_band is not None else None
+        self.Dk = band_diagonals(Kb_band) if Kb_band is not None else None
+
+    def solve(self, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``A0^-1 b``; ``out`` may be ``b`` (in place); a new array when None."""
+        x = np.empty(self.n) if out is None else out
+        _forward(b, self.Lf, x)
+        _backward(x, self.rd2, self.Lb, x)
+        return x
+
+    def rhs(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
+        """``out = f + M r (+ Kb q)``."""
+        _rhs(f, self.Dm, r, out)
+        if self.Dk is not None:
+            _rhs(out, self.Dk, q, out)  # in place: row i reads out[i] only
+
+
+def newmark_update(u: np.ndarray, q: np.ndarray, r: np.ndarray, c4: float,
+                   ca: np.ndarray | None) -> None:
+    """In place: ``q = c4 u - q``, ``r = c4 q - r + ca u`` (the stepper's recurrences,
+    ``ca`` per DOF or None for no mass-proportional damping)."""
+    if ca is None:
+        _newmark(u, q, r, c4, u, False)
+    else:
+        _newmark(u, q, r, c4, ca, True)
