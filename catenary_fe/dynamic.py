@@ -176,27 +176,31 @@ class Stepper:
         self._f_const = model.f_gravity + model.dropper_preload()
         self._dm, self._dc = model.dropper_m_dof, model.dropper_c_dof
         nd = model.n_droppers
-        # A0^-1 g_j of every dropper, kept only on its window: A0^-1 decays within metres
-        # of its source (length ~ c*dt), and outside the window where a column exceeds
-        # WINDOW_EPS of its peak lies round-off. Memory then grows with the line, not with
-        # its square; the columns are solved a block at a time for the same reason.
+        # A0^-1 g_j of every dropper, solved and kept only on its window: A0^-1 decays
+        # within metres of its source (length ~ c*dt), and outside the window where a
+        # column exceeds WINDOW_EPS of its peak lies round-off. Set-up time and memory
+        # then grow with the line, not with its square.
         self._zlo, self._zhi = np.empty(nd, dtype=int), np.empty(nd, dtype=int)
         self._zcols: list[np.ndarray] = []
-        # g_i^T Z_j: the droppers' Gram matrix under A0^-1 (nd x nd, from the full columns)
-        self._GZ = np.empty((nd, nd))
-        block = 64
-        for j0 in range(0, nd, block):
-            j1 = min(nd, j0 + block)
-            G = np.zeros((n, j1 - j0), order="F")
-            G[self._dm[j0:j1], np.arange(j1 - j0)] = 1.0
-            G[self._dc[j0:j1], np.arange(j1 - j0)] = -1.0
-            Zb = self._solve(G)
-            self._GZ[:, j0:j1] = Zb[self._dm, :] - Zb[self._dc, :]
-            for k in range(j1 - j0):
-                lo, hi = _support(Zb[:, k])
-                self._zlo[j0 + k], self._zhi[j0 + k] = lo, hi
-                self._zcols.append(Zb[lo:hi, k].copy())
-            del G, Zb
+        self._dropper_window_nodes = self._measure_dropper_window()
+        for j in range(nd):
+            d0, z = self._dropper_solve(j)
+            lo, hi = _support(z)
+            self._zlo[j], self._zhi[j] = d0 + lo, d0 + hi
+            self._zcols.append(z[lo:hi].copy())
+        # The droppers' Gram matrix g_i^T Z_j, sparse: column j holds only the droppers i
+        # inside Z_j's window (a contiguous run, the droppers being sorted along the line).
+        self._glo = np.searchsorted(self._dm, self._zlo)
+        self._ghi = np.searchsorted(self._dm, self._zhi)
+        self._gcols: list[np.ndarray] = []
+        for j in range(nd):
+            i0, i1 = self._glo[j], self._ghi[j]
+            lo, z = self._zlo[j], self._zcols[j]
+            m_in = self._dm[i0:i1] - lo  # DOFs outside the kept support read as zero
+            c_in = self._dc[i0:i1] - lo
+            zm = np.where((m_in >= 0) & (m_in < len(z)), z[np.clip(m_in, 0, len(z) - 1)], 0.0)
+            zc = np.where((c_in >= 0) & (c_in < len(z)), z[np.clip(c_in, 0, len(z) - 1)], 0.0)
+            self._gcols.append(zm - zc)
         self._dm_list = self._dm.tolist()
         self._kd = model.dropper_stiffness_N_m
         # a slack dropper leaves A0 with its stiffness and its damping 2/dt*beta_d*k_d, and
@@ -279,6 +283,43 @@ class Stepper:
         width = int(np.ceil(1.25 * width)) + 2
         return 0 if 2 * width > mesh.n_nodes // 4 else width
 
+    def _measure_dropper_window(self) -> int:
+        """Half-width (nodes) of the window on which each ``A0^-1 g_j`` is solved locally.
+
+        Measured, as :meth:`_measure_contact_window` does, from full solves of the droppers
+        of the middle span (their support above WINDOW_EPS of the peak), with a 25 %
+        margin; 0 (every column solved on the whole line) if the window would cover a large
+        part of the line."""
+        mesh = self.model.mesh
+        mid = np.flatnonzero(mesh.dropper_span == mesh.n_spans // 2)
+        width = 0
+        for j in mid:
+            b = np.zeros(self.model.n_dof)
+            b[self._dm[j]], b[self._dc[j]] = 1.0, -1.0
+            lo, hi = _support(self._solve(b))
+            node = self._dm[j] // DOF_PER_NODE
+            width = max(width, node - lo // DOF_PER_NODE, (hi - 1) // DOF_PER_NODE - node)
+        width = int(np.ceil(1.25 * width)) + 2
+        return 0 if 2 * width > mesh.n_nodes // 4 else width
+
+    def _dropper_solve(self, j: int) -> tuple[int, np.ndarray]:
+        """``A0^-1 g_j`` on dropper j's window (d0, values on d0:d0+len)."""
+        W = self._dropper_window_nodes
+        node = self._dm[j] // DOF_PER_NODE
+        if W == 0:
+            d0, d1 = 0, self.model.n_dof
+        else:
+            d0 = max(0, node - W) * DOF_PER_NODE
+            d1 = min(self.model.mesh.n_nodes, node + 1 + W) * DOF_PER_NODE
+        rhs = np.zeros(d1 - d0)
+        rhs[self._dm[j] - d0], rhs[self._dc[j] - d0] = 1.0, -1.0
+        # the slice of the global factor, as in _contact_solve: forward sweep exact,
+        # backward sweep drops only what lies below round-off beyond the window
+        z, info = dpbtrs(self._cb[:, d0:d1], rhs, lower=0, overwrite_b=1)
+        if info != 0:
+            raise ModelError(f"local dropper solve failed (LAPACK info {info})")
+        return d0, z
+
     def _contact_solve(self, first: int, nvals: np.ndarray) -> tuple[int, np.ndarray]:
         """``A0^-1 n`` on the window around the contact (d0, values on d0:d0+len)."""
         W = self._contact_window_nodes
@@ -304,8 +345,11 @@ class Stepper:
     # ------------------------------------------------------------------ dropper columns
     def _gz_cols(self, S: np.ndarray) -> np.ndarray:
         """The droppers' Gram columns ``g_i^T A0^-1 g_j`` for every dropper i and each j in
-        ``S`` (dense, n_droppers x len(S))."""
-        return self._GZ[:, S]
+        ``S`` (dense, n_droppers x len(S); zero where the windows do not overlap)."""
+        out = np.zeros((len(self._gcols), len(S)))
+        for c, j in enumerate(S):
+            out[self._glo[j]:self._ghi[j], c] = self._gcols[j]
+        return out
 
     def _add_dropper_columns(self, u: np.ndarray, S: np.ndarray, coef: np.ndarray) -> None:
         """``u += sum_j coef_j A0^-1 g_j`` over the droppers j in ``S``, each on its window."""
