@@ -2,38 +2,38 @@
 
 :func:`prepare <orchestrator.cosim.prepare>` calls :func:`check_fits` first, so a run that
 cannot fit is refused with the estimate and what to change, instead of dying in NumPy's
-allocator after minutes of set-up. ``catenary.n_spans = 10000`` is refused: its 80 000
-droppers' Gram matrix alone is 48 GiB (n_droppers^2 floats, the stepper's one dense
-part), and at the default 0.05 m its 4e7 DOF need another 47 GiB for the model and the
-stepper and 38 GiB for the set-up block; ``--speed 0.001`` asks for a billion rows.
+allocator after minutes of set-up. ``catenary.n_spans = 10000`` at the default 0.05 m is
+refused: its 4e7 DOF need about 47 GiB for the model and the stepper; ``--speed 0.001``
+asks for a billion rows.
 
-The stepper (:class:`catenary_fe.dynamic.Stepper`) keeps each dropper's column
-``A0^-1 g_j`` only on its window, so apart from the Gram matrix memory grows linearly with
-the line. The figures per item, measured (``/proc/self/status`` VmRSS after each stage,
-``ru_maxrss`` of ``pcsim run`` as a child process) on the paper scenario at 10, 40 and 100
-spans, 0.05 and 0.25 m elements, and rounded up:
+The stepper (:class:`catenary_fe.dynamic.Stepper`) solves and keeps each dropper's column
+``A0^-1 g_j`` only on its window, and the droppers' Gram matrix only for the droppers
+inside each window, so memory grows linearly with the line. The figures per item,
+measured (``/proc/self/status`` VmRSS after each stage, VmHWM of ``pcsim run``) on the
+paper scenario at 10, 40 and 100 spans, 0.05 and 0.25 m elements, and rounded up:
 
 - FE model with its static solves: 544-550 bytes per DOF, taken as 600; the stepper (banded
-  factor, damping and mass matrices, work vectors): 176-623 bytes per DOF kept after its
-  set-up, taken as 650;
-- the droppers' Gram matrix ``g_i^T A0^-1 g_j``: 8 n_droppers^2 bytes (5 MB at 100 spans);
+  factor, the compiled kernels' tables ``V`` twice, ``1/d^2`` and the mass matrix's
+  diagonals, damping and mass matrices, work vectors): taken as 650 bytes per DOF;
+- the droppers' Gram matrix ``g_i^T A0^-1 g_j``, sparse: 8 bytes for each pair of droppers
+  whose windows overlap (a few per dropper: 42 KB at 100 spans);
 - the windows: 8 bytes times the window's DOFs per dropper. The window where a column
   exceeds 1e-16 of its peak was measured at 3.2, 4.3, 6.1, 8.0, 10.7 m for time steps of
   0.125, 0.25, 0.5, 1 and 2 ms on elements of 0.025-0.125 m (the beam's bending sets the
   decay, length ~ sqrt(dt)), and at 44-54 elements on 0.25 m elements (the consistent mass
   sets it there); :func:`dropper_window_m` bounds them all by 10-50 %. Under 2 MB at 100 spans;
-- the block of full columns solved at set-up: 64 columns of the incidence ``G`` and 64 of
-  ``A0^-1 G``, 2 x 64 x 8 = 1024 bytes per DOF, freed before the run starts;
+- the set-up's full solves (the window measurement: a right-hand side, its solution and
+  temporaries): 4 vectors of n_dof, freed before the run starts;
 - the time series: one row of floats per macro step, plus ~10 floats per row of work
   arrays when the statistics filter it;
-- the interpreter with NumPy, SciPy, FMPy and the FMU instance: 100 MiB (63 MiB measured
-  for the imports alone); the results and plots (Matplotlib): 80 MiB over that, measured
+- the interpreter with NumPy, SciPy, FMPy, numba with the compiled kernels and the FMU
+  instance: 200 MiB (161 MiB measured for the imports and kernels alone, of which numba and
+  its LLVM take 100); the results and plots (Matplotlib): 80 MiB over that, measured
   55-66 MiB at 10 spans.
 
-The set-up block and the results never coexist (the block is freed before the first step),
-so the peak is the persistent items plus the larger of the two. Measured against
-``pcsim run`` (``tests/test_sizing.py``, docs/results.md "Long lines"): 100 spans at
-0.25 m peak at 216 MiB (estimate 285), 40 spans at 0.05 m at 338 MiB (estimate 451).
+The set-up solves and the results never coexist, so the peak is the persistent items plus
+the larger of the two. Measured against ``pcsim run`` (``tests/test_sizing.py``,
+docs/results.md "Long lines").
 """
 
 from __future__ import annotations
@@ -49,10 +49,9 @@ __all__ = ["estimate_run_memory", "available_memory_bytes", "check_fits", "child
 
 BYTES_PER_DOF_MODEL = 600  # FE model and its static solves (measured 544-550)
 BYTES_PER_DOF_STEPPER = 650  # factor, matrices, work vectors (measured 176-623)
-SETUP_BLOCK_COLUMNS = 64  # catenary_fe.dynamic.Stepper solves the dropper columns 64 at a time
-SETUP_BLOCK_COPIES = 2  # the incidence block G and its solve A0^-1 G
+SETUP_VECTORS = 4  # the window measurement's full solves: rhs, solution, temporaries
 STATS_FLOATS_PER_ROW = 10
-BASE_BYTES = 100 * 2**20  # the interpreter with NumPy, SciPy, FMPy and the FMU loaded
+BASE_BYTES = 200 * 2**20  # the interpreter with NumPy, SciPy, FMPy, numba + kernels, the FMU
 RESULTS_BYTES = 80 * 2**20  # statistics and plots (Matplotlib) after the run
 WINDOW_M_AT_1MS = 11.0  # dropper window bound on a resolved mesh at a 1 ms step (m)
 WINDOW_DT_EXPONENT = 0.4  # its growth with the time step (bending: ~0.5, measured ~0.42)
@@ -68,16 +67,18 @@ def dropper_window_m(element_length_m: float, time_step_s: float) -> float:
 
 
 def estimate_run_memory(n_dof: int, n_droppers: int, n_rows: int, n_columns: int,
-                        window_dofs: int) -> dict:
+                        window_dofs: int, droppers_per_window: int | None = None) -> dict:
     """Peak memory of a run by item, in bytes (see the module docstring for the figures).
 
-    Returns ``{"dropper_gram", "dropper_windows", "setup_block", "fe_model", "stepper",
-    "time_series", "results", "base", "total"}``; ``total`` counts the larger of
-    ``setup_block`` and ``results`` only, as they never coexist."""
-    items = {"dropper_gram": 8 * n_droppers**2,
+    ``droppers_per_window``: how many droppers one column's window can hold (the Gram
+    matrix's entries per column; all of them when None). Returns ``{"dropper_gram",
+    "dropper_windows", "setup_block", "fe_model", "stepper", "time_series", "results",
+    "base", "total"}``; ``total`` counts the larger of ``setup_block`` and ``results``
+    only, as they never coexist."""
+    per = n_droppers if droppers_per_window is None else min(droppers_per_window, n_droppers)
+    items = {"dropper_gram": 8 * n_droppers * per,
              "dropper_windows": 8 * n_droppers * min(window_dofs, n_dof),
-             "setup_block": SETUP_BLOCK_COPIES * 8 * n_dof * min(SETUP_BLOCK_COLUMNS,
-                                                                  n_droppers),
+             "setup_block": SETUP_VECTORS * 8 * n_dof,
              "fe_model": BYTES_PER_DOF_MODEL * n_dof,
              "stepper": BYTES_PER_DOF_STEPPER * n_dof,
              "time_series": 8 * n_rows * (n_columns + STATS_FLOATS_PER_ROW),
@@ -123,10 +124,12 @@ def check_fits(*, length_m: float, element_length_m: float, n_spans: int,
     n_el = int(round(length_m / element_length_m))
     n_dof = DOF_PER_NODE * (n_el + 1)
     n_droppers = n_spans * droppers_per_span
-    window_dofs = DOF_PER_NODE * (math.ceil(dropper_window_m(element_length_m, time_step_s)
-                                            / element_length_m) + 1)
+    window_m = dropper_window_m(element_length_m, time_step_s)
+    window_dofs = DOF_PER_NODE * (math.ceil(window_m / element_length_m) + 1)
+    # droppers one window can hold: its share of a span's droppers, and one at each end
+    per_window = math.ceil(droppers_per_span * window_m * n_spans / length_m) + 2
     est = estimate_run_memory(n_dof, n_droppers, n_rows, n_base_columns + n_supports,
-                              window_dofs)
+                              window_dofs, per_window)
     est.update({"n_dof": n_dof, "n_droppers": n_droppers, "n_rows": n_rows,
                 "window_dofs": window_dofs})
     avail = available_memory_bytes() if available_bytes is None else available_bytes
@@ -135,8 +138,8 @@ def check_fits(*, length_m: float, element_length_m: float, n_spans: int,
         return est
     line = (est["dropper_gram"] + est["dropper_windows"] + est["setup_block"]
             + est["fe_model"] + est["stepper"])
-    parts = [f"dropper matrix {_gib(est['dropper_gram'])} ({n_droppers} x {n_droppers} "
-             f"droppers' Gram matrix)",
+    parts = [f"dropper matrix {_gib(est['dropper_gram'])} ({n_droppers} droppers' sparse "
+             f"Gram columns)",
              f"FE model and stepper {_gib(est['fe_model'] + est['stepper'])} ({n_dof} DOF)",
              f"set-up block {_gib(est['setup_block'])}",
              f"time series {_gib(est['time_series'])} ({n_rows:.3g} rows)"]

@@ -351,3 +351,35 @@ def test_cycling_active_set_keeps_a_consistent_state(small_cat, monkeypatch):
             assert F == pytest.approx(s.contact.stiffness_N_m *
                                       (z0 + 0.03 * math.sin(0.2 * i) - w), abs=1e-6)
     assert s.active_set_failures > 0
+
+
+@pytest.mark.parametrize("h, n_spans", [(0.25, 10), (0.05, 4)])
+def test_windowed_dropper_columns_equal_full_solves(paper_scenario, h, n_spans):
+    """Each dropper's column A0^-1 g_j, solved at set-up on its window only (the slice of
+    the global factor), equals the full solve on the whole line: outside the kept support
+    the full column is below WINDOW_EPS of its peak (that is what the support is), and
+    inside it the two differ by the backward sweep's truncation at the window's edge, which
+    starts below round-off and decays away from it, plus each solve's round-off (a few
+    eps cond(A0), cond ~ 1e4 to 1e5 here). Bound: 2 WINDOW_EPS of the column's peak. The
+    sparse Gram columns (g_i^T A0^-1 g_j for the droppers in the window, zero elsewhere)
+    equal the full ones to the same bound."""
+    from catenary_fe.dynamic import WINDOW_EPS
+
+    sc = paper_scenario
+    model, st, _ = static_catenary(replace(sc.catenary, element_length_m=h, n_spans=n_spans))
+    s = Stepper(model, sc.simulation.time_step_s, st.u)
+    assert s._dropper_window_nodes > 0  # the windowed path, not the whole-line fallback
+    n, nd = model.n_dof, model.n_droppers
+    gz = s._gz_cols(np.arange(nd))
+    for j in range(nd):
+        b = np.zeros(n)
+        b[s._dm[j]], b[s._dc[j]] = 1.0, -1.0
+        z = s._solve(b)
+        peak = np.max(np.abs(z))
+        zw = np.zeros(n)
+        zw[s._zlo[j]:s._zhi[j]] = s._zcols[j]
+        assert np.max(np.abs(zw - z)) <= 2 * WINDOW_EPS * peak, j
+        g_full = z[s._dm] - z[s._dc]
+        assert np.max(np.abs(gz[:, j] - g_full)) <= 4 * WINDOW_EPS * peak, j
+    # the stored windows are local: a few metres, not the line
+    assert np.max(s._zhi - s._zlo) < n / 20

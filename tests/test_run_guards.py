@@ -142,7 +142,7 @@ def test_locate_keeps_class_and_problems():
 def test_a_run_that_cannot_fit_is_refused_before_anything(run_cli, tmp_path):
     code, _, err = run_cli("run", "--set", "catenary.n_spans=10000", "--out", tmp_path)
     assert code == 2 and "Traceback" not in err
-    # 133 GiB: the 80 000 droppers' Gram matrix is 48 GiB by itself (orchestrator/sizing.py)
+    # about 49 GiB at the default 0.05 m: 4e7 DOF of model and stepper (orchestrator/sizing.py)
     assert "GiB" in err and "dropper matrix" in err and "catenary.n_spans" in err
     code, _, err = run_cli("run", "--speed", "0.001", "--element-length", "0.25",
                            "--out", tmp_path)
@@ -151,13 +151,15 @@ def test_a_run_that_cannot_fit_is_refused_before_anything(run_cli, tmp_path):
 
 
 def test_sizing_figures():
-    """The estimate by item (8 bytes a float): the droppers' Gram matrix n_droppers^2,
-    the set-up block 2 x 64 columns of n_dof, the time series (n_columns + 10) floats a row."""
+    """The estimate by item (8 bytes a float): the droppers' sparse Gram matrix, the
+    droppers a window holds per dropper (the 15 m bound of 60 elements of 0.25 m, 8
+    droppers a 50 m span: 2.4, rounded up, and one at each end), the set-up's 4 vectors of n_dof, the time
+    series (n_columns + 10) floats a row."""
     est = check_fits(length_m=500.0, element_length_m=0.25, n_spans=10, droppers_per_span=8,
                      n_supports=11, n_rows=5532, n_base_columns=8, available_bytes=2**40)
     assert est["n_dof"] == 4 * 2001 and est["n_droppers"] == 80
-    assert est["dropper_gram"] == 8 * 80 * 80
-    assert est["setup_block"] == 2 * 64 * 8 * 8004
+    assert est["dropper_gram"] == 8 * 80 * 5
+    assert est["setup_block"] == 4 * 8 * 8004
     assert est["time_series"] == 8 * 5532 * (19 + 10)
     with pytest.raises(InputError, match="but 1 MiB is available"):
         check_fits(length_m=500.0, element_length_m=0.25, n_spans=10, droppers_per_span=8,

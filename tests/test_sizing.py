@@ -33,23 +33,32 @@ def _fits(n_spans, h, dt=2.5e-4, n_rows=4000, available=None):
 
 @pytest.mark.parametrize("n_spans, h", [(100, 0.25), (40, 0.05)])
 def test_long_lines_fit_in_a_gib(n_spans, h):
-    """Issue 11: 5 km at 0.25 m and 2 km at 0.05 m run on this machine; their estimate
-    (282 and 450 MiB) is far below 1 GiB, and the old dense estimate (1.7 and 1.5 GiB)
-    is gone."""
+    """Issue 11: 5 km at 0.25 m and 2 km at 0.05 m run on this machine; their estimate is
+    far below 1 GiB, and the Gram matrix is sparse: a handful of entries per dropper
+    (those whose windows overlap), not n_droppers^2."""
     est = _fits(n_spans, h, available=GIB)
     assert est["total"] < 0.5 * GIB
-    assert est["dropper_gram"] == 8 * (8 * n_spans) ** 2
+    nd = 8 * n_spans
+    assert 8 * nd <= est["dropper_gram"] <= 8 * nd * 8
 
 
-def test_ten_thousand_spans_are_refused_for_the_gram_matrix():
-    """80 000 droppers: their Gram matrix alone (8 x 80 000^2 bytes = 47.7 GiB) exceeds
-    this machine's 24 GiB, whatever the mesh; the message names it and what to change."""
-    for h in (0.05, 0.25):
-        with pytest.raises(InputError) as exc:
-            _fits(10000, h, available=24 * GIB)
-        msg = str(exc.value)
-        assert "dropper matrix 47.7 GiB (80000 x 80000" in msg and "catenary.n_spans" in msg
-    assert _fits(10000, 0.25, available=10**15)["dropper_gram"] > 24 * GIB
+def test_memory_grows_linearly_with_the_line():
+    """Ten times the spans, ten times the line's memory (the base and results aside): no
+    item grows with the square of the line any more."""
+    a, b = _fits(100, 0.25), _fits(1000, 0.25)
+    for item in ("dropper_gram", "dropper_windows", "fe_model", "stepper"):
+        assert b[item] == pytest.approx(10 * a[item], rel=0.01), item
+
+
+def test_ten_thousand_spans_are_refused_at_the_default_mesh():
+    """10 000 spans at 0.05 m: 4e7 DOF need about 47 GiB for the model and the stepper,
+    more than this machine's 24 GiB; the message names the items and what to change. At
+    0.25 m the same line (8e6 DOF, about 9 GiB with a short run) fits."""
+    with pytest.raises(InputError) as exc:
+        _fits(10000, 0.05, available=24 * GIB)
+    msg = str(exc.value)
+    assert "FE model and stepper" in msg and "catenary.n_spans" in msg
+    assert _fits(10000, 0.25, available=24 * GIB)["total"] < 12 * GIB
 
 
 @pytest.mark.parametrize("h, dt", [(0.05, 2.5e-4), (0.05, 1e-3), (0.25, 2.5e-4),
