@@ -174,6 +174,7 @@ class Stepper:
         # Constant load: gravity plus every dropper taut at zero stretch offset.
         self._pre = model.dropper_pretension_N  # a slack dropper j gives back +pre_j * g_j
         self._f_const = model.f_gravity + model.dropper_preload()
+        self._f_point = self._f_const.copy()  # f_const plus a prescribed point force
         self._dm, self._dc = model.dropper_m_dof, model.dropper_c_dof
         nd = model.n_droppers
         # A0^-1 g_j of every dropper, solved and kept only on its window: A0^-1 decays
@@ -402,24 +403,28 @@ class Stepper:
         """
         dt = self.dt
         b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
+        use_contact = x_m is not None and z_head is not None
+        point = force_N is not None and not use_contact and x_m is not None
+        if x_m is not None and (use_contact or point):
+            first, nvals = self.contact_row(x_m)
+            idx = self._idx(first)
         kern = self._kern
-        if kern is not None:  # b = f + M r (+ C_K q)
-            kern.rhs(self._f_const, self._r, self._q, b)
+        if kern is not None:  # y0 = A0^-1 (f + M r (+ C_K q)), one fused kernel
+            f = self._f_const
+            if point:  # the point force joins the load for this step only (restored exactly)
+                f = self._f_point
+                saved = f[idx]
+                f[idx] += force_N * nvals
+            y0 = kern.rhs_solve(f, self._r, self._q, b)
+            if point:
+                f[idx] = saved
         else:
             np.copyto(b, self._f_const)
             _matvec_add(self._M, self._r, b)
             if self._stiff_damp:  # C_K (2/dt u + v) = C_K q
                 _matvec_add(self._Kb, self._q, b)
-
-        use_contact = x_m is not None and z_head is not None
-        if x_m is not None and (use_contact or force_N is not None):
-            first, nvals = self.contact_row(x_m)
-            idx = self._idx(first)
-            if force_N is not None and not use_contact:
+            if point:
                 b[idx] += force_N * nvals
-        if kern is not None:
-            y0 = kern.solve(b, out=b)
-        else:
             y0, info = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
             if info != 0:
                 raise ModelError(f"banded solve failed (LAPACK info {info})")

@@ -10,10 +10,12 @@ multiply, a subtract and a divide). Here the factor ``A0 = U^T U`` is stored as
 - backward, ``V x = D^-2 z``: ``x_i = z_i / d_i^2 - sum_k V[i, i+k] x_{i+k}``.
 
 The chain from one unknown to the next is then one fused multiply-add (the other four
-terms are summed off the chain), and the two 5-wide tables plus ``1/d^2`` are as many bytes
-as the factor read twice, which is the floor any substitution must stream. The right-hand
-side ``f + M r (+ Kb q)`` is formed row by row inside the forward sweep (M and Kb kept as
-their upper bands), so it is never written out and read back.
+terms are summed off the chain, the last five unknowns held in registers). One table,
+``V[i, i+k]`` row by row, serves both sweeps (the forward one reads column i of V from the
+five rows just before), so with ``1/d^2`` the solve streams 48 bytes a row twice: what
+reading the factor twice, the floor of any substitution, costs. The right-hand side
+``f + M r (+ Kb q)`` is a separate pass over M's diagonals, which vectorises (forming it
+inside the forward sweep was measured slower: see :func:`_rhs_solve`).
 
 Results agree with ``dpbtrs`` to round-off: both are backward stable, so they differ by
 a few units of ``eps * cond(A0)`` relative to ``max |x|`` (tests/test_kernels.py).
@@ -101,17 +103,39 @@ def _edge_row(i, f, D, r):
 
 
 @_jit
-def _forward(b, Lf, z):
-    """z = V^-T b; in place allowed (z may be b). The last five unknowns are kept in
-    registers, so the chain from one to the next is one multiply-add, not a store and a
-    reload as well."""
+def _rhs_solve(f, D, r, rd2, Lb, x):
+    """x = A0^-1 (f + A r): the right-hand side pass, then both sweeps in place, in one
+    call. (Forming each row of the right-hand side inside the forward sweep instead was
+    measured slower, 47 against 40 us at 8 004 DOF: the sweep's row then has 16 scalar
+    multiply-adds to issue, more than the chain's latency hides, where the separate pass
+    vectorises.)"""
+    _rhs(f, D, r, x)
+    _forward(x, Lb, x)
+    _backward(x, rd2, Lb, x)
+
+
+@_jit
+def _forward(b, Lb, z):
+    """z = V^-T b; in place allowed (z may be b). Row i needs column i of V above the
+    diagonal, ``V[i-k, i] = Lb[i-k, k-1]``: rows just read, so the backward table serves
+    both sweeps. The last five unknowns are kept in registers, so the chain from one to
+    the next is one multiply-add, not a store and a reload as well."""
     n = b.shape[0]
     z1 = z2 = z3 = z4 = z5 = 0.0
-    for i in range(n):
-        t = Lf[i, 4] * z5 + Lf[i, 3] * z4 + Lf[i, 2] * z3 + Lf[i, 1] * z2
-        zi = (b[i] - t) - Lf[i, 0] * z1
-        z[i] = zi
-        z5, z4, z3, z2, z1 = z4, z3, z2, z1, zi
+    for i in range(min(KD, n)):  # the band starts inside the matrix
+        s = b[i]
+        for k in range(i, 0, -1):
+            s -= Lb[i - k, k - 1] * z[i - k]
+        z[i] = s
+        z5, z4, z3, z2, z1 = z4, z3, z2, z1, s
+    if n > KD:
+        L0, L1, L2, L3, L4 = Lb[4:, 0], Lb[3:, 1], Lb[2:, 2], Lb[1:, 3], Lb[:, 4]
+        b0, z0 = b[KD:], z[KD:]
+        for j in range(n - KD):  # row i = j + 5: no index below zero, no wraparound test
+            t = L4[j] * z5 + L3[j] * z4 + L2[j] * z3 + L1[j] * z2
+            zi = (b0[j] - t) - L0[j] * z1
+            z0[j] = zi
+            z5, z4, z3, z2, z1 = z4, z3, z2, z1, zi
 
 
 @_jit
@@ -155,6 +179,7 @@ def _compile() -> float:
             D = np.zeros((KD + 1, n))
             L = np.zeros((n, KD))
             _rhs(v, D, v, v.copy())
+            _rhs_solve(v, D, v, v, L, v.copy())
             _forward(v, L, v.copy())
             _backward(v, v, L, v.copy())
             _newmark(v.copy(), v.copy(), v.copy(), 1.0, v, True)
@@ -196,10 +221,6 @@ class BandedSolver:
         U = upper_band_rows(cb)  # U[i, k] = U_{i, i+k}
         # backward table: V[i, i+k] = U_{i,i+k} / d_i, k = 1..5
         self.Lb = np.ascontiguousarray(U[:, 1:] * rd[:, None])
-        # forward table: V[i-k, i] = Lb[i-k, k-1], stored on row i (zero for i < k)
-        self.Lf = np.zeros((n, KD))
-        for k in range(1, KD + 1):
-            self.Lf[k:, k - 1] = self.Lb[: n - k, k - 1]
         self.n = n
         self.Dm = band_diagonals(M_band) if M_band is not None else None
         self.Dk = band_diagonals(Kb_band) if Kb_band is not None else None
@@ -207,15 +228,26 @@ class BandedSolver:
     def solve(self, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``A0^-1 b``; ``out`` may be ``b`` (in place); a new array when None."""
         x = np.empty(self.n) if out is None else out
-        _forward(b, self.Lf, x)
+        _forward(b, self.Lb, x)
         _backward(x, self.rd2, self.Lb, x)
         return x
 
-    def rhs(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
-        """``out = f + M r (+ Kb q)``."""
-        _rhs(f, self.Dm, r, out)
+    def rhs_solve(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray
+                  ) -> np.ndarray:
+        """``out = A0^-1 (f + M r (+ Kb q))`` (with Kb, ``f + Kb q`` is formed first, in
+        ``out``)."""
         if self.Dk is not None:
-            _rhs(out, self.Dk, q, out)  # in place: row i reads out[i] only
+            _rhs(f, self.Dk, q, out)
+            f = out  # _rhs's row i reads f[i] before it writes out[i]
+        _rhs_solve(f, self.Dm, r, self.rd2, self.Lb, out)
+        return out
+
+    def rhs(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
+        """``out = f + M r (+ Kb q)``, summed as :meth:`rhs_solve` sums it."""
+        if self.Dk is not None:
+            _rhs(f, self.Dk, q, out)
+            f = out
+        _rhs(f, self.Dm, r, out)
 
 
 def newmark_update(u: np.ndarray, q: np.ndarray, r: np.ndarray, c4: float,

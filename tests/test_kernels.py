@@ -69,6 +69,23 @@ def test_rhs_equals_the_sparse_products():
         assert np.all(np.abs(out - ref) <= (2 * KD + 2) * EPS * scale)
 
 
+def test_fused_rhs_solve_equals_rhs_then_solve():
+    """The one-call right-hand side and solve does the same arithmetic as :meth:`rhs`
+    followed by :meth:`solve`: equal bit for bit, with and without the Kb term."""
+    sc, model, st = _model()
+    s = Stepper(model, sc.simulation.time_step_s, st.u)
+    rng = np.random.default_rng(4)
+    n = model.n_dof
+    for kb in (None, to_banded_upper(model.K)):
+        solver = kernels.BandedSolver(s._cb, to_banded_upper(model.M), kb)
+        f, r, q = (rng.standard_normal(n) for _ in range(3))
+        a, b = np.empty(n), np.empty(n)
+        solver.rhs(f, r, q, a)
+        solver.solve(a, out=a)
+        solver.rhs_solve(f, r, q, b)
+        np.testing.assert_array_equal(a, b)
+
+
 def test_newmark_update_equals_its_formula():
     """q1 = c4 u - q0, r1 = c4 q1 - r0 + ca u: each entry within 4 eps of its terms' sizes
     (the kernel may fuse a multiply and an add)."""
@@ -122,6 +139,12 @@ def test_stepper_with_and_without_kernels_agree(monkeypatch):
         slack_seen += int(slow.slack.any())
         np.testing.assert_array_equal(fast.slack, slow.slack)
     assert slack_seen > 0 and slow.in_contact
+    # a prescribed point force instead of the contact (the load joins f for one step only)
+    for k in range(n_steps, n_steps + 50):
+        x = x0 + v * (k + 1) * dt
+        assert fast.step(x_m=x, force_N=300.0) == slow.step(x_m=x, force_N=300.0) == 300.0
+        assert np.max(np.abs(fast.u - slow.u)) <= 2 * bound_rel * np.max(np.abs(slow.u))
+    np.testing.assert_array_equal(fast._f_point, fast._f_const)
 
 
 def test_compile_time_is_reported():
