@@ -232,6 +232,17 @@ class BandedSolver:
         _backward(x, self.rd2, self.Lb, x)
         return x
 
+    def solve_window(self, d0: int, b: np.ndarray) -> np.ndarray:
+        """In place, ``b <- A_w^-1 b`` on the window ``d0 : d0 + len(b)`` with the slice of
+        the factor (the principal block of U), as ``dpbtrs(cb[:, d0:d1], b)`` does: exact
+        in the forward sweep for a load that is zero before the window, truncated beyond
+        it in the backward sweep."""
+        d1 = d0 + len(b)
+        Lw, rw = self.Lb[d0:d1], self.rd2[d0:d1]
+        _forward(b, Lw, b)
+        _backward(b, rw, Lw, b)
+        return b
+
     def rhs_solve(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray
                   ) -> np.ndarray:
         """``out = A0^-1 (f + M r (+ Kb q))`` (with Kb, ``f + Kb q`` is formed first, in

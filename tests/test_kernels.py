@@ -50,6 +50,24 @@ def test_solve_equals_dpbtrs_to_round_off():
         np.testing.assert_array_equal(b2, x)
 
 
+def test_window_solve_equals_dpbtrs_on_the_factor_slice():
+    """On a window of the line (a few metres around a dropper), the kernel's solve with
+    the slice of its tables equals LAPACK's with the slice of the factor, to the same
+    round-off bound as the whole-line solve (the slice is a principal block of U, so its
+    condition is no worse)."""
+    sc, model, st = _model()
+    s = Stepper(model, sc.simulation.time_step_s, st.u)
+    A0 = ((4.0 / s.dt**2) * model.M + (2.0 / s.dt) * s.C + model.K).toarray()
+    bound_rel = 4 * (KD + 1) * EPS * np.linalg.cond(A0)
+    for d0, d1 in ((0, 120), (200, 440), (model.n_dof - 100, model.n_dof)):
+        rhs = np.zeros(d1 - d0)
+        rhs[(d1 - d0) // 2] = 1.0
+        ref, info = dpbtrs(s._cb[:, d0:d1], rhs, lower=0)
+        assert info == 0
+        x = s._kern.solve_window(d0, rhs.copy())
+        assert np.max(np.abs(x - ref)) <= bound_rel * np.max(np.abs(ref))
+
+
 def test_rhs_equals_the_sparse_products():
     """``f + M r + Kb q`` from the band diagonals against scipy's CSR products: the sums are
     the same terms in another order, so they differ by at most (2 kd + 2) eps times the sum
