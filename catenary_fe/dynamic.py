@@ -21,19 +21,21 @@ is assembled and Cholesky-factorised once (banded, half-bandwidth 5). Everything
 changes from step to step is a low-rank correction applied by the Woodbury identity:
 
 - a slack dropper removes ``k_d g g^T`` (``g = e_m - e_c``); ``A0^-1 g`` of every dropper
-  is precomputed and stored only on its window (a few metres, see below), so a dropper
-  going slack or taut costs no solve and the memory grows linearly with the line (the
-  droppers' Gram matrix ``g_i^T A0^-1 g_j``, n_droppers^2 numbers, is the one dense part:
-  5 MB at 100 spans); ``n^T A0^-1 g_j`` is read off the contact solve by symmetry;
+  is precomputed on its window only (a few metres, measured once; the slice of the global
+  factor, as for the contact below) and stored there, so a dropper going slack or taut
+  costs no solve, and the set-up time and memory grow linearly with the line; the
+  droppers' Gram matrix ``g_i^T A0^-1 g_j`` is kept only for the droppers inside each
+  window; ``n^T A0^-1 g_j`` is read off the contact solve by symmetry;
 - the penalty contact adds ``k n n^T`` with ``n`` the shape-function row of the contact
   wire under the pan head; ``A0^-1 n`` decays within metres (length ~ c*dt), so it is
   solved on a window around the head with the slice of the global factor.
 
 The taut/slack state of every dropper and the contact state are found by an active-set
 iteration inside the step on the small capacitance system only; the full displacement
-vector is formed once per step. Per step: one global banded solve (the floor), one sparse
-product with M, the windowed contact solve, and six BLAS vector passes for the Newmark
-update, all into preallocated arrays.
+vector is formed once per step. Per step: the right-hand side ``f + M r`` and the global
+banded solve in one compiled call, the windowed contact solve, and one compiled pass for the
+Newmark update, all into preallocated arrays (:mod:`catenary_fe.kernels`; without numba,
+SciPy's sparse product, LAPACK ``dpbtrs`` and BLAS vector passes do the same).
 """
 
 from __future__ import annotations
