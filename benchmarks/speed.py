@@ -48,11 +48,11 @@ def _best_us(fn, repeats: int = 300) -> float:
 
 def floors(h: float) -> dict:
     """The floor and the solves on the paper line at element length h, in this process."""
+    from long_lines import stream_factor_twice_us
     from scipy.linalg.lapack import dpbtrs
 
     from catenary_fe.dynamic import Stepper
     from catenary_fe.static import static_catenary
-    from long_lines import stream_factor_twice_us
     from orchestrator.scenario import load_scenario
 
     sc = load_scenario()
@@ -74,7 +74,7 @@ def run_once(h: float, speed_kmh: float) -> dict:
     with tempfile.TemporaryDirectory() as out:
         p = subprocess.run([sys.executable, "-m", "orchestrator.cli", "run", "--element-length",
                             str(h), "--speed", str(speed_kmh), "--json", "--out", out],
-                           cwd=ROOT, env=env, capture_output=True, text=True)
+                           cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     if p.returncode != 0:
         raise SystemExit(f"pcsim run failed at {h} m:\n{p.stderr[-2000:]}")
     return json.loads(p.stdout)
@@ -106,7 +106,7 @@ def main() -> None:
         runs = [run_once(h, a.speed) for _ in range(a.repeat)]
         r = min(runs, key=lambda d: d["wall_s"])
         f = floors(h)
-        sub = int(round(r["simulated_s"] / r["time_step_s"]))
+        sub = round(r["simulated_s"] / r["time_step_s"])
         per = r["wall_s"] / sub * 1e6
         row = {"element_length_m": h, "n_dof": r["n_dof"], "wall_s": r["wall_s"],
                "walls_s": [d["wall_s"] for d in runs], "simulated_s": r["simulated_s"],

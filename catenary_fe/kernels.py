@@ -39,8 +39,14 @@ KD = 5  # half-bandwidth of the catenary's matrices (catenary_fe.model.HALF_BAND
 # FMA contraction only: no reassociation, so each sum is done in the order written
 _FLAGS = {"contract"}
 
-__all__ = ["available", "BandedSolver", "band_diagonals", "compile_seconds", "newmark_update",
-           "upper_band_rows"]
+__all__ = [
+    "BandedSolver",
+    "available",
+    "band_diagonals",
+    "compile_seconds",
+    "newmark_update",
+    "upper_band_rows",
+]
 
 
 def available() -> bool:

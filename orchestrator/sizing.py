@@ -138,8 +138,8 @@ def check_fits(*, length_m: float, element_length_m: float, n_spans: int,
         return est
     line = (est["dropper_gram"] + est["dropper_windows"] + est["setup_block"]
             + est["fe_model"] + est["stepper"])
-    parts = [f"dropper matrix {_gib(est['dropper_gram'])} ({n_droppers} droppers' sparse "
-             f"Gram columns)",
+    parts = [(f"dropper matrix {_gib(est['dropper_gram'])} ({n_droppers} droppers' sparse "
+              f"Gram columns)"),
              f"FE model and stepper {_gib(est['fe_model'] + est['stepper'])} ({n_dof} DOF)",
              f"set-up block {_gib(est['setup_block'])}",
              f"time series {_gib(est['time_series'])} ({n_rows:.3g} rows)"]
