@@ -3,7 +3,9 @@
 Runs the paper's 10-span catenary with a constant 145 N force moving at 305 km/h over the
 evaluation window (3rd to 8th span), at element lengths 0.05 m and 0.25 m, and prints DOFs,
 time step, wall time, simulated time, real-time factor, microseconds per step, the time of
-one bare solve with the factorised matrix, and the ratio per-step / floor.
+one bare LAPACK ``dpbtrs`` solve with the factorised matrix (the old floor: the stepper's
+compiled solve, ``kern us``, now beats it), the time to read the factor twice (``strm us``,
+the floor of any substitution), and the ratio per-step / each.
 
     python benchmarks/stepper.py [--dt 0.00025 0.001] [--lengths 0.05 0.25] [--contact]
                                  [--repeat 3]
@@ -20,10 +22,15 @@ prescribed force (one local solve more per step).
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg.lapack import dpbtrs
+
+HERE = Path(__file__).resolve().parent
+sys.path[:0] = [str(HERE.parent), str(HERE)]  # this checkout's packages; long_lines.py
 
 from catenary_fe.dynamic import Stepper
 from catenary_fe.static import static_catenary
@@ -68,12 +75,25 @@ def run(h: float, dt: float, contact: bool, repeat: int = 1) -> dict:
             for k in range(n):
                 s.step(x_m=x0 + v * (k + 1) * dt, force_N=F)
         wall = min(wall, time.perf_counter() - t)
+    from long_lines import stream_factor_twice_us
+
     floor = bare_solve_us(s)
+    stream = stream_factor_twice_us(s._cb, 500)
+    b = np.random.default_rng(0).standard_normal(model.n_dof)
+    kern = (min(_timed(lambda: s._kern.solve(b, b)) for _ in range(300))
+            if s._kern is not None else float("nan"))
     per = wall / n * 1e6
     return {"element_length_m": h, "n_dof": model.n_dof, "dt_s": dt, "steps": n,
             "setup_s": setup, "wall_s": wall, "simulated_s": n * dt,
             "real_time_factor": n * dt / wall, "us_per_step": per, "floor_us": floor,
-            "ratio": per / floor}
+            "ratio": per / floor, "kernel_solve_us": kern, "stream_floor_us": stream,
+            "ratio_to_stream": per / stream}
+
+
+def _timed(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return (time.perf_counter() - t) * 1e6
 
 
 def main() -> None:
@@ -86,14 +106,17 @@ def main() -> None:
     a = ap.parse_args()
     dts = a.dt or [load_scenario().simulation.time_step_s]
     print(f"{'h m':>6} {'DOF':>7} {'dt s':>8} {'steps':>6} {'wall s':>7} {'sim s':>6} "
-          f"{'RTF':>6} {'us/step':>8} {'floor us':>9} {'ratio':>6} {'ms/sim ms':>9}")
+          f"{'RTF':>6} {'us/step':>8} {'floor us':>9} {'ratio':>6} {'ms/sim ms':>9} "
+          f"{'kern us':>7} {'strm us':>7} {'/strm':>6}")
     for h in a.lengths:
         for dt in dts:
             r = run(h, dt, a.contact, a.repeat)
             print(f"{r['element_length_m']:6.2f} {r['n_dof']:7d} {r['dt_s']:8.5f} "
                   f"{r['steps']:6d} {r['wall_s']:7.2f} {r['simulated_s']:6.2f} "
                   f"{r['real_time_factor']:6.2f} {r['us_per_step']:8.1f} {r['floor_us']:9.1f} "
-                  f"{r['ratio']:6.2f} {1.0 / r['real_time_factor']:9.2f}", flush=True)
+                  f"{r['ratio']:6.2f} {1.0 / r['real_time_factor']:9.2f} "
+                  f"{r['kernel_solve_us']:7.1f} {r['stream_floor_us']:7.1f} "
+                  f"{r['ratio_to_stream']:6.2f}", flush=True)
 
 
 if __name__ == "__main__":
