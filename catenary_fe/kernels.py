@@ -1,9 +1,10 @@
 """Compiled per-step kernels of the stepper (numba): the right-hand side and the banded
-solve fused into two passes, and the Newmark update in one.
+solve in one call (a vectorised pass, then the two sweeps), and the Newmark update in one
+pass.
 
 Why not LAPACK's ``dpbtrs``: at kd = 5 it spends most of its time in loop overhead and in
 the dependency chain of the substitution (each unknown waits for the previous one through a
-multiply, a subtract and a divide). Here the factor ``A0 = U^T U`` is stored as
+multiply, a subtract and a divide): about 16 ns a row and sweep here. Here the factor ``A0 = U^T U`` is stored as
 ``U = D V`` (D its diagonal, V unit upper triangular), row by row:
 
 - forward, ``V^T z = b`` with ``z = D y``: ``z_i = b_i - sum_k V[i-k, i] z_{i-k}``;
