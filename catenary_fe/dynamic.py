@@ -21,19 +21,21 @@ is assembled and Cholesky-factorised once (banded, half-bandwidth 5). Everything
 changes from step to step is a low-rank correction applied by the Woodbury identity:
 
 - a slack dropper removes ``k_d g g^T`` (``g = e_m - e_c``); ``A0^-1 g`` of every dropper
-  is precomputed and stored only on its window (a few metres, see below), so a dropper
-  going slack or taut costs no solve and the memory grows linearly with the line (the
-  droppers' Gram matrix ``g_i^T A0^-1 g_j``, n_droppers^2 numbers, is the one dense part:
-  5 MB at 100 spans); ``n^T A0^-1 g_j`` is read off the contact solve by symmetry;
+  is precomputed on its window only (a few metres, measured once; the slice of the global
+  factor, as for the contact below) and stored there, so a dropper going slack or taut
+  costs no solve, and the set-up time and memory grow linearly with the line; the
+  droppers' Gram matrix ``g_i^T A0^-1 g_j`` is kept only for the droppers inside each
+  window; ``n^T A0^-1 g_j`` is read off the contact solve by symmetry;
 - the penalty contact adds ``k n n^T`` with ``n`` the shape-function row of the contact
   wire under the pan head; ``A0^-1 n`` decays within metres (length ~ c*dt), so it is
   solved on a window around the head with the slice of the global factor.
 
 The taut/slack state of every dropper and the contact state are found by an active-set
 iteration inside the step on the small capacitance system only; the full displacement
-vector is formed once per step. Per step: one global banded solve (the floor), one sparse
-product with M, the windowed contact solve, and six BLAS vector passes for the Newmark
-update, all into preallocated arrays.
+vector is formed once per step. Per step: the right-hand side ``f + M r`` and the global
+banded solve in one compiled call, the windowed contact solve, and one compiled pass for the
+Newmark update, all into preallocated arrays (:mod:`catenary_fe.kernels`; without numba,
+SciPy's sparse product, LAPACK ``dpbtrs`` and BLAS vector passes do the same).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ import scipy.linalg as sla
 from scipy.linalg.blas import daxpy, dscal
 from scipy.linalg.lapack import dgesv, dpbtrs
 
+from . import kernels
 from .errors import ModelError
 from .mesh import DOF_PER_NODE, W_C
 from .model import CatenaryModel, to_banded_upper
@@ -163,33 +166,44 @@ class Stepper:
             self._cb = sla.cholesky_banded(to_banded_upper(A0))
         except np.linalg.LinAlgError as exc:
             raise ModelError(f"dynamic matrix not positive definite ({exc})") from None
+        # the per-step right-hand side, global solve and Newmark update (catenary_fe/
+        # kernels.py); without numba, scipy's CSR product, LAPACK dpbtrs and BLAS passes
+        self._kern = (kernels.BandedSolver(
+            self._cb, to_banded_upper(model.M),
+            to_banded_upper(self._Kb) if self._stiff_damp else None)
+            if kernels.available() else None)
 
         # Constant load: gravity plus every dropper taut at zero stretch offset.
         self._pre = model.dropper_pretension_N  # a slack dropper j gives back +pre_j * g_j
         self._f_const = model.f_gravity + model.dropper_preload()
+        self._f_point = self._f_const.copy()  # f_const plus a prescribed point force
         self._dm, self._dc = model.dropper_m_dof, model.dropper_c_dof
         nd = model.n_droppers
-        # A0^-1 g_j of every dropper, kept only on its window: A0^-1 decays within metres
-        # of its source (length ~ c*dt), and outside the window where a column exceeds
-        # WINDOW_EPS of its peak lies round-off. Memory then grows with the line, not with
-        # its square; the columns are solved a block at a time for the same reason.
+        # A0^-1 g_j of every dropper, solved and kept only on its window: A0^-1 decays
+        # within metres of its source (length ~ c*dt), and outside the window where a
+        # column exceeds WINDOW_EPS of its peak lies round-off. Set-up time and memory
+        # then grow with the line, not with its square.
         self._zlo, self._zhi = np.empty(nd, dtype=int), np.empty(nd, dtype=int)
         self._zcols: list[np.ndarray] = []
-        # g_i^T Z_j: the droppers' Gram matrix under A0^-1 (nd x nd, from the full columns)
-        self._GZ = np.empty((nd, nd))
-        block = 64
-        for j0 in range(0, nd, block):
-            j1 = min(nd, j0 + block)
-            G = np.zeros((n, j1 - j0), order="F")
-            G[self._dm[j0:j1], np.arange(j1 - j0)] = 1.0
-            G[self._dc[j0:j1], np.arange(j1 - j0)] = -1.0
-            Zb = self._solve(G)
-            self._GZ[:, j0:j1] = Zb[self._dm, :] - Zb[self._dc, :]
-            for k in range(j1 - j0):
-                lo, hi = _support(Zb[:, k])
-                self._zlo[j0 + k], self._zhi[j0 + k] = lo, hi
-                self._zcols.append(Zb[lo:hi, k].copy())
-            del G, Zb
+        self._dropper_window_nodes = self._measure_dropper_window()
+        for j in range(nd):
+            d0, z = self._dropper_solve(j)
+            lo, hi = _support(z)
+            self._zlo[j], self._zhi[j] = d0 + lo, d0 + hi
+            self._zcols.append(z[lo:hi].copy())
+        # The droppers' Gram matrix g_i^T Z_j, sparse: column j holds only the droppers i
+        # inside Z_j's window (a contiguous run, the droppers being sorted along the line).
+        self._glo = np.searchsorted(self._dm, self._zlo)
+        self._ghi = np.searchsorted(self._dm, self._zhi)
+        self._gcols: list[np.ndarray] = []
+        for j in range(nd):
+            i0, i1 = self._glo[j], self._ghi[j]
+            lo, z = self._zlo[j], self._zcols[j]
+            m_in = self._dm[i0:i1] - lo  # DOFs outside the kept support read as zero
+            c_in = self._dc[i0:i1] - lo
+            zm = np.where((m_in >= 0) & (m_in < len(z)), z[np.clip(m_in, 0, len(z) - 1)], 0.0)
+            zc = np.where((c_in >= 0) & (c_in < len(z)), z[np.clip(c_in, 0, len(z) - 1)], 0.0)
+            self._gcols.append(zm - zc)
         self._dm_list = self._dm.tolist()
         self._kd = model.dropper_stiffness_N_m
         # a slack dropper leaves A0 with its stiffness and its damping 2/dt*beta_d*k_d, and
@@ -274,6 +288,43 @@ class Stepper:
         width = int(np.ceil(1.25 * width)) + 2
         return 0 if 2 * width > mesh.n_nodes // 4 else width
 
+    def _measure_dropper_window(self) -> int:
+        """Half-width (nodes) of the window on which each ``A0^-1 g_j`` is solved locally.
+
+        Measured, as :meth:`_measure_contact_window` does, from full solves of the droppers
+        of the middle span (their support above WINDOW_EPS of the peak), with a 25 %
+        margin; 0 (every column solved on the whole line) if the window would cover a large
+        part of the line."""
+        mesh = self.model.mesh
+        mid = np.flatnonzero(mesh.dropper_span == mesh.n_spans // 2)
+        width = 0
+        for j in mid:
+            b = np.zeros(self.model.n_dof)
+            b[self._dm[j]], b[self._dc[j]] = 1.0, -1.0
+            lo, hi = _support(self._solve(b))
+            node = self._dm[j] // DOF_PER_NODE
+            width = max(width, node - lo // DOF_PER_NODE, (hi - 1) // DOF_PER_NODE - node)
+        width = int(np.ceil(1.25 * width)) + 2
+        return 0 if 2 * width > mesh.n_nodes // 4 else width
+
+    def _dropper_solve(self, j: int) -> tuple[int, np.ndarray]:
+        """``A0^-1 g_j`` on dropper j's window (d0, values on d0:d0+len)."""
+        W = self._dropper_window_nodes
+        node = self._dm[j] // DOF_PER_NODE
+        if W == 0:
+            d0, d1 = 0, self.model.n_dof
+        else:
+            d0 = max(0, node - W) * DOF_PER_NODE
+            d1 = min(self.model.mesh.n_nodes, node + 1 + W) * DOF_PER_NODE
+        rhs = np.zeros(d1 - d0)
+        rhs[self._dm[j] - d0], rhs[self._dc[j] - d0] = 1.0, -1.0
+        # the slice of the global factor, as in _contact_solve: forward sweep exact,
+        # backward sweep drops only what lies below round-off beyond the window
+        z, info = dpbtrs(self._cb[:, d0:d1], rhs, lower=0, overwrite_b=1)
+        if info != 0:
+            raise ModelError(f"local dropper solve failed (LAPACK info {info})")
+        return d0, z
+
     def _contact_solve(self, first: int, nvals: np.ndarray) -> tuple[int, np.ndarray]:
         """``A0^-1 n`` on the window around the contact (d0, values on d0:d0+len)."""
         W = self._contact_window_nodes
@@ -299,8 +350,11 @@ class Stepper:
     # ------------------------------------------------------------------ dropper columns
     def _gz_cols(self, S: np.ndarray) -> np.ndarray:
         """The droppers' Gram columns ``g_i^T A0^-1 g_j`` for every dropper i and each j in
-        ``S`` (dense, n_droppers x len(S))."""
-        return self._GZ[:, S]
+        ``S`` (dense, n_droppers x len(S); zero where the windows do not overlap)."""
+        out = np.zeros((len(self._gcols), len(S)))
+        for c, j in enumerate(S):
+            out[self._glo[j]:self._ghi[j], c] = self._gcols[j]
+        return out
 
     def _add_dropper_columns(self, u: np.ndarray, S: np.ndarray, coef: np.ndarray) -> None:
         """``u += sum_j coef_j A0^-1 g_j`` over the droppers j in ``S``, each on its window."""
@@ -342,6 +396,17 @@ class Stepper:
         the DOFs ``force_idx``) and its one global banded solve. Shared by :meth:`step` and
         :meth:`step_contacts` (the block the contact logic builds on and never changes)."""
         b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
+        kern = self._kern
+        if kern is not None:  # y0 = A0^-1 (f + M r (+ C_K q)), one fused kernel
+            f = self._f_const
+            if force_idx is not None:  # joins the load for this step only (restored exactly)
+                f = self._f_point
+                saved = f[force_idx]
+                f[force_idx] += force_vals
+            y0 = kern.rhs_solve(f, self._r, self._q, b)
+            if force_idx is not None:
+                f[force_idx] = saved
+            return y0
         np.copyto(b, self._f_const)
         _matvec_add(self._M, self._r, b)
         if self._stiff_damp:  # C_K (2/dt u + v) = C_K q
@@ -567,13 +632,16 @@ class Stepper:
         # Newmark: q1 = 4/dt u1 - q0 ; r1 = 4/dt q1 - r0 + (4 alpha/dt) u1
         dt = self.dt
         q, r = self._q, self._r
-        dscal(-1.0, q)
-        daxpy(u_new, q, a=4.0 / dt)
-        dscal(-1.0, r)
-        daxpy(q, r, a=4.0 / dt)
-        if self._mass_damp:
-            np.multiply(self._ca, u_new, out=self._tmp)
-            daxpy(self._tmp, r)
+        if self._kern is not None:  # one pass
+            kernels.newmark_update(u_new, q, r, 4.0 / dt, self._ca if self._mass_damp else None)
+        else:
+            dscal(-1.0, q)
+            daxpy(u_new, q, a=4.0 / dt)
+            dscal(-1.0, r)
+            daxpy(q, r, a=4.0 / dt)
+            if self._mass_damp:
+                np.multiply(self._ca, u_new, out=self._tmp)
+                daxpy(self._tmp, r)
         self.u, self._spare = u_new, self.u
 
     @property
