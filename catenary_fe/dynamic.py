@@ -55,6 +55,7 @@ from .model import CatenaryModel, to_banded_upper
 from .params import ContactParams
 
 MAX_ACTIVE_SET_ITERATIONS = 30
+_ONE = (0,)  # the closed set of a single closed contact
 WINDOW_EPS = 1e-16  # relative size below which a column of A0^-1 is taken as zero (round-off)
 
 
@@ -524,7 +525,7 @@ class Stepper:
             z_d[lo:hi] = z[dm[lo:hi] - d0] - z[dc[lo:hi] - d0]  # g^T z
             nz[i][i] = float(nvals @ z[idx - d0])
             self._ny0[i] = float(nvals @ y0[idx])
-        for i in range(nc):  # contact-contact terms, from the overlap of the windows
+        for i in range(nc if nc > 1 else 0):  # contact-contact terms: windows' overlap
             idx, nvals = self._cidx[i], self._cvals[i]
             for j in range(nc):
                 if j != i:
@@ -553,21 +554,28 @@ class Stepper:
         slack = self.slack
         closed = self._closed
         ns, coef, S, C, c1 = 0, None, None, (), 0.0
+        one = nc == 1  # the common case, without building lists
         for it in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
-            C = [i for i in rc if closed[i]]
+            C = (_ONE if closed[0] else ()) if one else [i for i in rc if closed[i]]
             ncl = len(C)
             if ncl <= 1 and not slack.any():
                 ns, coef = 0, None
                 if ncl:  # rank one: c = n^T ybar / (n^T z + 1/k)
                     a = C[0]
                     F0a = F0[a]
-                    ybar_n = [ny0[i] + F0a * nz[i][a] for i in rc]
-                    c1 = ybar_n[a] / (nz[a][a] + 1.0 / keff[a])
+                    if one:
+                        yb = ny0[0] + F0a * nz[0][0]
+                        c1 = yb / (nz[0][0] + 1.0 / keff[0])
+                        F = [F0[0] - keff[0] * (yb - nz[0][0] * c1)]
+                    else:
+                        ybar_n = [ny0[i] + F0a * nz[i][a] for i in rc]
+                        c1 = ybar_n[a] / (nz[a][a] + 1.0 / keff[a])
+                        F = [F0[i] - keff[i] * (ybar_n[i] - nz[i][a] * c1) for i in rc]
                     u_d = y0_d + (F0a - c1) * Zd[a]
-                    F = [F0[i] - keff[i] * (ybar_n[i] - nz[i][a] * c1) for i in rc]
                 else:
                     u_d = y0_d
-                    F = [F0[i] - keff[i] * ny0[i] for i in rc]
+                    F = [F0[0] - keff[0] * ny0[0]] if one else \
+                        [F0[i] - keff[i] * ny0[i] for i in rc]
             else:
                 S = np.flatnonzero(slack)
                 ns = len(S)
@@ -609,7 +617,7 @@ class Stepper:
                         nu -= nz[i][a] * coef[ns + p]
                     F[i] = F0[i] - keff[i] * nu
             new_slack = self._E_minus_l + u_d <= 0.0
-            new_closed = [f > 0.0 for f in F]
+            new_closed = [F[0] > 0.0] if one else [f > 0.0 for f in F]
             if new_closed == closed and not (new_slack ^ slack).any():
                 break
             if it == MAX_ACTIVE_SET_ITERATIONS:
@@ -627,7 +635,8 @@ class Stepper:
             c_a = coef[ns + p] if coef is not None else c1
             d0, z = self._cwin[a]
             u_new[d0:d0 + len(z)] += (F0[a] - c_a) * z
-        self._Fout = [float(F[i]) if closed[i] else 0.0 for i in rc]
+        self._Fout = ([float(F[0]) if closed[0] else 0.0] if one else
+                      [float(F[i]) if closed[i] else 0.0 for i in rc])
         self.slack, self._closed = slack, closed
         # Newmark: q1 = 4/dt u1 - q0 ; r1 = 4/dt q1 - r0 + (4 alpha/dt) u1
         dt = self.dt
