@@ -227,7 +227,6 @@ class Stepper:
         self._tmp = np.empty(n)
         self._spare = np.empty(n)
         self._M = model.M.tocsr()
-        self._zd = np.zeros(model.n_droppers)
 
         self.k = 0
         self.u = np.zeros(n) if u0 is None else np.array(u0, dtype=float)

@@ -306,7 +306,8 @@ def run_warnings(setup: RunSetup, r: RunResult, n_samples) -> list[str]:
             if few:
                 out.append(f"{name}: {few}")
     e_max = r.info.get("coupling_energy_window_max_J")
-    bound = bounds_for(sc.pantograph.static_force_N,
+    # the guard's bound: the coupling energy is summed over the pantographs, so is its bound
+    bound = bounds_for(sum(p.static_force_N for p in setup.pantographs),
                        sc.catenary.encumbrance_m).coupling_energy_max_J
     if e_max is not None and e_max > ENERGY_WARN_SHARE * bound:
         out.append(f"the coupling created {e_max:.3g} J of energy within a window (over "
