@@ -25,12 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orchestrator.fmu import CoSimFMU  # noqa: E402
 from orchestrator.scenario import FmuMapping  # noqa: E402
+from pantograph_fmu.vendor import MAPPING  # noqa: E402
 from pantograph_fmu.vendor import build_c_fmu  # noqa: E402
 
-VENDOR_MAPPING = FmuMapping(contact_force="panto.Fc_in", contact_force_scale=1000.0,
-                            head_displacement="panto.z_head", head_velocity="panto.v_head",
-                            static_force="panto.F_static", static_force_scale=1000.0,
-                            initial_position="panto.z0")
+VENDOR_MAPPING = FmuMapping(**MAPPING)
 H = 1e-3  # s, the paper's macro step
 
 

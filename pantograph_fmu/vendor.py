@@ -55,6 +55,14 @@ VR_V_HEAD = 11
 VR_Z_FRAME = 12
 VR_PAR0 = 100
 
+#: pcsim's interface on these FMUs, as ``[pantograph.mapping]`` keys (forces in kN; the
+#: shipped scenarios/vendor_c3dof.toml writes the same, tests/test_fmu_vendor.py checks it):
+#: ``orchestrator.scenario.FmuMapping(**MAPPING)``.
+MAPPING = {"contact_force": "panto.Fc_in", "contact_force_scale": 1000.0,
+           "head_displacement": "panto.z_head", "head_velocity": "panto.v_head",
+           "static_force": "panto.F_static", "static_force_scale": 1000.0,
+           "initial_position": "panto.z0"}
+
 
 @dataclass(frozen=True)
 class Param:

@@ -52,9 +52,6 @@ def c2mass_fmu(c_fmu_dir) -> Path:
 def vendor_mapping():
     """The scenario mapping a user writes for the vendor-style C FMUs (forces in kN)."""
     from orchestrator.scenario import FmuMapping
+    from pantograph_fmu.vendor import MAPPING
 
-    return FmuMapping(contact_force="panto.Fc_in", contact_force_scale=1000.0,
-                      head_displacement="panto.z_head", head_displacement_scale=1.0,
-                      head_velocity="panto.v_head", head_velocity_scale=1.0,
-                      static_force="panto.F_static", static_force_scale=1000.0,
-                      initial_position="panto.z0", initial_position_scale=1.0)
+    return FmuMapping(**MAPPING)

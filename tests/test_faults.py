@@ -26,6 +26,7 @@ import pytest
 from faults.build import build_c_fault_fmu, build_py_fault_fmu
 from fmu_factory import model_exchange_only, with_fmi_version
 from orchestrator.results import read_timeseries
+from pantograph_fmu.vendor import MAPPING
 
 ROOT = Path(__file__).resolve().parents[1]
 AFTER = 200  # steps before the fault: doStep 201 fails, rows at t = 0 .. 0.2 s are kept
@@ -33,12 +34,9 @@ T_FAULT = AFTER * 1e-3
 
 SHORT = ["--set", "catenary.element_length_m=0.25", "--set", "simulation.eval_last_span=4",
          "--set", "output.plots=false"]
-# the vendor-style C FMU's names and kN scales (as tests/conftest.py's vendor_mapping)
+# the vendor-style C FMU's names and kN scales (pantograph_fmu.vendor.MAPPING)
 VENDOR = ["--set", "pantograph.parameters={}"] + [
-    a for kv in ("contact_force=panto.Fc_in", "contact_force_scale=1000",
-                 "head_displacement=panto.z_head", "head_velocity=panto.v_head",
-                 "static_force=panto.F_static", "static_force_scale=1000",
-                 "initial_position=panto.z0") for a in ("--set", f"pantograph.mapping.{kv}")]
+    a for k, v in MAPPING.items() for a in ("--set", f"pantograph.mapping.{k}={v}")]
 
 
 @pytest.fixture(scope="session")

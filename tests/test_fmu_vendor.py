@@ -151,6 +151,21 @@ def test_fmu_validates_and_ships_source(kind, c3dof_fmu, c2mass_fmu):
     assert {u.name for u in md.unitDefinitions} >= {"kN", "m", "m/s"}
 
 
+def test_mapping_matches_the_fmu_and_the_shipped_scenario(c3dof_fmu):
+    """vendor.MAPPING (what the tests and benchmarks map) names variables the FMU has, with
+    scales that turn its kN into N, and is what scenarios/vendor_c3dof.toml writes."""
+    from orchestrator.fmu import check_fmu
+    from orchestrator.scenario import FmuMapping, load_scenario
+
+    mapping = FmuMapping(**vendor.MAPPING)
+    root = Path(__file__).resolve().parents[1]
+    assert load_scenario(root / "scenarios" / "vendor_c3dof.toml").pantograph.mapping == mapping
+    units = {v.name: v.unit for v in read_model_description(str(c3dof_fmu)).modelVariables}
+    for key in ("contact_force", "static_force"):
+        assert units[vendor.MAPPING[key]] == "kN" and vendor.MAPPING[f"{key}_scale"] == 1000.0
+    assert check_fmu(c3dof_fmu, mapping, {})[1] == []
+
+
 # non-default values so that every parameter matters: k3 > 0 and c2 > 0 in one set
 _P3_FREE = {"panto.m1": 8.5, "panto.m2": 10.5, "panto.m3": 14.0, "panto.k1": 12340.0,
             "panto.k2": 13600.0, "panto.k3": 0.0, "panto.c1": 30.0, "panto.c2": 0.0,
