@@ -64,7 +64,7 @@ def run_step_us(fmu: str, process: str, element_length_m: float) -> tuple[float,
             "output.plots": False, "pantograph.process": process, "pantograph.fmu": fmu}
     if fmu != "builtin:Pantograph3DOF":
         sets.update({"pantograph.parameters": {}, **{f"pantograph.mapping.{k}": v for k, v in
-                     vars(VENDOR_MAPPING).items()}})
+                     MAPPING.items()}})
     sc = apply_overrides(sc, sets)
     with tempfile.TemporaryDirectory() as out:
         s = execute_run(replace(sc), out_parent=Path(out), show_progress=False, argv=[])
