@@ -14,6 +14,14 @@ def paper_scenario():
     return load_scenario(ROOT / "scenarios" / "paper.toml")
 
 
+@pytest.fixture(scope="session")
+def small_cat(paper_scenario):
+    """The paper's catenary cut to 4 spans at 0.25 m: the stepper tests' small line."""
+    from dataclasses import replace
+
+    return replace(paper_scenario.catenary, element_length_m=0.25, n_spans=4)
+
+
 @pytest.fixture
 def run_cli(capsys):
     """Run `pcsim ARGS` in-process; returns (exit code, stdout, stderr)."""

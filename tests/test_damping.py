@@ -9,18 +9,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+from newmark_reference import reference_step
 
 from catenary_fe.dynamic import Stepper
 from catenary_fe.model import build_model
 from catenary_fe.params import ContactParams
 from catenary_fe.static import static_catenary, stiffness_with
-
-
-@pytest.fixture(scope="module")
-def small_cat(paper_scenario):
-    return replace(paper_scenario.catenary, element_length_m=0.25, n_spans=4)
 
 
 def _damping(model, alpha, beta_wires, beta_d, taut):
@@ -48,30 +42,6 @@ def test_global_factors_add_to_the_per_wire_ones(small_cat):
     s = Stepper(mb, 1e-3)
     diff = s.C - (0.0125 * mb.M + 1e-4 * mb.K)
     assert abs(diff).max() < 1e-12 * abs(s.C).max()
-
-
-def reference_step(model, C_of, dt, u, v, a, row, zh, kc):
-    """Brute force with the damping of the current dropper set (C_of(taut))."""
-    idx, nv = row
-    nvec = np.zeros(model.n_dof)
-    nvec[idx] = nv
-    M = model.M
-    slack, contact = model.dropper_stretch(u) <= 0, False
-    for _ in range(50):
-        C = C_of(~slack)
-        A = 4 / dt**2 * M + 2 / dt * C + stiffness_with(model, ~slack)
-        b = (model.f_gravity + model.dropper_preload(~slack)
-             + M @ (4 / dt**2 * u + 4 / dt * v + a) + C @ (2 / dt * u + v))
-        if contact:
-            A = A + kc * sp.csr_matrix(np.outer(nvec, nvec))
-            b = b + kc * zh * nvec
-        u1 = spla.spsolve(A.tocsc(), b)
-        F = kc * (zh - nvec @ u1)
-        new_slack, new_contact = model.dropper_stretch(u1) <= 0, F > 0
-        if (new_slack == slack).all() and new_contact == contact:
-            break
-        slack, contact = new_slack, new_contact
-    return u1, 2 / dt * (u1 - u) - v, 4 / dt**2 * (u1 - u) - 4 / dt * v - a, F * contact
 
 
 @pytest.mark.parametrize("on_droppers", [True, False])

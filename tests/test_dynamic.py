@@ -6,44 +6,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import scipy.linalg as sla
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from newmark_reference import reference_step
 
 from catenary_fe.dynamic import Stepper, frequency_error
 from catenary_fe.mesh import W_C
 from catenary_fe.model import assemble_tensioned_beam, build_model
 from catenary_fe.params import ContactParams
-from catenary_fe.static import solve_static, static_catenary, stiffness_with
+from catenary_fe.static import solve_static, static_catenary
 from catenary_fe.wave import first_peak_time, wave_speed_test, wire_only
-
-
-@pytest.fixture(scope="module")
-def small_cat(paper_scenario):
-    return replace(paper_scenario.catenary, element_length_m=0.25, n_spans=4)
-
-
-def reference_step(model, C, dt, u, v, a, row, zh, kc, cc=0.0, vh=0.0):
-    """Brute force: assemble the full matrix with the current sets, solve, iterate.
-    Penalty contact F = kc (zh - w) + cc (vh - w'), with w' from the trapezoidal rule."""
-    idx, nv = row
-    nvec = np.zeros(model.n_dof)
-    nvec[idx] = nv
-    M = model.M
-    slack, contact = model.dropper_stretch(u) <= 0, False
-    for _ in range(50):
-        A = 4 / dt**2 * M + 2 / dt * C + stiffness_with(model, ~slack)
-        b = (model.f_gravity + model.dropper_preload(~slack)
-             + M @ (4 / dt**2 * u + 4 / dt * v + a) + C @ (2 / dt * u + v))
-        if contact:
-            A = A + (kc + 2 * cc / dt) * sp.csr_matrix(np.outer(nvec, nvec))
-            b = b + (kc * zh + cc * vh + cc * (2 / dt * nvec @ u + nvec @ v)) * nvec
-        u1 = spla.spsolve(A.tocsc(), b)
-        F = kc * (zh - nvec @ u1) + cc * (vh - nvec @ (2 / dt * (u1 - u) - v))
-        new_slack, new_contact = model.dropper_stretch(u1) <= 0, F > 0
-        if (new_slack == slack).all() and new_contact == contact:
-            break
-        slack, contact = new_slack, new_contact
-    return u1, 2 / dt * (u1 - u) - v, 4 / dt**2 * (u1 - u) - 4 / dt * v - a, F * contact
 
 
 @pytest.mark.parametrize("beta_s, cc", [(0.0, 0.0), (2e-4, 0.0), (0.0, 150.0)])
