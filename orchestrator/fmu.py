@@ -410,13 +410,11 @@ def check_fmu(path: Path, mapping: FmuMapping, parameters: dict[str, float], *,
 
 # --------------------------------------------------------------------------- the wrapper
 
-class CoSimFMU:
-    """One instance of an FMI 2.0 co-simulation pantograph FMU, in SI units.
-
-    Create with :meth:`open` (checks, loads the library, runs nothing), then :meth:`setup`
-    (instantiate and initialise), then per macro step :meth:`set_contact_force`,
-    :meth:`do_step`, :meth:`head`. :meth:`close` (or a ``with`` block) releases everything.
-    """
+class CheckedFMU:
+    """What every pantograph port made from an FMU file has (:class:`CoSimFMU` in this
+    process, :class:`orchestrator.fmuproc.ChildFMU` in a child): the file, its sha256, the
+    model's name and GUID, set by :meth:`_checked` once :func:`check_fmu` found nothing
+    wrong. Made by the subclass's ``open``, never by calling the class."""
 
     path: Path
     sha256: str
@@ -424,7 +422,32 @@ class CoSimFMU:
     guid: str
 
     def __init__(self, *_: Any, **__: Any):
-        raise TypeError("use CoSimFMU.open(path, mapping, parameters)")
+        raise TypeError(f"use {type(self).__name__}.open(path, mapping, parameters)")
+
+    @classmethod
+    def _checked(cls, path: Path, mapping: FmuMapping, parameters: dict[str, float],
+                 need_state: bool):
+        """(a new, empty instance with the file's identity, its model description), or an
+        InputError with every problem :func:`check_fmu` finds."""
+        path = Path(path)
+        md, problems = check_fmu(path, mapping, parameters, need_state=need_state)
+        if problems:
+            raise InputError(problems)
+        self = object.__new__(cls)
+        self.path = path
+        self.sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
+        self.model_name = md.modelName
+        self.guid = md.guid
+        return self, md
+
+
+class CoSimFMU(CheckedFMU):
+    """One instance of an FMI 2.0 co-simulation pantograph FMU, in SI units.
+
+    Create with :meth:`open` (checks, loads the library, runs nothing), then :meth:`setup`
+    (instantiate and initialise), then per macro step :meth:`set_contact_force`,
+    :meth:`do_step`, :meth:`head`. :meth:`close` (or a ``with`` block) releases everything.
+    """
 
     # ---------------------------------------------------------------- construction
     @classmethod
@@ -455,15 +478,8 @@ class CoSimFMU:
         InputError
             With every problem found (file, version, interface, variables, units, state).
         """
-        path = Path(path)
-        md, problems = check_fmu(path, mapping, parameters, need_state=need_state)
-        if problems:
-            raise InputError(problems)
-        self = object.__new__(cls)
-        self.path = path
-        self.sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
-        self.model_name = md.modelName
-        self.guid = md.guid
+        self, md = cls._checked(path, mapping, parameters, need_state)
+        path = self.path
         self._md = md
         self._mapping = mapping
         self._parameters = dict(parameters)

@@ -11,7 +11,6 @@ extraction folder belongs to this process, so it is removed however the child en
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 import os
 import select
@@ -24,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from catenary_fe.errors import InputError, PcsimError
-from orchestrator.fmu import FmuError, check_fmu, extract_fmu
+from orchestrator.fmu import CheckedFMU, FmuError, extract_fmu
 from orchestrator.scenario import FmuMapping
 
 from . import protocol as P
@@ -47,15 +46,8 @@ def _signal_name(returncode: int | None) -> str:
     return f"exit code {returncode}"
 
 
-class ChildFMU:
+class ChildFMU(CheckedFMU):
     """One FMU instance served by a child process (see :mod:`orchestrator.fmuproc`)."""
-
-    path: Path
-    sha256: str
-    model_name: str
-
-    def __init__(self, *_: Any, **__: Any):
-        raise TypeError("use ChildFMU.open(path, mapping, parameters)")
 
     @classmethod
     def open(cls, path: Path, mapping: FmuMapping, parameters: dict[str, float], *,
@@ -68,15 +60,8 @@ class ChildFMU:
         InputError
             Every problem :func:`orchestrator.fmu.check_fmu` finds, or an unsafe archive.
         """
-        path = Path(path)
-        md, problems = check_fmu(path, mapping, parameters, need_state=need_state)
-        if problems:
-            raise InputError(problems)
-        self = object.__new__(cls)
-        self.path = path
-        self.sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
-        self.model_name = md.modelName
-        self.guid = md.guid
+        self, md = cls._checked(path, mapping, parameters, need_state)
+        path = self.path
         # absolute: the child runs in its own folder
         self._cfg = {"path": str(path.resolve()), "mapping": dataclasses.asdict(mapping),
                      "parameters": dict(parameters), "need_state": need_state,
