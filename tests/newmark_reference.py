@@ -2,7 +2,10 @@
 force, as the yardstick of the Stepper's Woodbury/active-set recurrence
 (tests/test_dynamic.py, tests/test_damping.py)."""
 
+import math
+
 import numpy as np
+import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -35,3 +38,28 @@ def reference_step(model, C, dt, u, v, a, row, zh, kc, cc=0.0, vh=0.0):
             break
         slack, contact = new_slack, new_contact
     return u1, 2 / dt * (u1 - u) - v, 4 / dt**2 * (u1 - u) - 4 / dt * v - a, F * contact
+
+
+def assert_stepper_matches_reference(s, C, n_steps: int = 40, head_moves: bool = True):
+    """Drive Stepper ``s`` (1 ms step, on the 4-span line) and :func:`reference_step` with
+    the same head: from x = 60 m at 85 m/s, 30 mm of sinusoidal head motion (its velocity
+    too when ``head_moves``), which loses and regains contact and slackens droppers. Each
+    step's force must agree to 1e-8 N and the displacements to 1e-12 m (round-off of the
+    Woodbury updates against a full solve); both sets must have been exercised."""
+    model, dt = s.model, s.dt
+    u, v, a = s.u.copy(), s.v.copy(), s.a.copy()
+    z0, _ = s.wire_at(60.0)
+    seen_slack = seen_loss = False
+    for i in range(n_steps):
+        x = 60 + 85 * (i + 1) * dt
+        zh = z0 + 0.03 * math.sin(0.2 * i)
+        vh = 0.03 * 0.2 / dt * math.cos(0.2 * i) if head_moves else 0.0
+        F = s.step(x_m=x, z_head=zh, v_head=vh)
+        first, nv = s.contact_row(x)
+        u, v, a, Fr = reference_step(model, C, dt, u, v, a, (s._idx(first), nv), zh,
+                                     s.contact.stiffness_N_m, s.contact.damping_N_s_m, vh)
+        assert F == pytest.approx(Fr, abs=1e-8)
+        np.testing.assert_allclose(s.u, u, atol=1e-12)
+        seen_slack |= bool(s.slack.any())
+        seen_loss |= F == 0.0
+    assert seen_slack and seen_loss  # the test exercised both sets

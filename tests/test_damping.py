@@ -4,12 +4,11 @@ The global factors add to the per-wire ones; the global beta acts on the beams, 
 arms, anchors and the taut droppers (a slack dropper loses its damping with its stiffness).
 """
 
-import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
-from newmark_reference import reference_step
+from newmark_reference import assert_stepper_matches_reference
 
 from catenary_fe.dynamic import Stepper
 from catenary_fe.model import build_model
@@ -63,21 +62,7 @@ def test_dropper_damping_matches_brute_force_through_slack_droppers(small_cat, o
     def C_of(taut):
         return _damping(model, alpha, bw, bd, taut)
 
-    u, v, a = s.u.copy(), s.v.copy(), s.a.copy()
-    z0, _ = s.wire_at(60.0)
-    seen_slack = seen_loss = False
-    for i in range(40):
-        x = 60 + 85 * (i + 1) * dt
-        zh = z0 + 0.03 * math.sin(0.2 * i)
-        F = s.step(x_m=x, z_head=zh, v_head=0.0)
-        first, nv = s.contact_row(x)
-        u, v, a, Fr = reference_step(model, C_of, dt, u, v, a, (s._idx(first), nv), zh,
-                                     s.contact.stiffness_N_m)
-        assert F == pytest.approx(Fr, abs=1e-8)
-        np.testing.assert_allclose(s.u, u, atol=1e-12)
-        seen_slack |= bool(s.slack.any())
-        seen_loss |= F == 0.0
-    assert seen_slack and seen_loss
+    assert_stepper_matches_reference(s, C_of, head_moves=False)
 
 
 def test_global_keys_are_scenario_keys(paper_scenario):

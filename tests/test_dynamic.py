@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
-from newmark_reference import reference_step
+from newmark_reference import assert_stepper_matches_reference
 
 from catenary_fe.dynamic import Stepper, frequency_error
 from catenary_fe.mesh import W_C
@@ -30,22 +30,7 @@ def test_matches_brute_force_active_set_newmark(small_cat, beta_s, cc):
     model, st, _ = static_catenary(small_cat)
     dt = 1e-3
     s = Stepper(model, dt, st.u, contact=ContactParams(damping_N_s_m=cc))
-    u, v, a = s.u.copy(), s.v.copy(), s.a.copy()
-    z0, _ = s.wire_at(60.0)
-    seen_slack = seen_loss = False
-    for i in range(40):
-        x = 60 + 85 * (i + 1) * dt
-        zh = z0 + 0.03 * math.sin(0.2 * i)
-        vh = 0.03 * 0.2 / dt * math.cos(0.2 * i)
-        F = s.step(x_m=x, z_head=zh, v_head=vh)
-        first, nv = s.contact_row(x)
-        u, v, a, Fr = reference_step(model, s.C, dt, u, v, a, (s._idx(first), nv), zh,
-                                     s.contact.stiffness_N_m, cc, vh)
-        assert F == pytest.approx(Fr, abs=1e-8)
-        np.testing.assert_allclose(s.u, u, atol=1e-12)
-        seen_slack |= bool(s.slack.any())
-        seen_loss |= F == 0.0
-    assert seen_slack and seen_loss  # the test exercised both sets
+    assert_stepper_matches_reference(s, s.C)
 
 
 def test_rest_stays_at_rest(small_cat):
