@@ -101,25 +101,13 @@ def table_build_fmu(r: dict) -> str:
 
 # --------------------------------------------------------------------------- receptance
 
-def _scenario_params(sc):
-    from pantograph_fmu.model import PantographParams
-
-    try:
-        p = PantographParams.from_mapping(sc.pantograph.parameters,
-                                          static_force=sc.pantograph.static_force_N)
-    except ValueError as exc:
-        raise InputError(f"{sc.source}: pantograph.parameters: {exc}") from None
-    problems = p.validate()
-    if problems:
-        raise InputError([f"{sc.source}: pantograph.parameters.{m}" for m in problems])
-    return p
-
-
 def cmd_receptance(args) -> dict:
     from pantograph_fmu.model import receptance, receptance_peaks
 
+    from .cosim import reference_pantograph
+
     sc = scenario_from_args(args)
-    p = _scenario_params(sc)
+    p = reference_pantograph(sc, "the receptance is that of the 3-DOF model")
     f1, f2 = receptance_peaks(p)
     res = {"scenario": sc.source, "parameters": p.as_dict(), "f1_hz": f1, "f2_hz": f2,
            "R_at_peaks_m_N": [abs(complex(receptance(p, f))) for f in (f1, f2)]}
