@@ -213,6 +213,12 @@ class Stepper:
         self._kd_eff = self._kd * (1.0 + 2.0 * beta_d / dt)
         self._E_minus_l = model.params.encumbrance_m - model.dropper_length_m
         self._contact_window_nodes = self._measure_contact_window()
+        self._n_nodes = mesh.n_nodes
+        if self._kern is not None:  # the droppers' data packed for the compiled step
+            self._kdata = kernels.DropperData(
+                self._dm, self._dc, self._pre, self._bkd, self._kd_eff,
+                np.broadcast_to(self._E_minus_l, (nd,)), self._glo, self._ghi,
+                self._gcols, self._zlo, self._zhi, self._zcols)
 
         # Newmark coefficients folded with the mass-proportional damping (per DOF):
         # b = M r + f with r = cu*u + cv*v + a. The state kept is (u, q, r) with
@@ -447,7 +453,10 @@ class Stepper:
         else:
             y0 = self._free_solve()
         self._set_contacts(0)
-        self._advance_with_sets(y0)
+        if self._kern is not None:
+            self._advance_compiled(y0)
+        else:
+            self._advance_with_sets(y0)
         F = 0.0 if force_N is None else float(force_N)
         self.last_contact_force = F
         self.k += 1
@@ -488,11 +497,24 @@ class Stepper:
         self._cidx: list = [None] * nc
         self._cvals: list = [None] * nc
         self._cwin: list = [None] * nc  # (d0, A0^-1 n on d0:d0+len)
+        if self._kern is not None:  # the same per contact, as arrays (_step_compiled)
+            W = self._contact_window_nodes
+            L = (2 * W + 2) * DOF_PER_NODE if W else self.model.n_dof
+            self._ka = {"firsts": np.zeros(nc, dtype=np.int64), "vals": np.zeros((nc, 4)),
+                        "cd0": np.zeros(nc, dtype=np.int64),
+                        "clen": np.zeros(nc, dtype=np.int64), "cz": np.zeros((nc, L)),
+                        "zh": np.zeros(nc), "vh": np.zeros(nc), "gh": np.zeros(nc),
+                        "nz": np.zeros((nc, nc)), "ny0": np.zeros(nc), "keff": np.zeros(nc),
+                        "F0": np.zeros(nc), "closed": np.zeros(nc, dtype=bool),
+                        "F": np.zeros(nc), "info": np.zeros(2)}
 
     def _step_contacts(self, xs, z_heads, v_heads, compliances) -> None:
         nc = len(xs)
         self._set_contacts(nc)
         y0 = self._free_solve()
+        if self._kern is not None:
+            self._step_compiled(y0, xs, z_heads, v_heads, compliances)
+            return
         dt = self.dt
         kc, cc = self.contact.stiffness_N_m, self.contact.damping_N_s_m
         dm, dc = self._dm, self._dc
@@ -534,6 +556,58 @@ class Stepper:
         self._advance_with_sets(y0)
         self.last_contact_force = float(self._Fout[0])
         self.k += 1
+
+    def _step_compiled(self, y0, xs, z_heads, v_heads, compliances) -> None:
+        """:meth:`_step_contacts` after the free solve in one compiled call
+        (:func:`catenary_fe.kernels.contacts_step`: the window solves, the contact terms,
+        the active set, the state update and the Newmark pass; the same arithmetic)."""
+        nc = len(xs)
+        W = self._contact_window_nodes
+        ka = self._ka
+        firsts, vals, cd0, clen = ka["firsts"], ka["vals"], ka["cd0"], ka["clen"]
+        zh, vh, gh, closed = ka["zh"], ka["vh"], ka["gh"], ka["closed"]
+        for i in range(nc):
+            if i == 0:
+                first, nvals = self.contact_row(xs[0])
+            else:
+                first, nvals = contact_row(self._h, self._n_el, xs[i])
+            if W:  # the window of _contact_solve
+                node = first // DOF_PER_NODE
+                d0 = max(0, node - W) * DOF_PER_NODE
+                d1 = min(self._n_nodes, node + 2 + W) * DOF_PER_NODE
+            else:
+                d0, d1 = 0, self.model.n_dof
+            firsts[i], vals[i], cd0[i], clen[i] = first, nvals, d0, d1 - d0
+            zh[i], vh[i] = z_heads[i], v_heads[i]
+            gh[i] = compliances[i] if compliances is not None else 0.0
+            closed[i] = self._closed[i]
+        self._advance_compiled(y0, contacts=(xs, self.contact))
+        self.last_contact_force = self._Fout[0]
+        self.k += 1
+
+    def _advance_compiled(self, y0, contacts=None) -> None:
+        """:meth:`_advance_with_sets` compiled, after the contacts' terms when ``contacts``
+        is given (the arrays of ``_ka`` filled by :meth:`_step_compiled`), for no contact
+        otherwise."""
+        ka = self._ka
+        ca = self._ca if self._mass_damp else None
+        try:
+            if contacts is None:
+                kernels.active_set(y0, self._q, self._r, ka, self._Zd, self._kdata,
+                                   self.slack, ca, 4.0 / self.dt, MAX_ACTIVE_SET_ITERATIONS)
+            else:
+                kernels.contacts_step(self._kern, y0, self.u, self._q, self._r, ka,
+                                      contacts[1], self.dt, self._Zd, self._kdata,
+                                      self.slack, ca, MAX_ACTIVE_SET_ITERATIONS)
+        except np.linalg.LinAlgError as exc:
+            raise ModelError(f"singular dropper/contact update ({exc})") from None
+        info = ka["info"]
+        if info[0]:  # the sets cycled: the last sets tried are kept
+            self.active_set_failures += 1
+        self.last_active_set_iterations = int(info[1])
+        self._closed = ka["closed"].tolist()
+        self._Fout = ka["F"].tolist()
+        self.u, self._spare = y0, self.u
 
     def _advance_with_sets(self, y0) -> None:
         """Active-set iteration on the small Woodbury system, then the state update.

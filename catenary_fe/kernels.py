@@ -42,9 +42,12 @@ _FLAGS = {"contract"}
 
 __all__ = [
     "BandedSolver",
+    "DropperData",
+    "active_set",
     "available",
     "band_diagonals",
     "compile_seconds",
+    "contacts_step",
     "newmark_update",
     "upper_band_rows",
 ]
@@ -276,3 +279,286 @@ def newmark_update(u: np.ndarray, q: np.ndarray, r: np.ndarray, c4: float,
         _newmark(u, q, r, c4, u, False)
     else:
         _newmark(u, q, r, c4, ca, True)
+
+
+
+_plain = (_nb.njit(cache=True, boundscheck=False) if _nb else (lambda f: f))  # no fastmath
+
+
+@_plain
+def _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, gdata, zlo,
+                zhi, zoff, zdata, slack, closed, Zd, nz, ny0, keff, F0, cd0, clen, cz, F,
+                info, ca, use_ca, c4, maxit):
+    """The stepper's active-set iteration on the small Woodbury system and its state
+    update, compiled: catenary_fe.dynamic.Stepper._advance_with_sets step for step (the
+    same sets, sums and tests, in its order; no fastmath), for ``nc = len(F)`` contacts
+    whose terms are set up (``Zd``, ``nz``, ``ny0``, ``keff``, ``F0``, windows ``cz[i,
+    :clen[i]]`` at ``cd0[i]``). The droppers' Gram columns are ``gdata[goff[j]:goff[j+1]]``
+    on droppers ``glo[j]:ghi[j]``, their columns of ``A0^-1`` ``zdata[zoff[j]:zoff[j+1]]``
+    on ``zlo[j]:zhi[j]``. In place: ``y0`` becomes ``u1`` and ``q``, ``r`` their Newmark
+    update, ``slack`` and ``closed`` the sets found, ``F`` the contact forces (0 where
+    open); ``info = [cycled, iterations]``."""
+    nd = dm.shape[0]
+    nc = F.shape[0]
+    y0_d = np.empty(nd)
+    for j in range(nd):
+        y0_d[j] = y0[dm[j]] - y0[dc[j]]
+    cur_s = slack.copy()
+    cur_c = closed.copy()
+    Fi = np.zeros(nc)
+    ybar_n = np.empty(nc)
+    u_d = np.empty(nd)
+    S = np.empty(nd, dtype=np.int64)
+    C = np.empty(nc, dtype=np.int64)
+    coef = np.empty(0)
+    pre_S = np.empty(0)
+    c1 = 0.0
+    ns = 0
+    ncl = 0
+    cycled = False
+    it = 1
+    while True:
+        ncl = 0
+        for i in range(nc):
+            if cur_c[i]:
+                C[ncl] = i
+                ncl += 1
+        ns = 0
+        for j in range(nd):
+            if cur_s[j]:
+                S[ns] = j
+                ns += 1
+        if ncl <= 1 and ns == 0:
+            if ncl:  # rank one: c = n^T ybar / (n^T z + 1/k)
+                a = C[0]
+                F0a = F0[a]
+                for i in range(nc):
+                    ybar_n[i] = ny0[i] + F0a * nz[i, a]
+                c1 = ybar_n[a] / (nz[a, a] + 1.0 / keff[a])
+                for i in range(nc):
+                    Fi[i] = F0[i] - keff[i] * (ybar_n[i] - nz[i, a] * c1)
+                s = F0a - c1
+                for j in range(nd):
+                    u_d[j] = y0_d[j] + s * Zd[a, j]
+            else:
+                for j in range(nd):
+                    u_d[j] = y0_d[j]
+                for i in range(nc):
+                    Fi[i] = F0[i] - keff[i] * ny0[i]
+        else:
+            m = ns + ncl
+            GZ = np.zeros((nd, ns))
+            for c in range(ns):
+                j = S[c]
+                o = goff[j]
+                for i in range(glo[j], ghi[j]):
+                    GZ[i, c] = gdata[o + i - glo[j]]
+            pre_S = np.empty(ns)
+            for c in range(ns):
+                j = S[c]
+                pre_S[c] = pre[j]
+                if bkd:  # a slack dropper also gives back its damping force
+                    pre_S[c] = pre[j] - bkd * (q[dm[j]] - q[dc[j]])
+            ybar_d = y0_d + GZ @ pre_S
+            for i in range(nc):
+                t = 0.0
+                for c in range(ns):
+                    t += Zd[i, S[c]] * pre_S[c]
+                ybar_n[i] = ny0[i] + t
+            for p in range(ncl):
+                a = C[p]
+                for j in range(nd):
+                    ybar_d[j] += F0[a] * Zd[a, j]
+                for i in range(nc):
+                    ybar_n[i] += F0[a] * nz[i, a]
+            Cm = np.empty((m, m))
+            UtY = np.empty(m)
+            for c in range(ns):
+                for e in range(ns):
+                    Cm[c, e] = GZ[S[c], e]
+                Cm[c, c] -= 1.0 / kd_eff
+                UtY[c] = ybar_d[S[c]]
+            for p in range(ncl):
+                a = C[p]
+                for c in range(ns):
+                    Cm[c, ns + p] = Zd[a, S[c]]
+                    Cm[ns + p, c] = Zd[a, S[c]]
+                for e in range(ncl):
+                    Cm[ns + p, ns + e] = nz[a, C[e]]
+                Cm[ns + p, ns + p] += 1.0 / keff[a]
+                UtY[ns + p] = ybar_n[a]
+            coef = np.linalg.solve(Cm, UtY)
+            u_d[:] = ybar_d - GZ @ coef[:ns]
+            for p in range(ncl):
+                a = C[p]
+                for j in range(nd):
+                    u_d[j] -= Zd[a, j] * coef[ns + p]
+            for i in range(nc):  # with or without its contact row active
+                t = 0.0
+                for c in range(ns):
+                    t += Zd[i, S[c]] * coef[c]
+                nu = ybar_n[i] - t
+                for p in range(ncl):
+                    nu -= nz[i, C[p]] * coef[ns + p]
+                Fi[i] = F0[i] - keff[i] * nu
+        same = True
+        for i in range(nc):
+            if (Fi[i] > 0.0) != cur_c[i]:
+                same = False
+        for j in range(nd):
+            if (E_minus_l[j] + u_d[j] <= 0.0) != cur_s[j]:
+                same = False
+        if same:
+            break
+        if it == maxit:
+            # the sets cycle: keep the solution of the last sets tried (consistent with
+            # them) rather than mixing two sets
+            cycled = True
+            break
+        for i in range(nc):
+            cur_c[i] = Fi[i] > 0.0
+        for j in range(nd):
+            cur_s[j] = E_minus_l[j] + u_d[j] <= 0.0
+        it += 1
+    # the full new displacement once: y0 + windowed corrections
+    for c in range(ns):
+        j = S[c]
+        cj = pre_S[c] - coef[c]
+        o = zoff[j]
+        for k in range(zhi[j] - zlo[j]):
+            y0[zlo[j] + k] += cj * zdata[o + k]
+    for p in range(ncl):
+        a = C[p]
+        c_a = coef[ns + p] if ns > 0 or ncl > 1 else c1  # else the rank-one path
+        s = F0[a] - c_a
+        d0 = cd0[a]
+        for k in range(clen[a]):
+            y0[d0 + k] += s * cz[a, k]
+    for i in range(nc):
+        F[i] = Fi[i] if cur_c[i] else 0.0
+        closed[i] = cur_c[i]
+    for j in range(nd):
+        slack[j] = cur_s[j]
+    _newmark(y0, q, r, c4, ca, use_ca)
+    info[0] = 1.0 if cycled else 0.0
+    info[1] = it
+
+
+@_plain
+def _contact_terms(y0, u, q, Lb, rd2, first, vals, d0, d1, z, dm, dc, kc, cc, dt, z_head,
+                   v_head, g_head, zd):
+    """One contact's terms of the Woodbury system: ``z = A_w^-1 n`` solved in place on the
+    window ``d0:d1`` (``z`` of that length) with the slice of the factor, the droppers'
+    ``g^T z`` (``zd``), and returns ``(n^T z, n^T y0, k_eff, F0)`` as
+    catenary_fe.dynamic.Stepper._step_contacts forms them."""
+    z[:] = 0.0
+    i0 = first - d0
+    DP = 4  # catenary_fe.mesh.DOF_PER_NODE: the row's DOFs first, first+1, first+4, first+5
+    z[i0] = vals[0]
+    z[i0 + 1] = vals[1]
+    z[i0 + DP] = vals[2]
+    z[i0 + DP + 1] = vals[3]
+    Lw, rw = Lb[d0:d1], rd2[d0:d1]
+    _forward(z, Lw, z)
+    _backward(z, rw, Lw, z)
+    c2 = 2.0 / dt
+    nu_n = 0.0
+    nv_n = 0.0
+    nz = 0.0
+    ny0 = 0.0
+    for p in range(4):
+        k = first + p if p < 2 else first + DP + p - 2
+        nu_n += vals[p] * u[k]
+        nv_n += vals[p] * (q[k] - c2 * u[k])
+        nz += vals[p] * z[k - d0]
+        ny0 += vals[p] * y0[k]
+    k_eff = kc + 2.0 * cc / dt
+    F0 = kc * z_head + cc * v_head + cc * (c2 * nu_n + nv_n)
+    if g_head != 0.0:  # F = F0 - k_eff*(n.u) - k_eff*g*F: scale both by 1/(1 + k_eff*g)
+        scale = 1.0 / (1.0 + k_eff * g_head)
+        F0 *= scale
+        k_eff *= scale
+    for j in range(dm.shape[0]):
+        m = dm[j]
+        zd[j] = z[m - d0] - z[dc[j] - d0] if d0 <= m < d1 else 0.0
+    return nz, ny0, k_eff, F0
+
+
+@_plain
+def _contacts_step(y0, u, q, r, Lb, rd2, firsts, vals, cd0, clen, cz, kc, cc, dt, zh, vh,
+                   gh, Zd, nz, ny0, keff, F0, dm, dc, pre, bkd, kd_eff, E_minus_l, glo,
+                   ghi, goff, gdata, zlo, zhi, zoff, zdata, slack, closed, F, info, ca,
+                   use_ca, maxit):
+    """The contacts' part of the step after the free solve ``y0`` in one call: each
+    contact's terms (:func:`_contact_terms`), the contact-contact terms ``n_i^T A0^-1 n_j``
+    read off the overlap of the windows, then :func:`_active_set`."""
+    nc = firsts.shape[0]
+    for i in range(nc):
+        nz[i, i], ny0[i], keff[i], F0[i] = _contact_terms(
+            y0, u, q, Lb, rd2, firsts[i], vals[i], cd0[i], cd0[i] + clen[i],
+            cz[i, :clen[i]], dm, dc, kc, cc, dt, zh[i], vh[i], gh[i], Zd[i])
+    for i in range(nc if nc > 1 else 0):
+        f = firsts[i]
+        for j in range(nc):
+            if j != i:
+                d0 = cd0[j]
+                if f >= d0 and f + 5 < d0 + clen[j]:  # the row's last DOF is first + 5
+                    o = f - d0
+                    nz[i, j] = (vals[i, 0] * cz[j, o] + vals[i, 1] * cz[j, o + 1]
+                                + vals[i, 2] * cz[j, o + 4] + vals[i, 3] * cz[j, o + 5])
+                else:
+                    nz[i, j] = 0.0
+    _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, gdata, zlo,
+                zhi, zoff, zdata, slack, closed, Zd, nz, ny0, keff, F0, cd0, clen, cz, F,
+                info, ca, use_ca, 4.0 / dt, maxit)
+
+
+class DropperData:
+    """The stepper's dropper data for the compiled step, packed: DOFs ``dm``, ``dc``,
+    pretensions, damping ``bkd``, ``kd_eff``, ``E - l``, and the ragged per-dropper Gram
+    columns (on droppers ``glo:ghi``) and ``A0^-1 g`` columns (on DOFs ``zlo:zhi``)
+    concatenated with their offsets."""
+
+    def __init__(self, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, gcols, zlo, zhi,
+                 zcols):
+        i64 = np.int64
+        self.dm, self.dc = np.ascontiguousarray(dm, dtype=i64), np.ascontiguousarray(dc, dtype=i64)
+        self.pre = np.ascontiguousarray(pre, dtype=float)
+        self.bkd, self.kd_eff = float(bkd), float(kd_eff)
+        self.E_minus_l = np.ascontiguousarray(E_minus_l, dtype=float)
+        self.glo, self.ghi = np.asarray(glo, dtype=i64), np.asarray(ghi, dtype=i64)
+        self.zlo, self.zhi = np.asarray(zlo, dtype=i64), np.asarray(zhi, dtype=i64)
+        self.goff, self.gdata = _pack(gcols)
+        self.zoff, self.zdata = _pack(zcols)
+
+
+def _pack(cols) -> tuple[np.ndarray, np.ndarray]:
+    off = np.zeros(len(cols) + 1, dtype=np.int64)
+    off[1:] = np.cumsum([len(c) for c in cols])
+    data = np.concatenate(cols) if cols else np.zeros(0)
+    return off, np.ascontiguousarray(data, dtype=float)
+
+
+def contacts_step(solver: BandedSolver, y0, u, q, r, ka: dict, contact, dt: float, Zd,
+                  dd: DropperData, slack, ca, maxit: int) -> None:
+    """:func:`_contacts_step` with ``solver``'s factor, the per-contact arrays ``ka`` (see
+    catenary_fe.dynamic.Stepper._set_contacts), the contact parameters and the droppers'
+    data ``dd``; ``ca`` per DOF or None."""
+    _contacts_step(y0, u, q, r, solver.Lb, solver.rd2, ka["firsts"], ka["vals"], ka["cd0"],
+                   ka["clen"], ka["cz"], contact.stiffness_N_m, contact.damping_N_s_m, dt,
+                   ka["zh"], ka["vh"], ka["gh"], Zd, ka["nz"], ka["ny0"], ka["keff"],
+                   ka["F0"], dd.dm, dd.dc, dd.pre, dd.bkd, dd.kd_eff, dd.E_minus_l, dd.glo,
+                   dd.ghi, dd.goff, dd.gdata, dd.zlo, dd.zhi, dd.zoff, dd.zdata, slack,
+                   ka["closed"], ka["F"], ka["info"], u if ca is None else ca,
+                   ca is not None, maxit)
+
+
+def active_set(y0, q, r, ka: dict, Zd, dd: DropperData, slack, ca, c4: float,
+               maxit: int) -> None:
+    """:func:`_active_set` with the contacts' terms already in ``ka`` (or no contact)."""
+    _active_set(y0, q, r, dd.dm, dd.dc, dd.pre, dd.bkd, dd.kd_eff, dd.E_minus_l, dd.glo,
+                dd.ghi, dd.goff, dd.gdata, dd.zlo, dd.zhi, dd.zoff, dd.zdata, slack,
+                ka["closed"], Zd, ka["nz"], ka["ny0"], ka["keff"], ka["F0"], ka["cd0"],
+                ka["clen"], ka["cz"], ka["F"], ka["info"], y0 if ca is None else ca, ca is not None, c4,
+                maxit)
+
