@@ -165,6 +165,46 @@ def test_stepper_with_and_without_kernels_agree(monkeypatch):
     np.testing.assert_array_equal(fast._f_point, fast._f_const)
 
 
+def test_two_contacts_with_and_without_kernels_agree(monkeypatch):
+    """The compiled contacts' step against the Python active set with two contacts whose
+    windows overlap (coupled through n_i^T A0^-1 n_j), monolithic head compliances and
+    slack droppers: the same sets at every step, and the same bound as the one-contact
+    test above (both follow the same sets, so the dynamics between them is linear)."""
+    sc = load_scenario().with_overrides(element_length_m=0.25, n_spans=3,
+                                        damping_stiffness_s=1e-4)
+    model, st, _ = static_catenary(sc.catenary)
+    dt = sc.simulation.time_step_s
+    fast = Stepper(model, dt, st.u, contact=sc.contact)
+    monkeypatch.setattr(dynamic.kernels, "available", lambda: False)
+    slow = Stepper(model, dt, st.u, contact=sc.contact)
+    assert fast._kern is not None and slow._kern is None
+    A0 = ((4.0 / dt**2) * model.M + (2.0 / dt) * slow.C + model.K).toarray()
+    lam = np.linalg.eigvalsh(A0)
+    n_steps = 400
+    bound_rel = n_steps * 4 * (KD + 1) * EPS * lam[-1] / lam[0]
+    v = 300 / 3.6
+    x0, gap = 58.0, 2.0  # closer than the contact window: the windows overlap
+    lift = 2 * sc.pantograph.static_force_N / sc.contact.stiffness_N_m
+    g = [2e-6, 5e-6]
+    slack_seen = both_closed = 0
+    for k in range(n_steps):
+        xs = [x0 + v * (k + 1) * dt, x0 - gap + v * (k + 1) * dt]
+        zs = [slow.wire_at(x - v * dt)[0] + lift * (1 + 0.5 * i) for i, x in enumerate(xs)]
+        Fs = slow.step_contacts(xs, zs, [0.1, -0.1], g)
+        Ff = fast.step_contacts(xs, zs, [0.1, -0.1], g)
+        scale = np.max(np.abs(slow.u))
+        assert np.max(np.abs(fast.u - slow.u)) <= bound_rel * scale, k
+        assert np.max(np.abs(Ff - Fs)) <= sc.contact.stiffness_N_m * bound_rel * scale, k
+        np.testing.assert_array_equal(fast.slack, slow.slack)
+        np.testing.assert_array_equal(fast.contacts_closed, slow.contacts_closed)
+        slack_seen += int(slow.slack.any())
+        both_closed += int(slow.contacts_closed.all())
+    assert slack_seen > 0 and both_closed > 0
+    assert fast.active_set_failures == slow.active_set_failures
+    nz_fast, nz_slow = fast._ka["nz"][0, 1], slow._nz[0][1]  # the coupling term, in use
+    assert nz_slow != 0.0 and abs(nz_fast - nz_slow) <= bound_rel * abs(nz_slow)
+
+
 def test_compile_time_is_reported():
     """The kernels were compiled (or loaded from numba's cache) once, and how long that took
     is known, for benchmarks/speed.py."""
