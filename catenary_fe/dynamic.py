@@ -500,13 +500,7 @@ class Stepper:
         if self._kern is not None:  # the same per contact, as arrays (_step_compiled)
             W = self._contact_window_nodes
             L = (2 * W + 2) * DOF_PER_NODE if W else self.model.n_dof
-            self._ka = {"firsts": np.zeros(nc, dtype=np.int64), "vals": np.zeros((nc, 4)),
-                        "cd0": np.zeros(nc, dtype=np.int64),
-                        "clen": np.zeros(nc, dtype=np.int64), "cz": np.zeros((nc, L)),
-                        "zh": np.zeros(nc), "vh": np.zeros(nc), "gh": np.zeros(nc),
-                        "nz": np.zeros((nc, nc)), "ny0": np.zeros(nc), "keff": np.zeros(nc),
-                        "F0": np.zeros(nc), "closed": np.zeros(nc, dtype=bool),
-                        "F": np.zeros(nc), "info": np.zeros(2)}
+            self._ka = kernels.contact_arrays(nc, L)
 
     def _step_contacts(self, xs, z_heads, v_heads, compliances) -> None:
         nc = len(xs)

@@ -47,6 +47,7 @@ __all__ = [
     "available",
     "band_diagonals",
     "compile_seconds",
+    "contact_arrays",
     "contacts_step",
     "newmark_update",
     "upper_band_rows",
@@ -193,6 +194,7 @@ def _compile() -> float:
             _forward(v, L, v.copy())
             _backward(v, v, L, v.copy())
             _newmark(v.copy(), v.copy(), v.copy(), 1.0, v, True)
+        _warm_step()
         _COMPILE_S = time.perf_counter() - t
     return _COMPILE_S
 
@@ -521,13 +523,14 @@ class DropperData:
 
     def __init__(self, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, gcols, zlo, zhi,
                  zcols):
+        # writable contiguous copies: the types the kernels are compiled for (_compile)
         i64 = np.int64
-        self.dm, self.dc = np.ascontiguousarray(dm, dtype=i64), np.ascontiguousarray(dc, dtype=i64)
-        self.pre = np.ascontiguousarray(pre, dtype=float)
+        self.dm, self.dc = np.array(dm, dtype=i64), np.array(dc, dtype=i64)
+        self.pre = np.array(pre, dtype=float)
         self.bkd, self.kd_eff = float(bkd), float(kd_eff)
-        self.E_minus_l = np.ascontiguousarray(E_minus_l, dtype=float)
-        self.glo, self.ghi = np.asarray(glo, dtype=i64), np.asarray(ghi, dtype=i64)
-        self.zlo, self.zhi = np.asarray(zlo, dtype=i64), np.asarray(zhi, dtype=i64)
+        self.E_minus_l = np.array(E_minus_l, dtype=float)
+        self.glo, self.ghi = np.array(glo, dtype=i64), np.array(ghi, dtype=i64)
+        self.zlo, self.zhi = np.array(zlo, dtype=i64), np.array(zhi, dtype=i64)
         self.goff, self.gdata = _pack(gcols)
         self.zoff, self.zdata = _pack(zcols)
 
@@ -537,6 +540,34 @@ def _pack(cols) -> tuple[np.ndarray, np.ndarray]:
     off[1:] = np.cumsum([len(c) for c in cols])
     data = np.concatenate(cols) if cols else np.zeros(0)
     return off, np.ascontiguousarray(data, dtype=float)
+
+
+def contact_arrays(nc: int, window_len: int) -> dict:
+    """The per-contact work arrays of :func:`contacts_step` for ``nc`` contacts whose solve
+    windows hold at most ``window_len`` DOFs."""
+    i64 = np.int64
+    return {"firsts": np.zeros(nc, dtype=i64), "vals": np.zeros((nc, 4)),
+            "cd0": np.zeros(nc, dtype=i64), "clen": np.zeros(nc, dtype=i64),
+            "cz": np.zeros((nc, window_len)), "zh": np.zeros(nc), "vh": np.zeros(nc),
+            "gh": np.zeros(nc), "nz": np.zeros((nc, nc)), "ny0": np.zeros(nc),
+            "keff": np.zeros(nc), "F0": np.zeros(nc), "closed": np.zeros(nc, dtype=bool),
+            "F": np.zeros(nc), "info": np.zeros(2)}
+
+
+def _warm_step() -> None:
+    """One call of the compiled step on a 3-node line with one dropper and one contact,
+    so that it is compiled (or loaded) with the types the stepper passes."""
+    n = 3 * 4
+    v = np.zeros(n)
+    Lb, rd2 = np.zeros((n, KD)), np.ones(n)
+    dd = DropperData([0], [2], [0.0], 0.0, 1.0, [1.0], [0], [1], [np.zeros(1)], [0], [1],
+                     [np.zeros(1)])
+    ka = contact_arrays(1, n)
+    ka["clen"][0] = n
+    _Solver = type("_Solver", (), {"Lb": Lb, "rd2": rd2})
+    contacts_step(_Solver, v.copy(), v.copy(), v.copy(), v.copy(), ka,
+                  type("_Contact", (), {"stiffness_N_m": 1.0, "damping_N_s_m": 0.0}), 1.0,
+                  np.zeros((1, 1)), dd, np.zeros(1, dtype=bool), v, 30)
 
 
 def contacts_step(solver: BandedSolver, y0, u, q, r, ka: dict, contact, dt: float, Zd,
