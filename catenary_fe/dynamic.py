@@ -32,10 +32,11 @@ changes from step to step is a low-rank correction applied by the Woodbury ident
 
 The taut/slack state of every dropper and the contact state are found by an active-set
 iteration inside the step on the small capacitance system only; the full displacement
-vector is formed once per step. Per step: the right-hand side ``f + M r`` and the global
-banded solve in one compiled call, the windowed contact solve, and one compiled pass for the
-Newmark update, all into preallocated arrays (:mod:`catenary_fe.kernels`; without numba,
-SciPy's sparse product, LAPACK ``dpbtrs`` and BLAS vector passes do the same).
+vector is formed once per step. Per step, two compiled calls into preallocated arrays
+(:mod:`catenary_fe.kernels`): the right-hand side ``f + M r`` and the global banded solve;
+then the contacts' window solves and terms, the active set, the state update and the
+Newmark pass (:meth:`Stepper._step_compiled`). Without numba, SciPy's sparse product,
+LAPACK ``dpbtrs``, BLAS vector passes and :meth:`Stepper._advance_with_sets` do the same.
 """
 
 from __future__ import annotations

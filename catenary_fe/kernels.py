@@ -1,6 +1,8 @@
 """Compiled per-step kernels of the stepper (numba): the right-hand side and the banded
-solve in one call (a vectorised pass, then the two sweeps), and the Newmark update in one
-pass.
+solve in one call (a vectorised pass, then the two sweeps), the Newmark update in one
+pass, and the contacts' part of the step (:func:`contacts_step`: window solves, contact
+terms, the active set on the small Woodbury system, the state update and the Newmark pass)
+in one call.
 
 Why not LAPACK's ``dpbtrs``: at kd = 5 it spends most of its time in loop overhead and in
 the dependency chain of the substitution (each unknown waits for the previous one through a
