@@ -121,14 +121,10 @@ def test_newmark_update_equals_its_formula():
         assert np.all(np.abs(r1 - rr) <= 8 * EPS * scale)
 
 
-def test_stepper_with_and_without_kernels_agree(monkeypatch):
-    """The scipy fallback (no numba) and the kernels give the same trajectory: 600 steps
-    with the penalty contact pushing up the wire, slack droppers included, on a line with
-    stiffness-proportional damping (the Kb q term). Both follow the same sets, so the
-    dynamics between them is linear; each step's solves differ by at most
-    delta = 4 (kd+1) eps cond_2(A0) (test above) and the trapezoidal rule does not amplify
-    an error, so after N steps the displacements differ by at most N delta max|u|, and the
-    contact force by the contact stiffness times that."""
+def _with_and_without_kernels(monkeypatch, n_steps):
+    """A stepper with the kernels and one with the scipy fallback on a 3-span line with
+    stiffness-proportional damping, and the relative bound on their difference after
+    ``n_steps``: n_steps * 4 (kd+1) eps cond_2(A0) (see the test below)."""
     sc = load_scenario().with_overrides(element_length_m=0.25, n_spans=3,
                                         damping_stiffness_s=1e-4)
     model, st, _ = static_catenary(sc.catenary)
@@ -139,8 +135,19 @@ def test_stepper_with_and_without_kernels_agree(monkeypatch):
     assert fast._kern is not None and slow._kern is None
     A0 = ((4.0 / dt**2) * model.M + (2.0 / dt) * slow.C + model.K).toarray()
     lam = np.linalg.eigvalsh(A0)
+    return sc, dt, fast, slow, n_steps * 4 * (KD + 1) * EPS * lam[-1] / lam[0]
+
+
+def test_stepper_with_and_without_kernels_agree(monkeypatch):
+    """The scipy fallback (no numba) and the kernels give the same trajectory: 600 steps
+    with the penalty contact pushing up the wire, slack droppers included, on a line with
+    stiffness-proportional damping (the Kb q term). Both follow the same sets, so the
+    dynamics between them is linear; each step's solves differ by at most
+    delta = 4 (kd+1) eps cond_2(A0) (test above) and the trapezoidal rule does not amplify
+    an error, so after N steps the displacements differ by at most N delta max|u|, and the
+    contact force by the contact stiffness times that."""
     n_steps = 600
-    bound_rel = n_steps * 4 * (KD + 1) * EPS * lam[-1] / lam[0]
+    sc, dt, fast, slow, bound_rel = _with_and_without_kernels(monkeypatch, n_steps)
     v = 300 / 3.6
     x0 = 55.0
     lift = 2 * sc.pantograph.static_force_N / sc.contact.stiffness_N_m  # pushes droppers slack
@@ -170,18 +177,8 @@ def test_two_contacts_with_and_without_kernels_agree(monkeypatch):
     windows overlap (coupled through n_i^T A0^-1 n_j), monolithic head compliances and
     slack droppers: the same sets at every step, and the same bound as the one-contact
     test above (both follow the same sets, so the dynamics between them is linear)."""
-    sc = load_scenario().with_overrides(element_length_m=0.25, n_spans=3,
-                                        damping_stiffness_s=1e-4)
-    model, st, _ = static_catenary(sc.catenary)
-    dt = sc.simulation.time_step_s
-    fast = Stepper(model, dt, st.u, contact=sc.contact)
-    monkeypatch.setattr(dynamic.kernels, "available", lambda: False)
-    slow = Stepper(model, dt, st.u, contact=sc.contact)
-    assert fast._kern is not None and slow._kern is None
-    A0 = ((4.0 / dt**2) * model.M + (2.0 / dt) * slow.C + model.K).toarray()
-    lam = np.linalg.eigvalsh(A0)
     n_steps = 400
-    bound_rel = n_steps * 4 * (KD + 1) * EPS * lam[-1] / lam[0]
+    sc, dt, fast, slow, bound_rel = _with_and_without_kernels(monkeypatch, n_steps)
     v = 300 / 3.6
     x0, gap = 58.0, 2.0  # closer than the contact window: the windows overlap
     lift = 2 * sc.pantograph.static_force_N / sc.contact.stiffness_N_m
