@@ -121,14 +121,10 @@ def test_newmark_update_equals_its_formula():
         assert np.all(np.abs(r1 - rr) <= 8 * EPS * scale)
 
 
-def test_stepper_with_and_without_kernels_agree(monkeypatch):
-    """The scipy fallback (no numba) and the kernels give the same trajectory: 600 steps
-    with the penalty contact pushing up the wire, slack droppers included, on a line with
-    stiffness-proportional damping (the Kb q term). Both follow the same sets, so the
-    dynamics between them is linear; each step's solves differ by at most
-    delta = 4 (kd+1) eps cond_2(A0) (test above) and the trapezoidal rule does not amplify
-    an error, so after N steps the displacements differ by at most N delta max|u|, and the
-    contact force by the contact stiffness times that."""
+def _with_and_without_kernels(monkeypatch, n_steps):
+    """A stepper with the kernels and one with the scipy fallback on a 3-span line with
+    stiffness-proportional damping, and the relative bound on their difference after
+    ``n_steps``: n_steps * 4 (kd+1) eps cond_2(A0) (see the test below)."""
     sc = load_scenario().with_overrides(element_length_m=0.25, n_spans=3,
                                         damping_stiffness_s=1e-4)
     model, st, _ = static_catenary(sc.catenary)
@@ -139,8 +135,19 @@ def test_stepper_with_and_without_kernels_agree(monkeypatch):
     assert fast._kern is not None and slow._kern is None
     A0 = ((4.0 / dt**2) * model.M + (2.0 / dt) * slow.C + model.K).toarray()
     lam = np.linalg.eigvalsh(A0)
+    return sc, dt, fast, slow, n_steps * 4 * (KD + 1) * EPS * lam[-1] / lam[0]
+
+
+def test_stepper_with_and_without_kernels_agree(monkeypatch):
+    """The scipy fallback (no numba) and the kernels give the same trajectory: 600 steps
+    with the penalty contact pushing up the wire, slack droppers included, on a line with
+    stiffness-proportional damping (the Kb q term). Both follow the same sets, so the
+    dynamics between them is linear; each step's solves differ by at most
+    delta = 4 (kd+1) eps cond_2(A0) (test above) and the trapezoidal rule does not amplify
+    an error, so after N steps the displacements differ by at most N delta max|u|, and the
+    contact force by the contact stiffness times that."""
     n_steps = 600
-    bound_rel = n_steps * 4 * (KD + 1) * EPS * lam[-1] / lam[0]
+    sc, dt, fast, slow, bound_rel = _with_and_without_kernels(monkeypatch, n_steps)
     v = 300 / 3.6
     x0 = 55.0
     lift = 2 * sc.pantograph.static_force_N / sc.contact.stiffness_N_m  # pushes droppers slack
@@ -163,6 +170,36 @@ def test_stepper_with_and_without_kernels_agree(monkeypatch):
         assert fast.step(x_m=x, force_N=300.0) == slow.step(x_m=x, force_N=300.0) == 300.0
         assert np.max(np.abs(fast.u - slow.u)) <= 2 * bound_rel * np.max(np.abs(slow.u))
     np.testing.assert_array_equal(fast._f_point, fast._f_const)
+
+
+def test_two_contacts_with_and_without_kernels_agree(monkeypatch):
+    """The compiled contacts' step against the Python active set with two contacts whose
+    windows overlap (coupled through n_i^T A0^-1 n_j), monolithic head compliances and
+    slack droppers: the same sets at every step, and the same bound as the one-contact
+    test above (both follow the same sets, so the dynamics between them is linear)."""
+    n_steps = 400
+    sc, dt, fast, slow, bound_rel = _with_and_without_kernels(monkeypatch, n_steps)
+    v = 300 / 3.6
+    x0, gap = 58.0, 2.0  # closer than the contact window: the windows overlap
+    lift = 2 * sc.pantograph.static_force_N / sc.contact.stiffness_N_m
+    g = [2e-6, 5e-6]
+    slack_seen = both_closed = 0
+    for k in range(n_steps):
+        xs = [x0 + v * (k + 1) * dt, x0 - gap + v * (k + 1) * dt]
+        zs = [slow.wire_at(x - v * dt)[0] + lift * (1 + 0.5 * i) for i, x in enumerate(xs)]
+        Fs = slow.step_contacts(xs, zs, [0.1, -0.1], g)
+        Ff = fast.step_contacts(xs, zs, [0.1, -0.1], g)
+        scale = np.max(np.abs(slow.u))
+        assert np.max(np.abs(fast.u - slow.u)) <= bound_rel * scale, k
+        assert np.max(np.abs(Ff - Fs)) <= sc.contact.stiffness_N_m * bound_rel * scale, k
+        np.testing.assert_array_equal(fast.slack, slow.slack)
+        np.testing.assert_array_equal(fast.contacts_closed, slow.contacts_closed)
+        slack_seen += int(slow.slack.any())
+        both_closed += int(slow.contacts_closed.all())
+    assert slack_seen > 0 and both_closed > 0
+    assert fast.active_set_failures == slow.active_set_failures
+    nz_fast, nz_slow = fast._ka["nz"][0, 1], slow._nz[0][1]  # the coupling term, in use
+    assert nz_slow != 0.0 and abs(nz_fast - nz_slow) <= bound_rel * abs(nz_slow)
 
 
 def test_compile_time_is_reported():
