@@ -93,7 +93,7 @@ def paper_case(ctx: dict) -> dict:
     from catenary_fe.design import design_droppers
     from pantograph_fmu.model import receptance_peaks
 
-    from ..cmd_pantograph import _scenario_params
+    from ..cosim import reference_pantograph
     from ..run import resolve_fmu
 
     scen = scenario_path(PAPER_FILE)
@@ -128,7 +128,8 @@ def paper_case(ctx: dict) -> dict:
     rows.append(make_row(case, "wave speed (P3-P1)", "km/h", None, lo, hi, wave["speed_kmh"],
                          reference=R.WAVE_SPEED_FE_KMH, source="section 3.3",
                          key="wave_speed_kmh"))
-    f1, f2 = receptance_peaks(_scenario_params(sc))
+    f1, f2 = receptance_peaks(reference_pantograph(
+        sc, "the receptance rows are those of the 3-DOF model"))
     for i, (ref, got) in enumerate(zip(R.TABLE6_OPTIMUM_PEAKS_HZ, (f1, f2))):
         lo, hi = R.tolerance_range(ref, tol["receptance_peak_hz"])
         rows.append(make_row(case, f"receptance peak {i + 1}", "Hz", None, lo, hi, float(got),
