@@ -6,13 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, cosim
 from paper_reference import TABLE8_305, TABLE9_370
 
 from catenary_fe.errors import InputError
-from orchestrator.cosim import Kinematics, lateral_position, prepare, run_cosim, run_monolithic
+from orchestrator.cosim import Kinematics, lateral_position, prepare, run_monolithic
 from orchestrator.results import read_timeseries
-from orchestrator.run import execute_run, open_pantograph, resolve_fmu
+from orchestrator.run import execute_run, resolve_fmu
 from orchestrator.scenario import load_scenario
 
 
@@ -62,16 +62,6 @@ def rms_vs(ref, r, dt):
     k = np.rint(r.col("t_s") / ref.macro_step_s).astype(int)
     ok = k < len(F_ref)
     return float(np.sqrt(np.mean((r.col("contact_force_N")[ok] - F_ref[k[ok]]) ** 2)))
-
-
-def cosim(sc, **sim):
-    sc = replace(sc, simulation=replace(sc.simulation, **sim))
-    setup = prepare(sc)
-    fmu, z_off = open_pantograph(sc, resolve_fmu(sc), setup)
-    try:
-        return setup, run_cosim(setup, fmu, z_offset_m=z_off)
-    finally:
-        fmu.close()
 
 
 def test_starts_in_equilibrium(quick_paper, reference):

@@ -41,16 +41,12 @@ def short_scenario():
 @pytest.fixture(scope="module")
 def builtin_run(short_scenario):
     """The built-in co-simulation (Stepper inside the master) of the short scenario."""
-    from orchestrator.cosim import prepare, run_cosim
-    from orchestrator.run import open_pantograph, resolve_fmu
+    from conftest import cosim
 
-    setup = prepare(short_scenario)
+    from orchestrator.run import resolve_fmu
+
     path = resolve_fmu(short_scenario)
-    fmu, z_off = open_pantograph(short_scenario, path, setup)
-    try:
-        r = run_cosim(setup, fmu, z_offset_m=z_off)
-    finally:
-        fmu.close()
+    setup, r = cosim(short_scenario, fmu_path=path)
     return setup, path, r
 
 

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, cosim
 
 from catenary_fe.errors import InputError, ModelError
 from orchestrator.cosim import prepare, run_cosim
@@ -50,12 +50,7 @@ def test_unstable_jacobi_is_an_error_not_a_completed_run(run_cli, tmp_path):
 def test_guard_bounds_leave_hard_valid_runs_alone(paper_scenario):
     """430 km/h, contact lost and regained (the hardest run of the study): completes."""
     sc = quick(paper_scenario)
-    setup = prepare(sc, 430.0)
-    fmu, z_off = open_pantograph(sc, resolve_fmu(sc), setup)
-    try:
-        r = run_cosim(setup, fmu, z_offset_m=z_off)
-    finally:
-        fmu.close()
+    _, r = cosim(sc, 430.0)
     F = r.col("contact_force_N")
     assert r.completed and np.any(F[len(F) // 2:] <= 0.0)  # contact really was lost
     b = bounds_for(sc.pantograph.static_force_N, sc.catenary.encumbrance_m)

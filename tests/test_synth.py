@@ -300,18 +300,13 @@ def test_folder_is_in_the_issue_format(noise_only_folder, paper_scenario):
 def test_noise_only_record_differs_from_the_model_by_the_noise(noise_only_folder):
     """The truth without effects is the model up to the mesh (0.125 m against 0.25 m): the
     record minus the model, in the band, is the 2 N noise within 10 %."""
-    from orchestrator.cosim import prepare, run_cosim
-    from orchestrator.run import open_pantograph, resolve_fmu
+    from conftest import cosim
+
     from orchestrator.scenario import load_scenario
     from orchestrator.stats import lowpass_zero_phase
 
     sc = load_scenario(noise_only_folder / "scenario.toml")
-    setup = prepare(sc, 305.0)
-    fmu, z_off = open_pantograph(sc, resolve_fmu(sc), setup)
-    try:
-        r = run_cosim(setup, fmu, z_offset_m=z_off)
-    finally:
-        fmu.close()
+    _, r = cosim(sc, 305.0)
     Fm = lowpass_zero_phase(r.col("contact_force_N"), 1 / sc.simulation.macro_step_s, 20.0)
     a = np.loadtxt(noise_only_folder / "v305.csv", delimiter=",", skiprows=1)
     res = a[:, 2] - np.interp(a[:, 1], r.col("x_m"), Fm)
