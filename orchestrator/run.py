@@ -17,8 +17,7 @@ import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
 
-from .cosim import (RunResult, RunSetup, columns_for, prepare, reference_pantograph,
-                    run_cosim, run_monolithic)
+from .cosim import RunResult, RunSetup, columns_for, prepare, run_cosim, run_monolithic
 from .interrupts import sigterm_as_interrupt, signal_name
 from .scenario import Scenario, pantograph_sections, resolve_relative, scenario_text
 
