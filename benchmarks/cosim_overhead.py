@@ -25,7 +25,8 @@ import time
 import numpy as np
 
 from catenary_fe.dynamic import Stepper
-from orchestrator.cosim import _extrapolate, prepare, run_cosim, run_monolithic
+from catenary_fe.kinematics import extrapolate as _extrapolate
+from orchestrator.coupling import prepare, run_cosim, run_monolithic
 from orchestrator.run import open_pantograph, resolve_fmu
 from orchestrator.scenario import load_scenario
 

@@ -2,8 +2,8 @@
 
 Prints, for our pythonfmu FMU (``builtin:Pantograph3DOF``) and the C FMU (``Panto3DOF_C``),
 the microseconds of one master round trip (set contact force + doStep + get head) in process
-(:class:`orchestrator.fmu.CoSimFMU`) and in a child process
-(:class:`orchestrator.fmuproc.ChildFMU`), the difference, and the child's start-up time; then
+(:class:`orchestrator.fmi.checked.CoSimFMU`) and in a child process
+(:class:`orchestrator.fmi.child.ChildFMU`), the difference, and the child's start-up time; then
 the wall time per macro step of a short co-simulation (``--element-length``, default 0.25 m,
 to the end of span 4) in both modes, so the overhead can be read against a real step.
 
@@ -21,8 +21,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orchestrator.fmu import CoSimFMU  # noqa: E402
-from orchestrator.fmuproc import ChildFMU  # noqa: E402
+from orchestrator.fmi.checked import CoSimFMU  # noqa: E402
+from orchestrator.fmi.child import ChildFMU  # noqa: E402
 from orchestrator.scenario import FmuMapping  # noqa: E402
 from pantograph_fmu.vendor import MAPPING  # noqa: E402
 

@@ -23,10 +23,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orchestrator.fmu import CoSimFMU  # noqa: E402
+from orchestrator.fmi.checked import CoSimFMU  # noqa: E402
 from orchestrator.scenario import FmuMapping  # noqa: E402
-from pantograph_fmu.vendor import MAPPING  # noqa: E402
-from pantograph_fmu.vendor import build_c_fmu  # noqa: E402
+from pantograph_fmu.vendor import MAPPING, build_c_fmu
 
 VENDOR_MAPPING = FmuMapping(**MAPPING)
 H = 1e-3  # s, the paper's macro step

@@ -53,12 +53,13 @@ def stream_factor_twice_us(cb: np.ndarray, repeats: int = 200) -> float:
 
 def case(n_spans: int, h: float, n_steps: int) -> dict:
     """One line length, in this process: set-up, stepping with contact, floors."""
+    from stepper import bare_solve_us
+
     from catenary_fe.dynamic import Stepper
     from catenary_fe.static import static_catenary
-    from orchestrator.cosim import BASE_COLUMNS
+    from orchestrator.coupling import BASE_COLUMNS
+    from orchestrator.coupling.sizing import check_fits
     from orchestrator.scenario import load_scenario
-    from orchestrator.sizing import check_fits
-    from stepper import bare_solve_us
 
     sc = load_scenario()
     cat = sc.with_overrides(element_length_m=h, n_spans=n_spans).catenary
@@ -99,7 +100,7 @@ def case(n_spans: int, h: float, n_steps: int) -> dict:
 
 def measure(n_spans: int, h: float, n_steps: int) -> dict:
     """:func:`case` in a fresh subprocess; adds its peak memory (``ru_maxrss``)."""
-    from orchestrator.sizing import child_peak_rss
+    from orchestrator.coupling.sizing import child_peak_rss
 
     with tempfile.TemporaryFile("w+") as out:
         code, wall, peak = child_peak_rss(

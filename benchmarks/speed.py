@@ -1,6 +1,6 @@
 """Speed of the whole ``pcsim run`` co-simulation loop against the floor (issue 11, "Speed").
 
-For each element length (default 0.25 and 0.05 m), runs ``python3 -m orchestrator.cli run
+For each element length (default 0.25 and 0.05 m), runs ``python3 -m orchestrator.cli.app run
 --element-length H --speed 305 --json`` (paper scenario, built-in pythonfmu FMU, default
 0.25 ms time step) in a fresh subprocess, best of ``--repeat``, and prints the ``wall_s`` it
 reports (its co-simulation loop: master, FMU and stepper), the real-time factor, the

@@ -32,7 +32,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 def fmu_loading(sc, n: int = 5) -> tuple[float, float]:
     """(fresh open + setup, pooled reset + setup) in seconds, median of ``n``."""
     from orchestrator.distributed import FmuPool
-    from orchestrator.fmu import CoSimFMU
+    from orchestrator.fmi.checked import CoSimFMU
     from orchestrator.run import resolve_fmu
 
     path, pan = resolve_fmu(sc), sc.pantograph
@@ -66,7 +66,7 @@ def main() -> None:
 
     from orchestrator.distributed import open_client
     from orchestrator.scenario import apply_overrides, load_scenario
-    from orchestrator.sweep import SPEED_KEY, parse_speeds, run_sweep
+    from orchestrator.workflows.sweep import SPEED_KEY, parse_speeds, run_sweep
 
     sc = apply_overrides(load_scenario("scenarios/paper.toml"), {
         "catenary.element_length_m": args.element_length,

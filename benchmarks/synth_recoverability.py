@@ -27,12 +27,12 @@ from scipy.optimize import minimize_scalar
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from orchestrator.cli import main  # noqa: E402
-from orchestrator.cosim import prepare, run_cosim  # noqa: E402
+from orchestrator.cli.app import main  # noqa: E402
+from orchestrator.coupling import prepare, run_cosim  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
-from orchestrator.synth.effects import TruthPort  # noqa: E402
-from orchestrator.synth.generate import truth_pantograph  # noqa: E402
-from orchestrator.synth.sensor import zero_phase_lowpass  # noqa: E402
+from orchestrator.workflows.synth.effects import TruthPort  # noqa: E402
+from orchestrator.workflows.synth.generate import truth_pantograph  # noqa: E402
+from orchestrator.workflows.synth.sensor import zero_phase_lowpass  # noqa: E402
 
 LINE = ["--set", "catenary.n_spans=6", "--set", "simulation.eval_last_span=5",
         "--set", "simulation.settle_s=0.2", "--element-length", "0.25"]

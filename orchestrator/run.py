@@ -16,10 +16,10 @@ from typing import Any
 import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
-
-from .cosim import RunResult, RunSetup, columns_for, prepare, run_cosim, run_monolithic
-from .interrupts import sigterm_as_interrupt, signal_name
-from .scenario import Scenario, pantograph_sections, resolve_relative, scenario_text
+from orchestrator.coupling import (RunResult, RunSetup, columns_for, prepare, run_cosim,
+                                   run_monolithic)
+from orchestrator.interrupts import signal_name, sigterm_as_interrupt
+from orchestrator.scenario import Scenario, pantograph_sections, resolve_relative, scenario_text
 
 BUILTIN_PREFIX = "builtin:"
 # name -> C FMU kind (None: the pythonfmu one). Built on first use into
@@ -90,7 +90,7 @@ def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup, fmu_pool=None
     ``index`` picks the run's pantograph (leading first, see
     :func:`~orchestrator.scenario.pantograph_sections`): its section's mapping, parameters
     and process mode, its static force and start position; ``key`` names it in messages."""
-    from .fmuproc import open_fmu
+    from orchestrator.fmi.child import open_fmu
 
     name, _, pan = pantograph_sections(sc)[index]
     runs = getattr(setup, "pantographs", None)
@@ -139,7 +139,7 @@ def _with_effects(sc: Scenario, fmu, setup: RunSetup):
     """The FMU's port with the scenario's ``[effects]`` attached (issue 9); checked before
     the run folder is made. Several pantographs (a list of FMUs) take no effects
     (:func:`_no_effects_on_several` refuses them first)."""
-    from .calibration.effects import attach_effects
+    from orchestrator.coupling.effects import attach_effects
 
     if isinstance(fmu, list):
         return fmu
@@ -171,7 +171,7 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
     ``"NAME: ..."`` with ``"pantograph": NAME``, the uplift's with ``"pantograph": None``;
     ``passed`` (all of them) is there only when every pantograph reached the window's end.
     """
-    from .stats import support_uplift, uplift_criterion, worst_of
+    from orchestrator.results.stats import support_uplift, uplift_criterion, worst_of
 
     sc = setup.scenario
     names = tuple(r.pantograph_names)
@@ -262,7 +262,8 @@ def _pantograph_figures(setup: RunSetup, r: RunResult, i: int, speed_kmh: float,
     """Pantograph ``i``'s statistics and criteria over the rows where it is in the window
     (its own position column); None when it did not reach the window's end. The uplift
     criterion is among them only when ``uplift_max_mm`` is given (one pantograph)."""
-    from .stats import contact_statistics, criteria, criteria_passed, lateral_criterion
+    from orchestrator.results.stats import (contact_statistics, criteria, criteria_passed,
+                                            lateral_criterion)
 
     sc = setup.scenario
     t, x, F = r.col("t_s"), r.pcol(i, "x_m"), r.pcol(i, "contact_force_N")
@@ -288,8 +289,8 @@ def run_warnings(setup: RunSetup, r: RunResult, n_samples) -> list[str]:
     ``n_samples``: the samples in the window (None: not reached), or with several
     pantographs a sequence of them, one per pantograph; the few-samples warning is then
     given per pantograph, named ``"NAME: ..."``."""
-    from .guards import ENERGY_WARN_SHARE, bounds_for
-    from .stats import result_warnings, samples_warning
+    from orchestrator.coupling.guards import ENERGY_WARN_SHARE, bounds_for
+    from orchestrator.results.stats import result_warnings, samples_warning
 
     sc = setup.scenario
     cw = sc.catenary.contact_wire
@@ -326,8 +327,9 @@ def write_plots(run_dir: Path, setup: RunSetup, r: RunResult, summary: dict) -> 
     the uplift at the arms (against the leading pantograph's position), and the force
     histogram with its statistics: ``force_histogram.png`` with one pantograph, one
     ``force_histogram_NAME.png`` per pantograph that reached the window with several."""
-    from .plots import file_safe, plot_contact_forces, plot_force_histogram, plot_uplift
-    from .stats import lowpass_zero_phase
+    from orchestrator.results.plots import (file_safe, plot_contact_forces, plot_force_histogram,
+                                            plot_uplift)
+    from orchestrator.results.stats import lowpass_zero_phase
 
     sc = setup.scenario
     names = tuple(r.pantograph_names)
@@ -393,7 +395,7 @@ def check_run_inputs(sc: Scenario, *, speed_kmh: float | None = None,
             problems.append(f"--fmu: {sc.source} has {len(pans)} pantographs; give each its "
                             f"fmu in [[pantographs]] instead")
     if reference:
-        from .cosim import reference_pantographs
+        from orchestrator.coupling import reference_pantographs
 
         grab(lambda: reference_pantographs(sc))
         grab(lambda: _no_effects_on_reference(sc))
@@ -441,7 +443,7 @@ class PantographFmus(list):
 def _no_effects_on_several(sc: Scenario) -> None:
     """[effects] model one pantograph's ports (and calibration fits one): refused with
     several pantographs rather than applied to one of them silently."""
-    from .calibration.effects import active_effects
+    from orchestrator.coupling.effects import active_effects
 
     on = active_effects(sc.effects)
     if on:
@@ -451,7 +453,7 @@ def _no_effects_on_several(sc: Scenario) -> None:
 
 
 def _no_effects_on_reference(sc: Scenario) -> None:
-    from .calibration.effects import active_effects
+    from orchestrator.coupling.effects import active_effects
 
     on = [k for k in active_effects(sc.effects) if k != "time_offset"]
     if on:
@@ -485,9 +487,9 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
     loaded once per process (sweeps)."""
     from datetime import datetime
 
-    from .results import RunWriter, make_run_dir, write_json, write_manifest
-    from .calibration.effects import active_effects
-    from .scenario import scenario_overrides
+    from orchestrator.coupling.effects import active_effects
+    from orchestrator.results.store import RunWriter, make_run_dir, write_json, write_manifest
+    from orchestrator.scenario import scenario_overrides
 
     with sigterm_as_interrupt():
         setup, fmu_path, fmu, z_off = check_run_inputs(sc, speed_kmh=speed_kmh,
@@ -563,7 +565,7 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
 
 def _write_end_summary(run_dir: Path, base: dict, writer, exc: BaseException) -> None:
     """The summary of a run that did not complete: why, where, and what reached the disk."""
-    from .results import write_json
+    from orchestrator.results.store import write_json
 
     interrupted = isinstance(exc, KeyboardInterrupt)
     out = {"status": "interrupted" if interrupted else "failed", **base,

@@ -15,12 +15,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
-from pythonfmu.enums import Fmi2Status
 
 # The bundled copy of pantograph_fmu/model.py (build.py stages it under this name). No
 # fallback to the host's pantograph_fmu on purpose: the FMU must not depend on pcsim.
 import pcsim_pantograph3dof_model as _model
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu.enums import Fmi2Status
 
 # name: (start, unit, variability, meaning). Defaults: the paper's identified pantograph
 # (Table 5 optimum with the fixed values of section 4.3), static force of section 5.1.

@@ -16,7 +16,7 @@ import inspect
 import textwrap
 
 import catenary_fe.dynamic as dyn
-from orchestrator.cosim import prepare, run_monolithic
+from orchestrator.coupling import prepare, run_monolithic
 from orchestrator.run import summarize
 from orchestrator.scenario import apply_overrides, load_scenario
 

@@ -12,7 +12,7 @@ def cosim(sc, speed_kmh=None, fmu_path=None, **sim):
     folder. The FMU is closed whatever happens."""
     from dataclasses import replace
 
-    from orchestrator.cosim import prepare, run_cosim
+    from orchestrator.coupling import prepare, run_cosim
     from orchestrator.run import open_pantograph, resolve_fmu
 
     sc = replace(sc, simulation=replace(sc.simulation, **sim))
@@ -43,7 +43,7 @@ def small_cat(paper_scenario):
 @pytest.fixture
 def run_cli(capsys):
     """Run `pcsim ARGS` in-process; returns (exit code, stdout, stderr)."""
-    from orchestrator.cli import main
+    from orchestrator.cli.app import main
 
     def run(*args):
         code = main([str(a) for a in args])

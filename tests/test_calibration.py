@@ -15,15 +15,14 @@ import numpy as np
 import pytest
 
 from catenary_fe.errors import InputError
-from orchestrator.calibration import effects as fx
-from orchestrator.calibration.diagnosis import lag_s, periodic_amplitude
-from orchestrator.calibration.fit import calibrate_series
-from orchestrator.calibration.measured import MeasuredRun, load_measured
-from orchestrator.calibration.residual import align, errors
-from orchestrator.calibration.simulate import SimRecord
-from orchestrator.cosim import Kinematics
+from orchestrator.coupling import Kinematics
 from orchestrator.scenario import apply_overrides, load_scenario, scenario_table
-
+from orchestrator.coupling import effects as fx
+from orchestrator.workflows.calibration.diagnosis import lag_s, periodic_amplitude
+from orchestrator.workflows.calibration.fit import calibrate_series
+from orchestrator.workflows.calibration.measured import MeasuredRun, load_measured
+from orchestrator.workflows.calibration.residual import align, errors
+from orchestrator.workflows.calibration.simulate import SimRecord
 
 # ---------------------------------------------------------------------------- helpers
 
@@ -120,7 +119,7 @@ def test_load_index_problems_and_statistics_run(tmp_path):
 
 
 def test_cli_bad_folder_exits_2_without_traceback(tmp_path, capsys):
-    from orchestrator.cli import main
+    from orchestrator.cli.app import main
 
     t, x, F = series()
     F = F.copy()
@@ -309,7 +308,7 @@ def test_time_offset_shifts_the_channel():
 # ---------------------------------------------------------------------------- scenario
 
 def test_effects_section_parses_checks_and_round_trips_through_scenario_out(tmp_path):
-    from orchestrator.calibration.report import write_scenario_out
+    from orchestrator.workflows.calibration.report import write_scenario_out
 
     sc = apply_overrides(load_scenario(None), {
         "effects.aero_uplift.coefficient_N_s2_m2": 0.0021,
@@ -408,7 +407,7 @@ def test_calibrate_statistics_only_reports_what_cannot_be_separated(tmp_path, ca
     """Table 8's test column, one speed: no fit, the notes say why (one real simulation)."""
     import json
 
-    from orchestrator.cli import main
+    from orchestrator.cli.app import main
 
     d = tmp_path / "t8"
     d.mkdir()

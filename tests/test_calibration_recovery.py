@@ -35,7 +35,7 @@ import pytest
 
 
 def _has_calibrate() -> bool:
-    from orchestrator.cli import build_parser
+    from orchestrator.cli.app import build_parser
 
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
@@ -84,7 +84,7 @@ COMPARED = {
 
 
 def _cli_json(*args) -> tuple[int, dict | None, str]:
-    from orchestrator.cli import main
+    from orchestrator.cli.app import main
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

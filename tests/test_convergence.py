@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.convergence import STATISTICS, compare_statistics, halved_step
-from orchestrator.cosim import prepare, run_monolithic
+from orchestrator.coupling import prepare, run_monolithic
+from orchestrator.results.convergence import STATISTICS, compare_statistics, halved_step
 from orchestrator.run import summarize
 
 
@@ -80,7 +80,7 @@ def test_check_convergence_flag_writes_the_comparison(run_cli, tmp_path):
     fine = json.loads((fine_dir / "summary.json").read_text())
     assert conv["statistics"]["std_N"]["fine"] == fine["std_N"]
     assert conv["statistics"]["std_N"]["coarse"] == r["std_N"]
-    from orchestrator.cmd_run import table_run
+    from orchestrator.cli.run import table_run
 
     text = table_run(r)
     assert "time-step convergence: dt 0.001 s -> 0.0005 s" in text and "std_N" in text

@@ -10,8 +10,8 @@ from conftest import ROOT, cosim
 from paper_reference import TABLE8_305, TABLE9_370
 
 from catenary_fe.errors import InputError
-from orchestrator.cosim import Kinematics, lateral_position, prepare, run_monolithic
-from orchestrator.results import read_timeseries
+from orchestrator.coupling import Kinematics, lateral_position, prepare, run_monolithic
+from orchestrator.results.store import read_timeseries
 from orchestrator.run import execute_run, resolve_fmu
 from orchestrator.scenario import load_scenario
 
@@ -24,7 +24,7 @@ def quick(sc, last_span=4, h=0.25, **sim):
 
 
 def stats_of(r, setup):
-    from orchestrator.stats import contact_statistics
+    from orchestrator.results.stats import contact_statistics
 
     return contact_statistics(r.col("t_s"), r.col("x_m"), r.col("contact_force_N"),
                               setup.window_m, 20.0)
@@ -102,7 +102,7 @@ def assert_within_coupling_error(ref, r, setup, factor):
     within ``factor`` times that residual (the contact's response to it, and for Jacobi the
     force extrapolation's own residual). The filtered statistics then differ by at most the
     RMS of the filtered difference (triangle inequality; the low-pass is linear)."""
-    from orchestrator.stats import lowpass_zero_phase
+    from orchestrator.results.stats import lowpass_zero_phase
 
     F, F_ref = r.col("contact_force_N"), ref.col("contact_force_N")
     x = r.col("x_m")

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from paper_reference import SPEC1_DROPPER_LOAD_N, TABLE3_DROPPER_LENGTH_M
 
-from catenary_fe.design import (contact_wire_presag, design_droppers, dropper_loads,
-                                messenger_sag)
+from catenary_fe.design import contact_wire_presag, design_droppers, dropper_loads, messenger_sag
 
 
 def test_table3_lengths_and_loads(paper_scenario):

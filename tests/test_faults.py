@@ -3,7 +3,7 @@
 The faulty FMUs are built here from the project's own sources (``tests/faults/``): the C
 pantograph wrapped so that doStep number 201 (t = 0.2 s at H = 1 ms) fails in one of eight
 ways, and our pythonfmu pantograph subclassed likewise. Every run goes through
-``orchestrator.cli.main`` and must end with one ``pcsim: error:`` line naming the FMU, what
+``orchestrator.cli.app.main`` and must end with one ``pcsim: error:`` line naming the FMU, what
 went wrong and the simulated time, exit code 1, and a run folder whose rows up to the fault
 are readable and whose summary.json says the run failed. Abort, segfault and hang can only
 be survived with the FMU in a child process, so they are tested there (the default for a
@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from faults.build import build_c_fault_fmu, build_py_fault_fmu
 from fmu_factory import model_exchange_only, with_fmi_version
-from orchestrator.results import read_timeseries
+
+from orchestrator.results.store import read_timeseries
 from pantograph_fmu.vendor import MAPPING
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -226,7 +226,7 @@ def archives(c3dof_fmu, tmp_path_factory):
 @pytest.mark.parametrize("case,process", ARCHIVE_CASES)
 def test_bad_archive_refused_before_anything_runs(case, process, archives, run_cli, tmp_path,
                                                   private_tmp, monkeypatch):
-    import orchestrator.fmu as fmu_mod
+    import orchestrator.fmi.checked as fmu_mod
 
     monkeypatch.setattr(fmu_mod, "MAX_EXTRACT_BYTES", 2 << 20)  # 2 MiB: a small bomb will do
     d, cases = archives
@@ -253,8 +253,8 @@ def test_bad_archive_refused_before_anything_runs(case, process, archives, run_c
 def test_child_process_is_bit_identical_to_in_process(c3dof_fmu, vendor_mapping):
     """The same calls, state save/restore included, give the same bits through the pipes
     (float64 records, the same CoSimFMU code on the other side)."""
-    from orchestrator.fmu import CoSimFMU
-    from orchestrator.fmuproc import ChildFMU
+    from orchestrator.fmi.checked import CoSimFMU
+    from orchestrator.fmi.child import ChildFMU
 
     def drive(f) -> list[tuple[float, float]]:
         out = []
@@ -309,7 +309,7 @@ def test_iterative_run_through_child_process_matches(c3dof_fmu, run_cli, tmp_pat
 
 
 def test_auto_runs_builtin_fmus_in_process_and_others_in_a_child(c3dof_fmu):
-    from orchestrator.fmuproc import resolve_process
+    from orchestrator.fmi.child import resolve_process
     from orchestrator.run import ensure_builtin
 
     assert resolve_process("auto", ensure_builtin("Panto3DOF_C")) == "in"
@@ -322,8 +322,8 @@ def test_auto_runs_builtin_fmus_in_process_and_others_in_a_child(c3dof_fmu):
 def test_nonfinite_output_error_carries_its_fields(process, fault_fmu, vendor_mapping):
     """What the master needs to add the position: time_s, variable and role, also when the
     error crossed the pipe from a child process."""
-    from orchestrator.fmu import FmuError
-    from orchestrator.fmuproc import open_fmu
+    from orchestrator.fmi.checked import FmuError
+    from orchestrator.fmi.child import open_fmu
 
     f = open_fmu(fault_fmu("c", "nan"), vendor_mapping, {}, process=process)
     try:

@@ -6,13 +6,13 @@ import hashlib
 import zipfile
 from dataclasses import replace
 
+import fmu_factory as ff
 import numpy as np
 import pytest
 from fmpy.fmi2 import FMU2Slave
 
-import fmu_factory as ff
 from catenary_fe.errors import InputError, PcsimError
-from orchestrator.fmu import CoSimFMU, FmuError
+from orchestrator.fmi.checked import CoSimFMU, FmuError
 from pantograph_fmu import vendor
 
 

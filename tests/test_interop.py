@@ -71,7 +71,7 @@ def test_catenary_fmu_validates(catenary_fmu):
 
 def test_catenary_fmu_driven_by_our_master_equals_the_builtin_stepper(
         short_scenario, builtin_run, catenary_fmu):
-    from orchestrator.interop.fmu_system import Connection, SystemFMU, run_system
+    from orchestrator.fmi.system import Connection, SystemFMU, run_system
 
     setup, pan_path, r = builtin_run
     fmus = {"pantograph": SystemFMU("pantograph", pan_path,
@@ -99,7 +99,7 @@ def test_catenary_fmu_driven_by_our_master_equals_the_builtin_stepper(
 def test_catenary_fmu_state_get_set_and_serialise(short_scenario, catenary_fmu):
     from fmpy.fmi2 import FMU2Slave  # noqa: F401  (fmpy's slave behind SystemFMU)
 
-    from orchestrator.interop.fmu_system import SystemFMU
+    from orchestrator.fmi.system import SystemFMU
 
     f = SystemFMU("catenary", catenary_fmu)
     try:
@@ -146,7 +146,7 @@ def ssp_file(short_scenario, tmp_path_factory):
 def test_ssp_run_with_our_master_equals_the_builtin_run(builtin_run, ssp_file, run_cli):
     import json
 
-    from orchestrator.stats import contact_statistics
+    from orchestrator.results.stats import contact_statistics
 
     setup, _, r = builtin_run
     ref = contact_statistics(r.col("t_s"), r.col("x_m"), r.col("contact_force_N"),
@@ -214,10 +214,10 @@ def test_ssp_run_options_are_checked(ssp_file, run_cli):
 
 
 def test_export_refuses_non_si_mapping(tmp_path):
+    from conftest import ROOT
+
     from orchestrator.interop.ssp import export_ssp
     from orchestrator.scenario import load_scenario
-
-    from conftest import ROOT
 
     sc = load_scenario(ROOT / "scenarios" / "vendor_c3dof.toml")
     with pytest.raises(InputError, match=r"pantograph.mapping.contact_force_scale = 1000"):

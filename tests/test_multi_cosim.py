@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from catenary_fe.errors import InputError
-from orchestrator.cosim import prepare, run_cosim, run_monolithic
+from orchestrator.coupling import prepare, run_cosim, run_monolithic
+from orchestrator.results.stats import contact_statistics, lowpass_zero_phase
 from orchestrator.run import check_run_inputs
 from orchestrator.scenario import apply_overrides, load_scenario
-from orchestrator.stats import contact_statistics, lowpass_zero_phase
 
 ROOT = Path(__file__).resolve().parents[1]
 # a short line: the leading pantograph 50 m ahead starts before the window (100-200 m)

@@ -16,9 +16,9 @@ import pytest
 from scipy.signal import butter, lfilter
 
 from catenary_fe.wave import uic_wave_speed  # noqa: F401 (the UIC speed, for comparison)
-from orchestrator.cosim import prepare, run_monolithic
+from orchestrator.coupling import prepare, run_monolithic
+from orchestrator.results.stats import contact_statistics
 from orchestrator.scenario import apply_overrides, load_scenario
-from orchestrator.stats import contact_statistics
 
 OFFSET_M = 200.0
 LINE = {"catenary.element_length_m": 0.25, "catenary.n_spans": 17,  # the least for 200 m

@@ -15,9 +15,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orchestrator import plots
-from orchestrator.cosim import (PANTOGRAPH_COLUMNS, PantographRun, RunResult, RunSetup,
-                                columns_for, prepare, run_monolithic)
+from orchestrator.results import plots
+from orchestrator.coupling import (PANTOGRAPH_COLUMNS, PantographRun, RunResult, RunSetup,
+                                   columns_for, prepare, run_monolithic)
 from orchestrator.run import FORCE_KEYS, run_warnings, summarize, write_plots
 
 WINDOW_M = (100.0, 200.0)  # spans 3-4: the base run goes on to 255 m, past it
@@ -90,7 +90,7 @@ def alone(setup: RunSetup, r2: RunResult, i: int):
 
 
 def strict_json(obj) -> dict:
-    from orchestrator.cli import to_json
+    from orchestrator.cli.app import to_json
 
     def refuse(c):
         raise ValueError(f"non-strict JSON constant {c}")
@@ -106,8 +106,8 @@ UPLIFT = "uplift at the registration arm"
 def test_one_pantograph_summary_keeps_its_format_and_figures(base):
     """One pantograph: the summary's keys as before, in order, no per-pantograph list, and
     its figures those of the statistics functions over the window (computed here directly)."""
-    from orchestrator.cmd_run import table_run
-    from orchestrator.stats import contact_statistics, support_uplift
+    from orchestrator.cli.run import table_run
+    from orchestrator.results.stats import contact_statistics, support_uplift
 
     setup, r = base
     s = summarize(setup, r)
@@ -217,7 +217,7 @@ def test_a_trailing_pantograph_short_of_the_window_end_is_not_reached(base):
     assert {c["pantograph"] for c in summ["criteria"]} == {None, "leading"}
     out = strict_json(summ)
     assert out["pantographs"][1]["reached"] is False
-    from orchestrator.cmd_run import table_run
+    from orchestrator.cli.run import table_run
 
     text = table_run({**summ, "run_dir": "runs/x", "fmu": "f.fmu"})
     assert "trailing: did not reach the evaluation window's end 200 m" in text
@@ -233,7 +233,7 @@ def test_few_samples_warning_is_per_pantograph(pair):
 
 
 def test_table_and_json_show_every_pantograph(pair):
-    from orchestrator.cmd_run import table_run
+    from orchestrator.cli.run import table_run
 
     s2, r2, summ = pair
     text = table_run({**summ, "run_dir": "runs/x", "fmu": "f.fmu"})
@@ -249,8 +249,8 @@ def test_table_and_json_show_every_pantograph(pair):
 
 
 def test_convergence_is_compared_per_pantograph(base, pair):
-    from orchestrator.cmd_run import _compare_per_pantograph, table_convergence
-    from orchestrator.convergence import compare_statistics
+    from orchestrator.cli.run import _compare_per_pantograph, table_convergence
+    from orchestrator.results.convergence import compare_statistics
 
     setup, r = base
     s2, r2, summ = pair
@@ -312,7 +312,7 @@ def test_one_pantograph_plots_as_before(base, tmp_path, captured):
 
 
 def test_run_folder_round_trip_with_two_pantographs(pair, tmp_path):
-    from orchestrator.results import RunWriter, pantograph_names, read_timeseries
+    from orchestrator.results.store import RunWriter, pantograph_names, read_timeseries
 
     s2, r2, summ = pair
     with RunWriter(tmp_path, columns_for(s2)) as w:
@@ -332,7 +332,7 @@ def test_run_folder_round_trip_with_two_pantographs(pair, tmp_path):
 
 
 def test_worst_never_hides_a_value_that_cannot_pass():
-    from orchestrator.stats import worst_of
+    from orchestrator.results.stats import worst_of
 
     w = worst_of({"leading": {"std_N": 40.0, "min_N": 20.0},
                   "trailing": {"std_N": float("nan"), "min_N": 30.0}})

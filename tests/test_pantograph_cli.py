@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cli import main
+from orchestrator.cli.app import main
 from pantograph_fmu.identify import objective
 from pantograph_fmu.model import PantographParams, receptance_peaks
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pantograph_paper_reference import PAPER
 
 from pantograph_fmu import identify as idf
-from pantograph_paper_reference import PAPER
 
 T10 = np.array(PAPER["table10"], dtype=float)
 

@@ -9,8 +9,8 @@ import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 import numpy as np
 
-from orchestrator.plots import plot_contact_force, plot_force_histogram, plot_uplift
-from orchestrator.stats import contact_statistics, lowpass_zero_phase
+from orchestrator.results.plots import plot_contact_force, plot_force_histogram, plot_uplift
+from orchestrator.results.stats import contact_statistics, lowpass_zero_phase
 
 SPAN_M = 50.0
 DROPPER_SPACING_M = 6.75  # SPEC Table 3 / Fig. 6, the middle droppers

@@ -12,13 +12,14 @@ import pytest
 from conftest import ROOT, cosim
 
 from catenary_fe.errors import InputError, ModelError
-from orchestrator.cosim import prepare, run_cosim
-from orchestrator.guards import (ENERGY_WINDOW_S, STATE_CHECK_INTERVAL_S, NonFiniteValue,
-                                 RunDiverged, RunGuard, bounds_for, locate)
-from orchestrator.results import read_timeseries
+from orchestrator.coupling import prepare, run_cosim
+from orchestrator.coupling.guards import (ENERGY_WINDOW_S, STATE_CHECK_INTERVAL_S, NonFiniteValue,
+                                          RunDiverged, RunGuard, bounds_for, locate)
+from orchestrator.coupling.sizing import check_fits
+from orchestrator.results.stats import (MIN_WINDOW_SAMPLES, criteria, criteria_passed,
+                                        result_warnings)
+from orchestrator.results.store import read_timeseries
 from orchestrator.run import open_pantograph, resolve_fmu
-from orchestrator.sizing import check_fits
-from orchestrator.stats import MIN_WINDOW_SAMPLES, criteria, criteria_passed, result_warnings
 
 
 def quick(sc, last_span=4, **sim):
@@ -238,7 +239,7 @@ def test_warnings_reach_the_summary_and_the_table(run_cli, tmp_path):
 def test_json_output_never_holds_nan_or_infinity(capsys):
     from types import SimpleNamespace
 
-    from orchestrator.cli import emit
+    from orchestrator.cli.app import emit
 
     emit({"a": float("nan"), "b": [np.float64("inf"), 1.5], "c": np.int64(3)},
          SimpleNamespace(json=True))

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from conftest import ROOT
 
-from orchestrator.results import read_timeseries
+from orchestrator.results.store import read_timeseries
 
 # Rows reach the disk every 0.1 s of simulated time (100 rows at H = 1 ms); wait for a few
 # blocks so that the signal lands mid-run, well before the end (5531 rows).

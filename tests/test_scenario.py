@@ -146,7 +146,7 @@ def test_scenario_table_round_trips():
 
 
 def test_set_overrides_any_key_and_is_recorded():
-    from orchestrator.cliutil import parse_set_args
+    from orchestrator.cli.common import parse_set_args
     from orchestrator.scenario import apply_overrides, scenario_overrides
 
     sc = apply_overrides(load_scenario(), parse_set_args(
@@ -160,7 +160,7 @@ def test_set_overrides_any_key_and_is_recorded():
 
 
 def test_set_errors_name_the_override_all_at_once():
-    from orchestrator.cliutil import parse_set_args
+    from orchestrator.cli.common import parse_set_args
     from orchestrator.scenario import apply_overrides
 
     with pytest.raises(InputError) as ei:
@@ -174,7 +174,7 @@ def test_set_errors_name_the_override_all_at_once():
 
 
 def test_set_table_value_replaces_the_table():
-    from orchestrator.cliutil import parse_set_args
+    from orchestrator.cli.common import parse_set_args
     from orchestrator.scenario import apply_overrides
 
     sc = load_scenario()

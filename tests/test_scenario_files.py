@@ -167,8 +167,11 @@ def test_shipped_scenarios_extend_the_paper_and_give_only_what_differs():
         assert sc.catenary == paper.catenary and sc.simulation == paper.simulation
         assert sc.contact == paper.contact and sc.output == paper.output
         assert sc.name == name
-    # the paper scenario is one file: the built-in is a link to scenarios/paper.toml
-    assert (ROOT / "orchestrator" / "data" / "paper.toml").resolve() == PAPER.resolve()
+    # the packaged built-ins are plain files (a checkout without symlinks loads them), kept
+    # byte-identical to the copies users read under scenarios/
+    for builtin in (ROOT / "orchestrator" / "scenario" / "builtin").glob("*.toml"):
+        assert not builtin.is_symlink(), builtin
+        assert builtin.read_bytes() == (ROOT / "scenarios" / builtin.name).read_bytes(), builtin
 
 
 # --------------------------------------------------------------------------- item 3
@@ -200,7 +203,7 @@ def test_bending_stiffness_alone_is_enough(tmp_path):
 # --------------------------------------------------------------------------- item 6: --set
 
 def test_every_scenario_command_takes_set():
-    from orchestrator.cli import build_parser
+    from orchestrator.cli.app import build_parser
 
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     with_scenario = []
@@ -256,8 +259,8 @@ def test_resolved_text_round_trips():
 # --------------------------------------------------------------------------- item 7
 
 def test_builtin_fmus_go_to_the_user_cache_unless_inside_the_checkout(tmp_path, monkeypatch):
-    from pantograph_fmu import build
     from orchestrator.run import ensure_builtin
+    from pantograph_fmu import build
 
     monkeypatch.delenv(build.FMU_DIR_ENV, raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))

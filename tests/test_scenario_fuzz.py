@@ -96,7 +96,7 @@ def test_random_values_at_random_keys_give_a_clean_error_or_a_scenario(overrides
                           st.builds(lambda k, v: f"{k}={v}", st.sampled_from(KEYS),
                                     st.text(max_size=12))), min_size=1, max_size=3))
 def test_random_set_arguments_give_a_clean_error_or_a_scenario(items):
-    from orchestrator.cliutil import parse_set_args
+    from orchestrator.cli.common import parse_set_args
 
     try:
         apply_overrides(PAPER, parse_set_args(items))
@@ -129,7 +129,7 @@ def test_random_physical_values_prepare_or_fail_cleanly(factors):
     """Each chosen value is multiplied by a factor from 1e-3 to 1e3 (or set to 0 / made
     negative): the scenario is refused, or its static states come out finite, or the
     model says why it cannot be built. Never a traceback, never a silent NaN."""
-    from orchestrator.cosim import prepare
+    from orchestrator.coupling import prepare
 
     table = scenario_table(SMALL)
     new = {k: _value(table, k) * f if f > 0 else f for k, f in factors.items()}

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from catenary_fe.errors import InputError
-from orchestrator.fmu import check_fmu
+from orchestrator.fmi.checked import check_fmu
 from orchestrator.scenario import FmuMapping, apply_overrides, close_matches, load_scenario
 
 # --------------------------------------------------------------------------- item 5
@@ -150,7 +150,7 @@ def _scenario(fmu: Path, parameters: dict, mapping: dict):
 
 
 def _run(fmu: Path, parameters: dict, mapping: dict):
-    from orchestrator.cosim import prepare, run_cosim
+    from orchestrator.coupling import prepare, run_cosim
     from orchestrator.run import open_pantograph
 
     sc = _scenario(fmu, parameters, mapping)
@@ -184,7 +184,7 @@ def test_offset_and_negative_scales_map_a_downward_mm_fmu(flipped_fmu, caplog):
     assert off != 0.0 and np.max(np.abs(F_t0 - F_plain)) < 1e-6
     # control: the downward displacement read as upward puts the head 10.6 m away from the
     # wire; the run guard stops it as diverged instead of giving a (wrong) result
-    from orchestrator.guards import RunDiverged
+    from orchestrator.coupling.guards import RunDiverged
 
     with pytest.raises(RunDiverged, match="pantograph head moved"):
         _run(flipped_fmu, {"flipped": 1.0},
@@ -195,7 +195,7 @@ def test_offset_that_misplaces_the_head_is_reported(flipped_fmu, caplog):
     """An FMU without an initial position, started by its own parameter at the static
     position, but an offset 2 mm off its datum: the head starts 2 mm off, and the user is
     told so."""
-    from orchestrator.cosim import prepare
+    from orchestrator.coupling import prepare
     from orchestrator.run import open_pantograph
 
     mapping = dict(VENDOR, initial_position="", head_displacement_offset_m=5.302)

@@ -13,9 +13,9 @@ import pytest
 from catenary_fe.dynamic import Stepper
 from catenary_fe.errors import InputError
 from catenary_fe.static import static_catenary
-from orchestrator.cosim import BASE_COLUMNS
+from orchestrator.coupling import BASE_COLUMNS
+from orchestrator.coupling.sizing import check_fits, child_peak_rss, dropper_window_m
 from orchestrator.scenario import load_scenario
-from orchestrator.sizing import check_fits, child_peak_rss, dropper_window_m
 
 ROOT = Path(__file__).resolve().parents[1]
 GIB = 2**30
@@ -100,7 +100,7 @@ def test_estimate_bounds_the_peak_of_a_run(n_spans, h, tmp_path):
     argv = [sys.executable, "-c",
             "import atexit, runpy, sys; f = sys.argv[1]; atexit.register(lambda: open(f, 'w')"
             ".write(open('/proc/self/status').read())); sys.argv = ['pcsim'] + sys.argv[2:]; "
-            "runpy.run_module('orchestrator.cli', run_name='__main__')",
+            "runpy.run_module('orchestrator.cli.app', run_name='__main__')",
             str(hwm)] + argv[3:]
     with open(tmp_path / "out.txt", "w") as out:
         code, _, _ = child_peak_rss(argv, cwd=ROOT, env=env, stdout=out, stderr=out)

@@ -8,15 +8,9 @@ import numpy as np
 import pytest
 
 from catenary_fe.errors import InputError
-from orchestrator.stats import (
-    EN50119_STAT_MAX_N,
-    UIC799_UPLIFT_MAX_MM,
-    contact_statistics,
-    criteria,
-    criteria_passed,
-    lowpass_zero_phase,
-    support_uplift,
-)
+from orchestrator.results.stats import (EN50119_STAT_MAX_N, UIC799_UPLIFT_MAX_MM,
+                                        contact_statistics, criteria, criteria_passed,
+                                        lowpass_zero_phase, support_uplift)
 
 FS_HZ = 1000.0  # the paper's 1 ms step
 V_M_S = 305.0 / 3.6

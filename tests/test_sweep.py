@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from orchestrator.scenario import apply_overrides
-from orchestrator.sweep import SPEED_KEY, STAT_KEYS, parse_speeds, parse_sweep_sets, run_sweep
+from orchestrator.workflows.sweep import (SPEED_KEY, STAT_KEYS, parse_speeds, parse_sweep_sets,
+                                          run_sweep)
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_SET = {"catenary.element_length_m": 0.25, "simulation.settle_s": 0.2,
@@ -162,9 +163,7 @@ def _crashing_c_fmu(tmp_path, monkeypatch) -> Path:
 def test_two_worker_cluster_gives_serial_numbers_and_outlives_a_crashing_fmu(tmp_path,
                                                                               monkeypatch):
     from orchestrator.run import execute_run
-    from orchestrator.scenario import load_scenario
-
-    from orchestrator.scenario import scenario_table
+    from orchestrator.scenario import load_scenario, scenario_table
 
     fmu = _crashing_c_fmu(tmp_path, monkeypatch)
     vendor = load_scenario(ROOT / "scenarios" / "vendor_c3dof.toml")
@@ -251,18 +250,18 @@ def test_unreachable_scheduler_is_an_input_error(run_cli, tmp_path, monkeypatch)
 
 
 def test_check_convergence_needs_the_convergence_module(run_cli, tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "orchestrator.convergence", None)  # import fails
+    monkeypatch.setitem(sys.modules, "orchestrator.results.convergence", None)  # import fails
     code, _, err = run_cli("sweep", *TINY, "--speeds", "300", "--check-convergence",
                            "--out", tmp_path / "s")
-    assert code == 2 and "--check-convergence: needs orchestrator.convergence" in err
+    assert code == 2 and "--check-convergence: needs orchestrator.results.convergence" in err
 
 
 @pytest.mark.slow
 def test_check_convergence_adds_the_verdict_of_a_halved_step(tiny, tmp_path):
     """The sweep's --check-convergence: each point also runs at half the time and macro
-    step (orchestrator.convergence.halved_step) and its row carries compare_statistics'
+    step (orchestrator.results.convergence.halved_step) and its row carries compare_statistics'
     verdict, which agrees with comparing the two run folders' summaries directly."""
-    from orchestrator.convergence import compare_statistics
+    from orchestrator.results.convergence import compare_statistics
 
     r = run_sweep(tiny, [(SPEED_KEY, [300.0])], out_dir=tmp_path, workers=0,
                   check_convergence=True)

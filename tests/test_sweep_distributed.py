@@ -37,7 +37,7 @@ def _drive(fmu, F0_N, n=400):
 
 @pytest.mark.parametrize("which", ["pythonfmu", "c3dof"])
 def test_pooled_fmu_after_reset_runs_exactly_as_a_fresh_one(which, request, vendor_mapping):
-    from orchestrator.fmu import CoSimFMU
+    from orchestrator.fmi.checked import CoSimFMU
     from orchestrator.scenario import FmuMapping
 
     if which == "pythonfmu":

@@ -13,11 +13,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from orchestrator.synth.effects import (TruthPort, aero_force_N, friction_force_N,
-                                        head_spring_extra_N, parse_effect, parse_effects,
-                                        wire_error_m)
-from orchestrator.synth.pantograph import ModelPantograph
-from orchestrator.synth.sensor import SensorModel, measure
+from orchestrator.workflows.synth.effects import (TruthPort, aero_force_N, friction_force_N,
+                                                  head_spring_extra_N, parse_effect, parse_effects,
+                                                  wire_error_m)
+from orchestrator.workflows.synth.pantograph import ModelPantograph
+from orchestrator.workflows.synth.sensor import SensorModel, measure
 from pantograph_fmu.model import DiscreteStepper, PantographParams, static_state
 
 P = PantographParams(m1=6.0, m2=12.0, m3=10.0, k1=12340.0, k2=13600.0, k3=0.0, c1=30.0,
@@ -262,7 +262,7 @@ def _short(sc, n_spans=5):
 @pytest.fixture(scope="module")
 def noise_only_folder(tmp_path_factory):
     """One speed, noise only, recorded 100-160 m of a 5-span line (truth mesh 0.125 m)."""
-    from orchestrator.cli import main
+    from orchestrator.cli.app import main
 
     d = tmp_path_factory.mktemp("synth") / "noise"
     code = main(["synth-measurement", "--set", "catenary.n_spans=5", "--set",
@@ -302,8 +302,8 @@ def test_noise_only_record_differs_from_the_model_by_the_noise(noise_only_folder
     record minus the model, in the band, is the 2 N noise within 10 %."""
     from conftest import cosim
 
+    from orchestrator.results.stats import lowpass_zero_phase
     from orchestrator.scenario import load_scenario
-    from orchestrator.stats import lowpass_zero_phase
 
     sc = load_scenario(noise_only_folder / "scenario.toml")
     _, r = cosim(sc, 305.0)

@@ -11,9 +11,9 @@ the head error by 2 max|f_L|/k_L (measured: 1.04 times it) and checks it falls a
 
 import numpy as np
 import pytest
+from test_fmu_vendor import _drive
 
 from pantograph_fmu import vendor
-from test_fmu_vendor import _drive
 
 EN50318 = {"m1": 7.2, "k1": 4200.0, "c1": 10.0, "m2": 15.0, "k2": 50.0, "c2": 90.0,
            "F_s_N": 120.0}

@@ -5,8 +5,8 @@ import json
 
 import pytest
 
-from orchestrator.validation import ranges as R
-from orchestrator.validation.table import make_row, markdown, verdict
+from orchestrator.workflows.validation import ranges as R
+from orchestrator.workflows.validation.table import make_row, markdown, verdict
 
 # The EN 50318:2002 quantities docs/validation.md reports in range (0.1 m elements, dt 1 ms):
 # all eight at 300 km/h, and mean, actual maximum, uplift and loss of contact at 250 km/h.
@@ -69,7 +69,7 @@ def test_validate_paper_case_structure(tmp_path):
     ones): every row of Table 3, the presag, wave speed, peaks and Tables 8-9 is there, the
     dropper lengths (design formulas, mesh-free) are in range, and the decided 430 km/h
     standard-deviation gap is reported as outside, not hidden."""
-    from orchestrator.validation import run_cases
+    from orchestrator.workflows.validation import run_cases
 
     r = run_cases(["paper"], out_dir=tmp_path, workers=2,
                   overrides={"catenary.element_length_m": 0.25})
@@ -91,7 +91,7 @@ def test_validate_paper_case_structure(tmp_path):
 
 def test_a_failed_run_is_reported_and_exits_nonzero(tmp_path, monkeypatch):
     from catenary_fe.errors import PcsimError
-    from orchestrator.validation import cases
+    from orchestrator.workflows.validation import cases
 
     def fake_map(tasks, workers=None, scheduler=None):
         return [{"speed_kmh": kw["speed_kmh"], "status": "failed", "error": "boom"}

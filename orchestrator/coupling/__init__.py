@@ -7,14 +7,16 @@
 - :mod:`.monolithic`: the reference, the 3-DOF pantographs solved inside the catenary's
   own time step (:func:`run_monolithic`).
 
-``orchestrator.cosim`` re-exports all of it (the historical import path).
+``orchestrator.coupling`` re-exports all of it (the historical import path).
 """
 
-from .master import PantographPort, run_cosim
-from .monolithic import reference_pantograph, reference_pantographs, run_monolithic
-from .setup import (BASE_COLUMNS, PANTOGRAPH_COLUMNS, SINK_INTERVAL_S, Kinematics,
-                    PantographRun, RunResult, RunSetup, columns_for, lateral_position,
-                    new_stepper, pantograph_column, prepare)
+from orchestrator.coupling.master import PantographPort, run_cosim
+from orchestrator.coupling.monolithic import (reference_pantograph, reference_pantographs,
+                                              run_monolithic)
+from orchestrator.coupling.setup import (BASE_COLUMNS, PANTOGRAPH_COLUMNS, SINK_INTERVAL_S,
+                                         Kinematics, PantographRun, RunResult, RunSetup,
+                                         columns_for, lateral_position, new_stepper,
+                                         pantograph_column, prepare)
 
 __all__ = ["Kinematics", "RunSetup", "RunResult", "prepare", "run_cosim", "run_monolithic",
            "reference_pantograph", "reference_pantographs", "new_stepper", "lateral_position", "PantographPort",

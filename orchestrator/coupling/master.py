@@ -37,13 +37,12 @@ from catenary_fe.dynamic import Stepper
 from catenary_fe.errors import InputError, PcsimError
 from catenary_fe.kinematics import Kinematics
 from catenary_fe.kinematics import extrapolate as _extrapolate
-
-from ..guards import locate
-from .setup import RunResult, RunSetup, _guards, _Observer, _start
+from orchestrator.coupling.guards import locate
+from orchestrator.coupling.setup import RunResult, RunSetup, _guards, _Observer, _start
 
 
 class PantographPort(Protocol):
-    """What the master needs of a pantograph (:class:`orchestrator.fmu.CoSimFMU` is one)."""
+    """What the master needs of a pantograph (:class:`orchestrator.fmi.checked.CoSimFMU` is one)."""
 
     def set_contact_force(self, F_N: float) -> None: ...
     def do_step(self, t_s: float, h_s: float) -> None: ...
@@ -98,9 +97,9 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
     first state (calibration re-simulations), instead of factorising the dynamic matrix
     again.
 
-    Every step is guarded (:mod:`orchestrator.guards`): a non-finite or physically
+    Every step is guarded (:mod:`orchestrator.coupling.guards`): a non-finite or physically
     impossible value, or energy created by an unstable coupling, stops the run with a
-    :class:`~orchestrator.guards.RunDiverged` / ``NonFiniteValue``; that and any other
+    :class:`~orchestrator.coupling.guards.RunDiverged` / ``NonFiniteValue``; that and any other
     :class:`PcsimError` raised in the loop carry the simulated time and the leading
     pantograph's position (``exc.t_s``, ``exc.x_m``) in their message; with several
     pantographs, an error of one pantograph's FMU or guard names that pantograph.

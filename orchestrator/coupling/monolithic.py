@@ -16,10 +16,9 @@ from typing import Callable
 import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
-
-from ..guards import locate
-from ..scenario import Scenario, pantograph_sections
-from .setup import RunResult, RunSetup, _guards, _Observer, _start
+from orchestrator.coupling.guards import locate
+from orchestrator.coupling.setup import RunResult, RunSetup, _guards, _Observer, _start
+from orchestrator.scenario import Scenario, pantograph_sections
 
 
 def reference_pantograph(sc: Scenario, purpose: str = "the monolithic reference needs the "

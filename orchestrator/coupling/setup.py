@@ -21,9 +21,8 @@ from catenary_fe.kinematics import Kinematics
 from catenary_fe.mesh import W_C
 from catenary_fe.model import CatenaryModel
 from catenary_fe.static import solve_static, static_catenary
-
-from ..guards import RunGuard, bounds_for
-from ..scenario import Scenario, _check_pantographs, pantograph_sections
+from orchestrator.coupling.guards import RunGuard, bounds_for
+from orchestrator.scenario import Scenario, _check_pantographs, pantograph_sections
 
 
 def lateral_position(x_m: np.ndarray | float, span_m: float, stagger_m: float):
@@ -100,7 +99,7 @@ def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
     3. settling at standstill for ``settle_s`` (dynamic, in the run);
     4. the run, reaching full speed over ``ramp_s``.
     """
-    from ..sizing import check_fits, rows_for
+    from orchestrator.coupling.sizing import check_fits, rows_for
 
     cat, sim = sc.catenary, sc.simulation
     v_kmh = sim.speed_kmh if speed_kmh is None else speed_kmh

@@ -18,7 +18,7 @@ The one entry point is :func:`map_points`::
   A point that raises, or whose worker dies (a crashing FMU), is a failed result; the rest
   go on. :func:`map_values` returns just the values and raises if any point failed.
 - For runs of scenarios (validation speeds, calibration re-simulations), ``run_sweep(base,
-  axes, out_dir=..., scheduler=..., workers=...)`` in :mod:`orchestrator.sweep` already
+  axes, out_dir=..., scheduler=..., workers=...)`` in :mod:`orchestrator.workflows.sweep` already
   does this: each point's statistics and run folder (time series), resumable.
 - Inside ``fn``, runs that need a pantograph FMU use
   ``execute_run(..., fmu_pool=worker_fmu_pool())``: each worker process extracts and loads
@@ -32,9 +32,11 @@ Command-line users get the same through ``--workers N`` / ``--scheduler ADDRESS`
 sweep``, ``pcsim identify``); :func:`add_cluster_args` adds those two options to a parser.
 """
 
-from .cluster import check_scheduler_address, check_workers, default_workers, open_client
-from .fmupool import FmuPool, worker_fmu_pool
-from .points import PointResult, Progress, call_point, iter_points, map_points, map_values
+from orchestrator.distributed.cluster import (check_scheduler_address, check_workers,
+                                              default_workers, open_client)
+from orchestrator.distributed.fmupool import FmuPool, worker_fmu_pool
+from orchestrator.distributed.points import (PointResult, Progress, call_point, iter_points,
+                                             map_points, map_values)
 
 
 def add_cluster_args(p, *, default_help: str = "a local cluster, one worker per core") -> None:

@@ -23,7 +23,7 @@ MAX_KEYS = 4
 
 
 class FmuPool:
-    """Idle :class:`~orchestrator.fmu.CoSimFMU` instances of this process, by FMU file
+    """Idle :class:`~orchestrator.fmi.checked.CoSimFMU` instances of this process, by FMU file
     (path, size, modification time), interface mapping and state need.
 
     :meth:`acquire` takes :meth:`CoSimFMU.open`'s arguments and returns an FMU ready for
@@ -53,7 +53,7 @@ class FmuPool:
     def acquire(self, path: Path, mapping, parameters: dict[str, float], *,
                 need_state: bool = False):
         """An FMU for ``path`` with ``parameters`` to be set by the next ``setup()``."""
-        from orchestrator.fmu import CoSimFMU, check_fmu
+        from orchestrator.fmi.checked import CoSimFMU, check_fmu
 
         key = self._key(path, mapping, need_state)
         names = frozenset(parameters)

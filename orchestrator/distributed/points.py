@@ -20,8 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from catenary_fe.errors import PcsimError
-
-from .cluster import check_workers, open_client
+from orchestrator.distributed.cluster import check_workers, open_client
 
 POLL_S = 1.0  # how often progress is reported while nothing finishes
 
@@ -201,7 +200,7 @@ def iter_points(fn: Callable[[Any], Any], items: Iterable[Any], *,
 
 
 def _default() -> int:
-    from .cluster import default_workers
+    from orchestrator.distributed.cluster import default_workers
 
     return default_workers()
 

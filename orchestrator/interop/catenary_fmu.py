@@ -34,12 +34,11 @@ def fmu_filename(sc) -> str:
 
 def setup_data(sc, speed_kmh: float | None = None) -> tuple[dict, dict[str, np.ndarray]]:
     """What the FMU needs of a scenario: JSON-able setup and the static state arrays."""
-    from ..scenario import one_pantograph
+    from orchestrator.scenario import one_pantograph
 
     one_pantograph(sc, "build-fmu --kind catenary")  # the FMU has one contact port
     from catenary_fe.static import corrected_dropper_lengths
-
-    from ..cosim import prepare
+    from orchestrator.coupling import prepare
 
     setup = prepare(sc, speed_kmh)
     lengths, _ = corrected_dropper_lengths(sc.catenary)

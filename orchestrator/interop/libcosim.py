@@ -32,8 +32,8 @@ def run_ssp_libcosim(path: Path, *, step_s: float | None = None) -> dict:
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
-    from ..stats import contact_statistics
-    from .ssp import read_ssp
+    from orchestrator.interop.ssp import read_ssp
+    from orchestrator.results.stats import contact_statistics
 
     log_output_level(CosimLogLevel.ERROR)
     with tempfile.TemporaryDirectory(prefix="pcsim_lc_") as tmp:

@@ -28,8 +28,6 @@ from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
 
 # The bundled copy of catenary_fe (unique name: a host's own catenary_fe must not shadow it).
 from pcsim_catenary_fe.dynamic import Stepper, StepperState
@@ -37,6 +35,8 @@ from pcsim_catenary_fe.kinematics import Kinematics
 from pcsim_catenary_fe.kinematics import extrapolate as _extrapolate
 from pcsim_catenary_fe.model import build_model
 from pcsim_catenary_fe.params import CatenaryParams, ContactParams, WireParams
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
 
 SETUP_FILE = "catenary_setup.json"
 STATE_FILE = "catenary_state.npz"

@@ -65,7 +65,7 @@ def _pantograph_interface(sc) -> dict[str, str]:
 
 def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
     """Write the scenario's coupled system as an SSP package; returns its path."""
-    from ..scenario import one_pantograph
+    from orchestrator.scenario import one_pantograph
 
     one_pantograph(sc, "export-ssp")  # the system has one pantograph component
     from pyssp_standard.common_content_ssc import Annotation, TypeReal
@@ -76,9 +76,9 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
     from pyssp_standard.ssv import SSVElem
     from pyssp_standard.unit import BaseUnit, Unit
 
-    from ..cosim import prepare
-    from ..run import resolve_fmu
-    from .catenary_fmu import build_catenary_fmu, setup_data
+    from orchestrator.coupling import prepare
+    from orchestrator.interop.catenary_fmu import build_catenary_fmu, setup_data
+    from orchestrator.run import resolve_fmu
 
     out_path = Path(out_path)
     if out_path.suffix != ".ssp":
@@ -216,9 +216,8 @@ def run_ssp(path: Path, *, scheme: str | None = None, step_s: float | None = Non
     return the contact-force statistics over the evaluation window the package records."""
     import time
 
-
-    from ..stats import contact_statistics
-    from .fmu_system import Connection, SystemFMU, run_system
+    from orchestrator.fmi.system import Connection, SystemFMU, run_system
+    from orchestrator.results.stats import contact_statistics
 
     with tempfile.TemporaryDirectory(prefix="pcsim_ssprun_") as tmp:
         sysd = read_ssp(path, Path(tmp))

@@ -21,9 +21,8 @@ slow
 
 import time
 
-from pythonfmu.enums import Fmi2Status
-
 from pcsim_pantograph3dof_slave import Pantograph3DOF
+from pythonfmu.enums import Fmi2Status
 
 FAULT = "raise"  # the builder rewrites these three names per fault
 AFTER_STEPS = 200

@@ -1,0 +1,94 @@
+"""`pcsim calibrate`: close the loop with measured data (issue 9)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "calibrate", help="compare with measured data, find and fit the effects the model "
+        "lacks, report the error before and after",
+        description="Simulate every run of MEASURED_DIR (runs.toml + CSVs, docs/calibration.md), "
+        "align model and measurement by position in the measurement's band, diagnose the "
+        "residual, add effects from the library (aero_uplift, time_offset, head_mode, "
+        "frame_friction, wire_irregularity, head_stiffness_nonlinear), fit them by "
+        "re-simulation and keep those that lower the held-out error by more than the noise. "
+        "Writes report.md, PNGs, calibration.json and scenario_out.toml into --out.")
+    p.add_argument("measured", metavar="MEASURED_DIR", help="measured-data folder")
+    p.add_argument("--scenario", default=None, metavar="S",
+                   help="scenario file (default: runs.toml's scenario, else the built-in "
+                   "paper scenario)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output folder (default: calibration-<MEASURED_DIR name>)")
+    p.add_argument("--fmu", default=None, metavar="PATH",
+                   help="use this pantograph FMU instead of pantograph.fmu")
+    p.add_argument("--json", action="store_true", help="print calibration.json")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   dest="set_values", help="set any scenario key for the re-simulations, e.g. "
+                   "catenary.element_length_m=0.25 (repeatable)")
+    p.add_argument("--element-length", type=float, default=None, metavar="M",
+                   help="override catenary.element_length_m (m)")
+    p.set_defaults(func=cmd_calibrate, table=table_calibrate)
+
+
+def cmd_calibrate(args) -> dict:
+    from catenary_fe.errors import InputError
+    from orchestrator.cli.common import scenario_from_args
+    from orchestrator.run import resolve_fmu
+    from orchestrator.workflows.calibration.calibrate import calibrate
+    from orchestrator.workflows.calibration.measured import load_measured, read_index
+
+    folder = Path(args.measured)
+    index, _ = read_index(folder)
+    scen = args.scenario
+    if scen is None and isinstance(index.get("scenario"), str):
+        scen = str(folder / index["scenario"])
+        if not Path(scen).is_file():
+            raise InputError(f"{folder / 'runs.toml'}: scenario: no file at {scen}")
+    args.scenario = scen
+    sc = scenario_from_args(args)
+    data = load_measured(folder, sc.catenary.length_m)
+    fmu = resolve_fmu(sc, args.fmu)
+    out = Path(args.out) if args.out else Path(f"calibration-{folder.resolve().name}")
+    say = (lambda m: None) if args.json else (lambda m: print(m, file=sys.stderr,
+                                                              flush=True))
+    return calibrate(data, sc, fmu, out, say)
+
+
+def table_calibrate(r: dict) -> str:
+    from orchestrator.results.tables import format_table
+
+    lines = [f"{r['simulations']} simulations, {r['wall_s']:.0f} s; output: "
+             f"{Path(r['scenario_out']).parent}"]
+    if r["error_before"]["rms_N"] is not None:
+        lines.append(f"RMS error over the time series: {r['error_before']['rms_N']:.2f} N "
+                     f"before, {r['error_after']['rms_N']:.2f} N after; held out "
+                     f"{r['held_out']['rms_before_N']:.2f} -> {r['held_out']['rms_after_N']:.2f}"
+                     f" N ({r['held_out']['folds']})")
+    if r["effects"]:
+        lines.append("\neffects added:")
+        for e in r["effects"]:
+            pars = ", ".join(f"{k} = {v:.4g}" for k, v in e["parameters"].items())
+            lines.append(f"  {e['name']}: {pars} (held-out error -{e['error_reduction_pct']:.1f}"
+                         f" %)\n    evidence: {e['evidence']}")
+    else:
+        lines.append("\neffects added: none")
+    for u in r.get("cannot_try", []):
+        lines.append(f"  cannot try {u['name']}: {u['reason']}")
+    rows = []
+    for run in r["runs"]:
+        b, a = run["before"], run["after"]
+        rows.append([run["file"], run["speed_kmh"], b.get("rms_N", "-"), a.get("rms_N", "-"),
+                     b.get("mean_error_N"), a.get("mean_error_N"), b.get("std_error_N"),
+                     a.get("std_error_N")])
+    lines.append("")
+    lines.append(format_table(["run", "km/h", "RMS before", "after", "mean err before",
+                               "after", "std err before", "after"], rows, "{:.2f}"))
+    for s in r.get("statistics_runs", []):
+        lines.append(f"\n{s['file']} (statistics only):")
+        for n in s["separability"]:
+            lines.append(f"  - {n['quantity']}: {n['statement']}")
+    lines.append(f"\nscenario with the fitted effects: {r['scenario_out']}")
+    return "\n".join(lines)

@@ -1,0 +1,198 @@
+"""Catenary subcommands: droppers, static, wave-speed, scenario-doc."""
+
+from __future__ import annotations
+
+from catenary_fe.design import design_droppers
+from orchestrator.cli.common import add_scenario_args, scenario_from_args
+from orchestrator.results.tables import format_table
+
+
+def register(sub) -> None:
+    p = sub.add_parser("droppers", help="dropper lengths and loads of one span (SPEC 1)",
+                       description="Dropper lengths, loads and presag of one span from the "
+                       "design formulas (paper section 2, SPEC section 1).")
+    add_scenario_args(p, element_length=False)
+    p.set_defaults(func=cmd_droppers, table=table_droppers)
+
+    p = sub.add_parser("scenario-doc", help="print the scenario file reference (Markdown)",
+                       description="Print the scenario reference generated from the code "
+                       "(this is docs/scenario.md).")
+    p.set_defaults(func=cmd_scenario_doc)
+
+    register_static(sub)
+    register_wave(sub)
+
+
+def cmd_droppers(args) -> dict:
+    sc = scenario_from_args(args)
+    d = design_droppers(sc.catenary)
+    return {
+        "droppers": [
+            {"x_m": float(x), "length_m": float(length), "load_N": float(f),
+             "presag_m": float(p), "messenger_sag_m": float(c)}
+            for x, length, f, p, c in zip(d.x_m, d.length_m, d.load_N, d.presag_m,
+                                          d.messenger_sag_m)
+        ],
+        "encumbrance_m": d.encumbrance_m,
+        "presag_design_m": d.presag_design_m,
+        "messenger_reaction_N": d.reaction_A_N,
+    }
+
+
+def table_droppers(r: dict) -> str:
+    rows = [[i + 1, d["x_m"], d["length_m"], d["load_N"], d["presag_m"] * 1e3,
+             d["messenger_sag_m"] * 1e3] for i, d in enumerate(r["droppers"])]
+    t = format_table(["dropper", "x m", "length m", "load N", "presag mm", "msg sag mm"], rows)
+    return (f"{t}\nencumbrance {r['encumbrance_m']:g} m, design presag "
+            f"{r['presag_design_m']:g} m, messenger reaction {r['messenger_reaction_N']:.2f} N")
+
+
+def cmd_scenario_doc(args) -> None:
+    from orchestrator.scenario import schema_markdown
+
+    print(schema_markdown(), end="")
+
+
+def register_static(sub) -> None:
+    p = sub.add_parser("static", help="static equilibrium of the FE catenary under gravity",
+                       description="Static equilibrium under gravity with tension-only "
+                       "droppers; reports the presag of the middle span against the design. "
+                       "presag_max_m is measured at the droppers, below the chord through the "
+                       "first and last droppers (the design's definition of d_i); "
+                       "presag_span_max_m is the deepest point between them, which adds the "
+                       "wire's own sag between two droppers.")
+    add_scenario_args(p)
+    p.add_argument("--dropper-lengths", choices=["none", "stretch", "iterate"], default=None,
+                   help="override catenary.dropper_length_correction")
+    p.set_defaults(func=cmd_static, table=table_static)
+
+
+def cmd_static(args) -> dict:
+    import numpy as np
+
+    from catenary_fe.static import span_presag, static_catenary
+
+    sc = scenario_from_args(args)
+    if args.dropper_lengths:
+        sc = sc.with_overrides(dropper_length_correction=args.dropper_lengths)
+    cat = sc.catenary
+    model, st, info = static_catenary(cat)
+    mid = cat.n_spans // 2
+    pres = span_presag(model, st.u, mid)
+    design = design_droppers(cat)
+    d_max = float(np.max(design.presag_m))
+    in_mid = model.mesh.dropper_span == mid
+    ref = cat.presag_design_m
+
+    def pct(a, b):
+        return 100.0 * (a - b) / b if b > 0 else None
+
+    return {
+        "presag_max_m": pres["presag_max_m"],
+        "presag_design_m": ref,
+        "presag_error_pct": pct(pres["presag_max_m"], ref),
+        "presag_design_at_droppers_m": d_max,
+        "presag_error_at_droppers_pct": pct(pres["presag_max_m"], d_max),
+        "presag_span_max_m": pres["presag_span_max_m"],
+        "presag_at_droppers_m": pres["presag_at_droppers_m"],
+        "design_presag_at_droppers_m": design.presag_m.tolist(),
+        "contact_wire_at_support_m": pres["contact_wire_at_support_m"],
+        "span_evaluated": mid + 1,
+        "n_dof": model.n_dof,
+        "element_length_m": cat.element_length_m,
+        "dropper_length_correction": info["mode"],
+        "dropper_lengths_m": model.dropper_length_m[in_mid].tolist(),
+        "dropper_forces_N": st.dropper_force_N[in_mid].tolist(),
+        "design_dropper_loads_N": design.load_N.tolist(),
+        "slack_droppers": int(np.sum(~st.active)),
+        "active_set_iterations": st.iterations,
+    }
+
+
+def table_static(r: dict) -> str:
+    rows = [[i + 1, r["dropper_lengths_m"][i], r["dropper_forces_N"][i],
+             r["design_dropper_loads_N"][i], r["presag_at_droppers_m"][i] * 1e3,
+             r["design_presag_at_droppers_m"][i] * 1e3] for i in range(len(r["dropper_forces_N"]))]
+    t = format_table(["dropper", "length m", "FE force N", "design N", "presag mm",
+                      "design mm"], rows)
+    e = r["presag_error_pct"]
+    return (f"span {r['span_evaluated']}, {r['n_dof']} DOF, element {r['element_length_m']:g} m, "
+            f"dropper lengths: {r['dropper_length_correction']}\n{t}\n"
+            f"max presag at droppers {r['presag_max_m'] * 1e3:.2f} mm (design "
+            f"{r['presag_design_m'] * 1e3:.2f} mm at mid-span, "
+            f"{r['presag_design_at_droppers_m'] * 1e3:.2f} mm at the droppers)"
+            + (f", error {e:+.2f} %" if e is not None else "")
+            + f"\nmax depth between droppers {r['presag_span_max_m'] * 1e3:.2f} mm; "
+            f"slack droppers {r['slack_droppers']}")
+
+
+def register_wave(sub) -> None:
+    p = sub.add_parser("wave-speed", help="the paper's wave propagation test (SPEC 2)",
+                       description="Impact at the middle of the contact wire; arrival = first "
+                       "peak of the displacement pulse at each probe (first local maximum above "
+                       "half the probe's largest excursion, parabola-refined); speed = "
+                       "(P3 - P1)/(t3 - t1) as in the paper. Also runs the contact wire alone "
+                       "(no bending, no droppers) against sqrt(T/rho).")
+    add_scenario_args(p)
+    p.add_argument("--time-step", type=float, default=2e-4, metavar="S",
+                   help="time step (s), default 2e-4 (resolves the 10 ms pulse)")
+    p.add_argument("--force", type=float, default=1e4, metavar="N",
+                   help="pulse amplitude (N), default 10 kN as in the paper")
+    p.add_argument("--pulse", type=float, default=0.01, metavar="S",
+                   help="half-sine pulse length (s), default 0.01")
+    p.add_argument("--up", action="store_true",
+                   help="strike upward (slackens droppers) instead of downward")
+    p.add_argument("--probes", type=float, nargs="+", default=[275.0, 325.0, 375.0],
+                   metavar="X", help="probe positions (m), default 275 325 375")
+    p.add_argument("--no-wire-check", action="store_true",
+                   help="skip the bending-free contact-wire check")
+    p.set_defaults(func=cmd_wave, table=table_wave)
+
+
+def cmd_wave(args) -> dict:
+    import math
+
+    from catenary_fe.errors import InputError, ModelError
+    from catenary_fe.wave import wave_speed_test, wire_only
+
+    sc = scenario_from_args(args)
+    cat = sc.catenary
+    if args.time_step <= 0 or args.pulse <= 0 or args.force <= 0:
+        raise InputError("--time-step, --pulse and --force must be > 0")
+    kw = dict(dt_s=args.time_step, force_N=args.force, pulse_s=args.pulse,
+              downward=not args.up, probes_m=tuple(args.probes))
+    try:
+        r = wave_speed_test(cat, **kw)
+    except ModelError as exc:
+        raise InputError(f"wave-speed: {exc}") from None
+    uic = r["reference_m_s"] * 3.6
+    fe = r["speed_m_s"] * 3.6
+    out = {"uic_kmh": uic, "fe_kmh": fe, "error_pct": 100 * (fe - uic) / uic,
+           "probe_x_m": r["probe_x_m"], "peak_times_s": r["peak_times_s"],
+           "interval_kmh": [v * 3.6 for v in r["interval_speeds_m_s"]],
+           "detection": "first peak above half the probe's maximum, parabola-refined; "
+                        "speed (P3-P1)/(t3-t1)",
+           **{k: r[k] for k in ("impact_x_m", "force_N", "pulse_s", "direction", "dt_s",
+                                "element_length_m", "n_dof")}}
+    if not args.no_wire_check:
+        w = wave_speed_test(wire_only(cat), **kw)
+        c = cat.contact_wire
+        theory = math.sqrt(c.tension_N / c.mass_per_length_kg_m) * 3.6
+        out["wire_only"] = {"fe_kmh": w["speed_m_s"] * 3.6, "theory_kmh": theory,
+                            "error_pct": 100 * (w["speed_m_s"] * 3.6 - theory) / theory}
+    return out
+
+
+def table_wave(r: dict) -> str:
+    rows = [[x, t] for x, t in zip(r["probe_x_m"], r["peak_times_s"])]
+    t = format_table(["probe m", "peak time s"], rows)
+    s = (f"{t}\nFE wave speed {r['fe_kmh']:.1f} km/h (P3-P1), UIC 799 {r['uic_kmh']:.1f} km/h, "
+         f"error {r['error_pct']:+.2f} %\nsingle intervals: "
+         + ", ".join(f"{v:.1f}" for v in r["interval_kmh"]) + " km/h"
+         f"\nimpact {r['force_N']:g} N {r['direction']}, {r['pulse_s'] * 1e3:g} ms half-sine "
+         f"at {r['impact_x_m']:g} m; dt {r['dt_s']:g} s, element {r['element_length_m']:g} m")
+    if "wire_only" in r:
+        w = r["wire_only"]
+        s += (f"\ncontact wire alone: {w['fe_kmh']:.1f} km/h against sqrt(T/rho) "
+              f"{w['theory_kmh']:.1f} km/h ({w['error_pct']:+.2f} %)")
+    return s

@@ -1,0 +1,343 @@
+"""`pcsim run`: the paper's contact-force study with the pantograph as an FMU."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from orchestrator.cli.common import add_scenario_args, collect, scenario_from_args
+from orchestrator.results.tables import format_table
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "run", help="co-simulate a pantograph FMU on the FE catenary (the main job)",
+        description="Run the study of SCENARIO (default: the built-in paper scenario) at "
+        "--speed: static presag, pantograph raised, settling, run with the speed ramp. "
+        "Writes a run folder (time series, summary.json, plots, manifest) and prints the "
+        "contact-force statistics over the evaluation window with the EN 50119 and UIC 799 "
+        "checks (per pantograph when the scenario has several). SCENARIO may also be an SSP package written by `pcsim export-ssp`: it is then "
+        "run with pcsim's master (only --set simulation.scheme / simulation.macro_step_s "
+        "apply).")
+    add_scenario_args(p)
+    p.add_argument("--speed", type=float, default=None, metavar="KMH",
+                   help="running speed in km/h (default: simulation.speed_kmh, 305)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="parent folder of the run folder (default: output.directory)")
+    p.add_argument("--fmu", default=None, metavar="PATH",
+                   help="use this pantograph FMU instead of pantograph.fmu")
+    p.add_argument("--reference", action="store_true",
+                   help="run the monolithic reference (3-DOF pantograph inside the FE "
+                   "system, no FMI) instead of the co-simulation")
+    p.add_argument("--fmu-process", choices=("auto", "in", "child"), default=None,
+                   help="run the FMU in pcsim's process ('in') or in a child process "
+                   "('child': a crash or hang of the FMU becomes a clean error); default: "
+                   "pantograph.process ('auto': in-process for the built-in FMUs only)")
+    p.add_argument("--check-convergence", action="store_true",
+                   help="rerun at half the time step and half the macro step (a second run "
+                   "folder) and report each statistic's change and whether it is within "
+                   "the tolerance (summary.json: \"convergence\")")
+    p.set_defaults(func=cmd_run, table=table_run)
+    register_study(sub)
+
+
+def check_speed(speed_kmh: float | None) -> None:
+    """--speed must be a finite positive number of km/h (None: the scenario's)."""
+    import math
+
+    from catenary_fe.errors import InputError
+
+    if speed_kmh is not None and not (math.isfinite(speed_kmh) and speed_kmh > 0):
+        raise InputError(f"--speed: must be a finite speed > 0 km/h, got {speed_kmh:g}")
+
+
+def cmd_run(args) -> dict:
+    from catenary_fe.errors import InputError
+    from orchestrator.run import check_run_inputs, execute_run
+
+    if args.scenario and str(args.scenario).endswith(".ssp"):  # an SSP package, not TOML
+        from orchestrator.cli.ssp import run_ssp_file, table_ssp_run
+
+        args.table = table_ssp_run
+        return run_ssp_file(args.scenario, args.set_values)
+
+    def scenario():
+        sc = scenario_from_args(args)
+        if args.fmu_process is not None:
+            from orchestrator.scenario import apply_overrides
+
+            sc = apply_overrides(sc, {"pantograph.process": args.fmu_process},
+                                 origin="--fmu-process")
+        return sc
+
+    try:
+        sc, _ = collect(scenario, lambda: check_speed(args.speed))
+    except InputError as exc:
+        problems = list(exc.problems)
+        try:  # a loadable scenario: its FMU's checks join the list, so all show at once
+            sc = scenario()
+        except InputError:
+            raise exc from None
+        try:
+            _, _, fmu, _ = check_run_inputs(sc, fmu_override=args.fmu,
+                                            reference=args.reference)
+            if fmu is not None:
+                fmu.close()
+        except InputError as more:
+            problems += [q for q in more.problems if q not in problems]
+        raise InputError(problems) from None
+    fine_sc = None
+    if getattr(args, "check_convergence", False):
+        from orchestrator.results.convergence import halved_step
+
+        fine_sc = halved_step(sc)  # checked before anything runs
+    run = dict(speed_kmh=args.speed, out_parent=Path(args.out) if args.out else None,
+               fmu_override=args.fmu, show_progress=not args.json,
+               argv=["pcsim", *sys.argv[1:]], reference=args.reference)
+    summary = execute_run(sc, **run)
+    if fine_sc is not None:
+        summary = _add_convergence(summary, execute_run(fine_sc, **run))
+    return summary
+
+
+def _add_convergence(summary: dict, fine: dict) -> dict:
+    """The coarse run's summary with the comparison to the half-step run, also written to
+    its summary.json (the fine run keeps its own folder and summary). With several
+    pantographs each pantograph's statistics are compared (``"pantographs"``, one
+    comparison each, the shared uplift in every one); the verdict is theirs together."""
+    from orchestrator.results.convergence import compare_statistics
+    from orchestrator.results.store import write_json
+
+    if "pantographs" in summary:
+        conv = _compare_per_pantograph(summary, fine, compare_statistics)
+    else:
+        conv = compare_statistics(summary, fine)
+    conv["fine_run_dir"] = fine.get("run_dir")
+    conv["fine_wall_s"] = fine.get("wall_s")
+    summary["convergence"] = conv
+    write_json(Path(summary["run_dir"]) / "summary.json", summary)
+    return summary
+
+
+def _compare_per_pantograph(coarse: dict, fine: dict, compare) -> dict:
+    """``compare`` (:func:`orchestrator.results.convergence.compare_statistics`) per pantograph of
+    two several-pantograph summaries, matched by name; a pantograph missing from, or not
+    reached in, either run cannot be judged (None), nor then can the run."""
+    shared = ("uplift_support_max_mm", "time_step_s", "macro_step_s")
+
+    def flat(s: dict, name: str) -> dict:
+        p = next((q for q in s.get("pantographs", []) if q["name"] == name), {})
+        return {**p, **{k: s[k] for k in shared if k in s}}
+
+    per = []
+    for p in coarse["pantographs"]:
+        c = compare(flat(coarse, p["name"]), flat(fine, p["name"]))
+        per.append({"name": p["name"], **c})
+    verdicts = [c["converged"] for c in per]
+    first = per[0]
+    return {"pantographs": per,
+            "converged": None if any(v is None for v in verdicts) else all(verdicts),
+            "not_converged": [f"{c['name']}: {k}" for c in per for k in c["not_converged"]],
+            **{k: first[k] for k in ("tolerance_pct", "loss_tolerance_pct", "time_step_s",
+                                     "macro_step_s")}}
+
+
+def _fmt(v):
+    return "-" if v is None else (f"{v:.1f}" if isinstance(v, float) else str(v))
+
+
+_STAT_ROWS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
+              "loss_of_contact_pct")
+
+
+def table_run(r: dict) -> str:
+    lines = [f"run folder: {r['run_dir']}", f"pantograph: {r['fmu']}",
+             f"{r['speed_kmh']:.0f} km/h, {r['scheme']}, macro step {r['macro_step_s']:g} s, "
+             f"time step {r['time_step_s']:g} s, {r['n_dof']} DOF; "
+             f"{r['simulated_s']:.2f} s simulated in {r['wall_s']:.1f} s "
+             f"(real-time factor {_fmt(r['real_time_factor'])})"]
+    if r.get("effects"):
+        lines.append("effects: " + "; ".join(
+            f"{n} ({', '.join(f'{k} = {v:g}' for k, v in p.items())})"
+            for n, p in r["effects"].items()))
+    if r["status"] != "completed":
+        lines.append(f"status: {r['status']}")
+    for w in r.get("warnings", []):
+        lines.append(f"warning: {w}")
+    if "pantographs" in r:
+        lines += _table_pantographs(r)
+    elif "mean_N" in r:
+        w0, w1 = r["window_m"]
+        rows = [[k, _fmt(r[k]), _fmt(r["unfiltered"][k])] for k in _STAT_ROWS]
+        lines.append(f"\ncontact force over {w0:g}-{w1:g} m (filtered {r['lowpass_hz']:g} Hz "
+                     "/ unfiltered):")
+        lines.append(format_table(["statistic", "filtered", "unfiltered"], rows))
+        lines += _table_uplift(r)
+        lines += _table_checks(r["criteria"])
+    if "convergence" in r:
+        lines.append("\n" + table_convergence(r["convergence"]))
+    return "\n".join(lines)
+
+
+def _table_pantographs(r: dict) -> list[str]:
+    """The statistics of several pantographs, a filtered and an unfiltered column each,
+    the worst of each statistic, the shared uplift, and every check."""
+    w0, w1 = r["window_m"]
+    ps = r["pantographs"]
+    lines = ["pantographs, leading first: " + ", ".join(
+        p["name"] + ("" if i == 0 else f" ({p['offset_m']:.1f} m behind)")
+        for i, p in enumerate(ps))]
+    head = ["statistic"]
+    for p in ps:
+        head += [f"{p['name']} filtered", f"{p['name']} unfiltered"]
+    rows = []
+    for k in _STAT_ROWS + ("lateral_max_m", "n_samples"):
+        row = [k]
+        for p in ps:
+            unf = p.get("unfiltered", {})
+            v = p.get(k)
+            row += [f"{v:.3f}" if k == "lateral_max_m" and v is not None else _fmt(v),
+                    _fmt(unf.get(k)) if k in _STAT_ROWS else ""]
+        rows.append(row)
+    lines.append(f"\ncontact force over {w0:g}-{w1:g} m, per pantograph (filtered "
+                 f"{r['lowpass_hz']:g} Hz / unfiltered):")
+    lines.append(format_table(head, rows))
+    for p in ps:
+        if not p["reached"]:
+            lines.append(f"{p['name']}: {p['note']}")
+    if r.get("worst"):
+        lines.append("worst over the pantographs: " + ", ".join(
+            f"{k} {_fmt(w['value'])} ({w['pantograph']})" for k, w in r["worst"].items()))
+    lines += _table_uplift(r)
+    lines += _table_checks(r["criteria"])
+    if "passed" not in r:
+        lines.append("  (not judged as a whole: a pantograph did not reach the window's end)")
+    return lines
+
+
+def _table_uplift(r: dict) -> list[str]:
+    if "uplift_per_support" not in r:
+        return []
+    return ["\nuplift at the supports: " + ", ".join(
+        f"{s['x_m']:g} m: {s['max_uplift_mm']:.1f}" for s in r["uplift_per_support"])
+        + " mm"]
+
+
+def _table_checks(criteria: list[dict]) -> list[str]:
+    lines = ["\nchecks:"]
+    for c in criteria:
+        mark = {True: "pass", False: "FAIL", None: "n/a"}[c["passed"]]
+        lines.append(f"  {mark:4}  {c['name']} ({c['standard']}): {_fmt(c['value'])} "
+                     f"{c['unit']}, limit {_fmt(c['limit'])}")
+    return lines
+
+
+def table_convergence(c: dict) -> str:
+    """The --check-convergence section: each statistic at dt and dt/2 (per pantograph
+    when the run has several)."""
+    dt0, dt1 = c["time_step_s"]
+    verdict = {True: "converged", False: "NOT converged", None: "cannot be judged"}
+    head = (f"time-step convergence: dt {_fmt_s(dt0)} -> {_fmt_s(dt1)} "
+            f"({verdict[c['converged']]}; tolerance {c['tolerance_pct']:g} %, loss of "
+            f"contact {c['loss_tolerance_pct']:g} points); half-step run: "
+            f"{c.get('fine_run_dir')}")
+    if "pantographs" in c:
+        return head + "".join(f"\n{p['name']} ({verdict[p['converged']]}):\n"
+                              + _convergence_rows(p) for p in c["pantographs"])
+    return head + "\n" + _convergence_rows(c)
+
+
+def _convergence_rows(c: dict) -> str:
+    rows = []
+    for name, s in c["statistics"].items():
+        rows.append([name, _fmt(s["coarse"]), _fmt(s["fine"]),
+                     "-" if s["change"] is None else f"{s['change']:+.2f}",
+                     "-" if s["change_pct"] is None else f"{s['change_pct']:+.2f}",
+                     "-" if s["tolerance"] is None else f"{s['tolerance']:.2f}",
+                     {True: "yes", False: "NO", None: "-"}[s["converged"]]])
+    return format_table(["statistic", "dt", "dt/2", "change", "change %", "tolerance", "ok"],
+                        rows)
+
+
+def _fmt_s(v) -> str:
+    return "-" if v is None else f"{v:g} s"
+
+
+def register_study(sub) -> None:
+    p = sub.add_parser(
+        "coupling-study", help="co-simulation error against the macro step, per scheme",
+        description="Runs every coupling scheme at macro steps H = m*dt for the given "
+        "multiples m and compares each with the monolithic reference (the 3-DOF pantograph "
+        "inside the FE step); prints the RMS contact-force error over the window, the "
+        "errors of mean and std, and the observed order of convergence.")
+    add_scenario_args(p)
+    p.add_argument("--speed", type=float, default=None, metavar="KMH")
+    p.add_argument("--time-step", type=float, default=None, metavar="S",
+                   help="catenary time step (default: simulation.time_step_s)")
+    p.add_argument("--multiples", type=int, nargs="+", default=[1, 2, 4, 8],
+                   metavar="M", help="macro steps as multiples of the time step")
+    p.add_argument("--schemes", nargs="+", default=None, metavar="SCHEME:ORDER",
+                   help="e.g. gauss-seidel:1 jacobi:0 iterative:1 (default: all)")
+    p.add_argument("--last-span", type=int, default=None, metavar="N",
+                   help="end the evaluation window earlier (shorter runs)")
+    p.add_argument("--fmu", default=None, metavar="PATH")
+    p.set_defaults(func=cmd_study, table=table_study)
+
+
+def cmd_study(args) -> dict:
+    from dataclasses import replace
+
+    from catenary_fe.errors import InputError
+    from orchestrator.workflows.coupling_study import DEFAULT_SCHEMES, coupling_study
+
+    sc = scenario_from_args(args)
+    sim = sc.simulation
+    if args.time_step is not None:
+        if not args.time_step > 0:
+            raise InputError("--time-step: must be > 0")
+        sim = replace(sim, time_step_s=args.time_step, macro_step_s=args.time_step)
+    if args.last_span is not None:
+        if not sim.eval_first_span <= args.last_span <= sc.catenary.n_spans:
+            raise InputError(f"--last-span: must lie in {sim.eval_first_span}.."
+                             f"{sc.catenary.n_spans}")
+        sim = replace(sim, eval_last_span=args.last_span)
+    sc = replace(sc, simulation=sim, output=replace(sc.output, plots=False))
+    schemes = DEFAULT_SCHEMES
+    if args.schemes:
+        schemes = []
+        for s in args.schemes:
+            name, _, order = s.partition(":")
+            if name not in ("gauss-seidel", "jacobi", "iterative") or order not in ("0", "1",
+                                                                                    "2"):
+                raise InputError(f"--schemes: '{s}' is not SCHEME:ORDER with SCHEME one of "
+                                 "gauss-seidel, jacobi, iterative and ORDER 0, 1 or 2")
+            schemes.append((name, int(order)))
+    if any(m < 1 for m in args.multiples):
+        raise InputError("--multiples: each must be >= 1")
+    check_speed(args.speed)
+    log = None
+    if not args.json:
+        def log(r):
+            print(f"  {r['scheme']:>12} p={r['extrapolation_order']} H={r['macro_step_s']:.5f} s"
+                  f"  rms {r['rms_error_N']:.3g} N  std err {r['std_error_pct']:.3g} %",
+                  file=sys.stderr, flush=True)
+    return coupling_study(sc, speed_kmh=sim.speed_kmh if args.speed is None else args.speed,
+                          multiples=args.multiples, schemes=schemes, fmu_override=args.fmu,
+                          log=log)
+
+
+def table_study(r: dict) -> str:
+    rows = [[x["scheme"], x["extrapolation_order"], x["macro_step_s"] * 1e3,
+             x["rms_error_N"], x["std_error_pct"], x["mean_error_pct"], x["iterations_mean"]]
+            for x in r["runs"]]
+    t = format_table(["scheme", "order", "H ms", "rms err N", "std err %", "mean err %",
+                      "iter"], rows, floatfmt="{:.4g}")
+    o = format_table(["scheme", "order", "observed order (rms)", "observed order (std)"],
+                     [[x["scheme"], x["extrapolation_order"],
+                       "-" if x["observed_order_rms"] is None else f"{x['observed_order_rms']:.2f}",
+                       "-" if x["observed_order_std"] is None else f"{x['observed_order_std']:.2f}"]
+                      for x in r["orders"]])
+    ref = r["reference"]
+    return (f"reference: monolithic, dt {ref['time_step_s']:g} s, std {ref['std_N']:.3f} N, "
+            f"mean {ref['mean_N']:.3f} N; {r['speed_kmh']:g} km/h, element "
+            f"{r['element_length_m']:g} m, window {r['window_m']}\n{t}\n\n{o}")

@@ -1,0 +1,121 @@
+"""Interoperability subcommands: export-ssp, ssp-compare (and `pcsim run FILE.ssp`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from catenary_fe.errors import InputError
+from orchestrator.cli.common import add_scenario_args, scenario_from_args
+from orchestrator.results.tables import format_table
+
+STAT_KEYS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "export-ssp", help="write the coupled system (pantograph + catenary FMUs) as SSP 1.0",
+        description="Build the scenario's catenary as an FMU and write FILE.ssp: both FMUs, "
+        "their connections with units, the parameter values and the run's stop time. "
+        "`pcsim run FILE.ssp` runs it with pcsim's master; `pcsim ssp-compare FILE.ssp` "
+        "also runs it on OSP libcosim and compares.")
+    add_scenario_args(p)
+    p.add_argument("--out", required=True, metavar="FILE.ssp", help="the package to write")
+    p.add_argument("--speed", type=float, default=None, metavar="KMH",
+                   help="running speed in km/h (default: simulation.speed_kmh)")
+    p.set_defaults(func=cmd_export_ssp, table=table_export_ssp)
+
+    p = sub.add_parser(
+        "ssp-compare", help="run an SSP package with pcsim's master and with libcosim",
+        description="Runs FILE.ssp with pcsim's master (Jacobi and Gauss-Seidel) and with OSP "
+        "libcosim (libcosimpy; its fixed-step algorithm is Jacobi with held inputs) and "
+        "prints the contact-force statistics of each and their differences.")
+    p.add_argument("ssp", metavar="FILE.ssp")
+    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    p.set_defaults(func=cmd_ssp_compare, table=table_ssp_compare)
+
+
+def _require_pyssp() -> None:
+    try:
+        import pyssp_standard  # noqa: F401
+    except ImportError:
+        raise InputError("export-ssp needs pyssp-standard: pip install 'pcsim[interop]'") \
+            from None
+
+
+def cmd_export_ssp(args) -> dict:
+    from orchestrator.cli.run import check_speed
+    from orchestrator.interop.ssp import export_ssp
+
+    _require_pyssp()
+    check_speed(args.speed)
+    sc = scenario_from_args(args)
+    path = export_ssp(sc, Path(args.out), speed_kmh=args.speed)
+    return {"ssp": str(path), "scenario": sc.source}
+
+
+def table_export_ssp(r: dict) -> str:
+    return f"wrote {r['ssp']} from {r['scenario']}"
+
+
+def run_ssp_file(path: str, set_values: list[str]) -> dict:
+    """`pcsim run FILE.ssp`: the package with pcsim's master. Of the scenario keys only
+    simulation.scheme (gauss-seidel or jacobi) and simulation.macro_step_s apply."""
+    from orchestrator.cli.common import parse_set_args
+    from orchestrator.interop.ssp import run_ssp
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: no such SSP package")
+    sets = parse_set_args(set_values or [])
+    bad = [f"--set {k}: not used by an SSP run (only simulation.scheme and "
+           "simulation.macro_step_s are)" for k in sets
+           if k not in ("simulation.scheme", "simulation.macro_step_s")]
+    scheme = sets.get("simulation.scheme")
+    if scheme is not None and scheme not in ("gauss-seidel", "jacobi"):
+        bad.append(f"--set simulation.scheme={scheme}: an SSP run takes gauss-seidel or jacobi")
+    step = sets.get("simulation.macro_step_s")
+    if step is not None and not (isinstance(step, (int, float)) and step > 0):
+        bad.append(f"--set simulation.macro_step_s={step}: must be a step > 0 s")
+    if bad:
+        raise InputError(bad)
+    r = run_ssp(p, scheme=scheme, step_s=step)
+    r.pop("time_series")
+    return r
+
+
+def table_ssp_run(r: dict) -> str:
+    rows = [[k, r[k]] for k in STAT_KEYS]
+    return (f"{r['ssp']}: pcsim master, {r['scheme']}, step {r['macro_step_s']:g} s; "
+            f"{r['simulated_s']:.2f} s simulated in {r['wall_s']:.1f} s\ncontact force over "
+            f"{r['window_m'][0]:g}-{r['window_m'][1]:g} m:\n"
+            + format_table(["statistic", "N"], rows, floatfmt="{:.2f}"))
+
+
+def cmd_ssp_compare(args) -> dict:
+    from orchestrator.interop.libcosim import available, run_ssp_libcosim
+    from orchestrator.interop.ssp import run_ssp
+
+    p = Path(args.ssp)
+    if not p.is_file():
+        raise InputError(f"{p}: no such SSP package")
+    why = available()
+    if why:
+        raise InputError(f"ssp-compare: {why} (pip install 'pcsim[interop]')")
+    runs = {"pcsim jacobi": run_ssp(p, scheme="jacobi"),
+            "pcsim gauss-seidel": run_ssp(p, scheme="gauss-seidel"),
+            "libcosim": run_ssp_libcosim(p)}
+    for r in runs.values():
+        r.pop("time_series")
+    ref = runs["pcsim jacobi"]
+    diff = {k: 100.0 * (runs["libcosim"][k] - ref[k]) / abs(ref[k]) if ref[k] else None
+            for k in STAT_KEYS}
+    return {"ssp": str(p), "runs": runs, "libcosim_vs_pcsim_jacobi_pct": diff}
+
+
+def table_ssp_compare(r: dict) -> str:
+    names = list(r["runs"])
+    rows = [[k] + [r["runs"][n][k] for n in names]
+            + ["-" if r["libcosim_vs_pcsim_jacobi_pct"][k] is None
+               else f"{r['libcosim_vs_pcsim_jacobi_pct'][k]:+.4f}"] for k in STAT_KEYS]
+    return format_table(["statistic"] + names + ["libcosim vs pcsim jacobi %"], rows,
+                        floatfmt="{:.3f}")

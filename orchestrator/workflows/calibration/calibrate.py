@@ -1,0 +1,107 @@
+"""The calibration end to end: measured folder -> simulations -> fit -> output folder."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from catenary_fe.errors import InputError
+from orchestrator.coupling.effects import MAGNITUDE, effects_section
+from orchestrator.scenario import Scenario
+from orchestrator.workflows.calibration.fit import calibrate_series
+from orchestrator.workflows.calibration.measured import MeasuredData
+from orchestrator.workflows.calibration.report import finite, write_outputs, write_scenario_out
+from orchestrator.workflows.calibration.separability import statistics_run
+from orchestrator.workflows.calibration.simulate import Simulator, check_covered
+
+
+def calibrate(data: MeasuredData, sc: Scenario, fmu_path: Path, out_dir: Path,
+              say: Callable[[str], None] = lambda m: None) -> dict:
+    """Calibrate ``sc`` against ``data``; writes ``out_dir`` and returns calibration.json's
+    content."""
+    from orchestrator.scenario import one_pantograph
+
+    one_pantograph(sc, "pcsim calibrate")  # one measured pantograph, one set of effects
+    t0 = time.perf_counter()
+    sim = Simulator(sc, fmu_path)
+    series = data.series
+    for r in series:
+        check_covered(sim, float(np.max(r.x_m)), f"{data.folder / r.label}")
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
+    fit = calibrate_series(sim, series, say) if series else None
+    active = fit["active"] if fit else {}
+    effects = []
+    if fit:
+        for k in fit["kept"]:
+            effects.append({"name": k.spec.name, "parameters": k.spec.params(k.theta, k.base),
+                            "evidence": k.evidence,
+                            "error_reduction_pct": k.error_reduction_pct})
+    stats_runs = [statistics_run(sim, r, len({q.speed_kmh for q in data.runs}), active)
+                  for r in data.runs if not r.is_series]
+    if stats_runs and not series:
+        say("statistics only: no fit (see the separability notes)")
+    runs_out, mean_rows = [], []
+    if fit:
+        for r, b, a, ab, aa in zip(series, fit["errors_before"], fit["errors_after"],
+                                   fit["aligned_before"], fit["aligned_after"]):
+            runs_out.append({"file": r.label, "speed_kmh": r.speed_kmh, "before": b,
+                             "after": a})
+            mean_rows.append({"speed_kmh": r.speed_kmh,
+                              "measured_mean_N": float(np.mean(ab.measured_N)),
+                              "before_mean_N": float(np.mean(ab.model_N)),
+                              "after_mean_N": float(np.mean(aa.model_N))})
+    for s in stats_runs:
+        before = statistics_run(sim, _run_of(data, s), 1, {}) if active else s
+        runs_out.append({"file": s["file"], "speed_kmh": s["speed_kmh"],
+                         "before": before["errors"], "after": s["errors"]})
+        mean_rows.append({"speed_kmh": s["speed_kmh"],
+                          "measured_mean_N": s["measured"]["mean_N"],
+                          "before_mean_N": before["model"]["mean_N"],
+                          "after_mean_N": s["model"]["mean_N"]})
+    scen_out = write_scenario_out(out_dir / "scenario_out.toml", sc, effects_section(
+        {k: v for k, v in active.items() if v[MAGNITUDE[k]] != 0.0}))
+    result = {
+        "effects": effects,
+        "error_before": {"rms_N": fit["rms_before_N"] if fit else None},
+        "error_after": {"rms_N": fit["rms_after_N"] if fit else None},
+        "held_out": {"rms_before_N": fit["held_out_before_N"] if fit else None,
+                     "rms_after_N": fit["held_out_after_N"] if fit else None,
+                     "folds": fit["folds"] if fit else "none (no time series)"},
+        "runs": runs_out,
+        "scenario_out": str(scen_out),
+        "scenario": sc.source, "measured": str(data.folder),
+        "element_length_m": sc.catenary.element_length_m,
+        "gain_needed_pct": fit["gain_needed_pct"] if fit else None,
+        "tried": fit["tried"] if fit else [],
+        "cannot_try": fit["untried"] if fit else [],
+        "screening": fit["screening"] if fit else [],
+        "diagnosis": {"features": fit["diagnosis"]["features"],
+                      "per_run": fit["diagnosis"]["per_run"]} if fit else None,
+        "statistics_runs": stats_runs,
+        "mean_vs_speed": mean_rows,
+        "simulations": sim.n_runs,
+        "simulations_diverged": sim.n_diverged,
+        "simulation_wall_s": sim.wall_s,
+        "wall_s": time.perf_counter() - t0,
+    }
+    if not fit:
+        result["gain_needed_pct"] = 0.0
+    result = finite(result)
+    result["plots"] = list(write_outputs(out_dir, result, fit).values())
+    result["wall_s"] = time.perf_counter() - t0
+    (out_dir / "calibration.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+def _run_of(data: MeasuredData, s: dict):
+    return next(r for r in data.runs if r.label == s["file"])
+
+
+__all__ = ["calibrate"]

@@ -1,0 +1,180 @@
+"""Features of the residual (measurement minus model), each with a number, and the effect
+each one points to.
+
+- mean offset per run and its trend with speed (against v and v^2; an uplift c*v^2 gives a
+  slope c in N per (m/s)^2);
+- lag between force and position: the cross-correlation of model and measurement peaks at
+  the force channel's lag;
+- periodicity with position: the residual's amplitude at the span and at the dropper
+  spacing (wire height errors repeat there);
+- spectral peaks the model lacks: frequencies where the measured spectrum stands above the
+  model's;
+- dependence on the sign of the head velocity (dry friction opposes the motion);
+- dependence on amplitude: the residual's regression on the model's deviation from its mean
+  (a gain error) and on its magnitude (a stiffness that changes with stroke).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+from scipy.signal import welch
+
+from orchestrator.workflows.calibration.measured import MeasuredRun
+from orchestrator.workflows.calibration.residual import Aligned
+
+
+def _feature(key: str, name: str, value, unit: str, points_to: str, detail: str = "") -> dict:
+    return {"key": key, "name": name, "value": value, "unit": unit, "points_to": points_to,
+            "detail": detail}
+
+
+def lag_s(a: Aligned, max_lag_s: float = 0.2) -> float:
+    """Lag of the measurement behind the model (s): the sample where their
+    cross-correlation peaks, refined to the shift that matches best in least squares
+    (positive: the measurement comes later)."""
+    dt = float(np.median(np.diff(a.t_s)))
+    m = a.measured_N - np.mean(a.measured_N)
+    s = a.model_N - np.mean(a.model_N)
+    n = len(m)
+    L = min(int(max_lag_s / dt), n // 4)
+    lags = np.arange(-L, L + 1)
+    c = np.array([np.dot(m[max(k, 0):n + min(k, 0)], s[max(-k, 0):n - max(k, 0)]) /
+                  (n - abs(k)) for k in lags])
+    i = int(np.argmax(c))
+    # refine between samples: the shift of the model that best matches in least squares
+    # (the correlation peak of a few low-frequency components is too broad to interpolate)
+    t = a.t_s - a.t_s[0]
+
+    def mismatch(tau: float) -> float:
+        return float(np.mean((m - np.interp(t - tau, t, s)) ** 2))
+
+    res = minimize_scalar(mismatch, bounds=((lags[i] - 1.5) * dt, (lags[i] + 1.5) * dt),
+                          method="bounded", options={"xatol": 1e-3 * dt})
+    return float(res.x)
+
+
+def periodic_amplitude(a: Aligned, wavelength_m: float) -> tuple[float, float]:
+    """(amplitude N, share of the residual's variance in %) of the residual's component
+    periodic in position with ``wavelength_m`` (least squares on cos, sin and a constant)."""
+    r = a.residual_N
+    k = 2 * math.pi / wavelength_m
+    A = np.column_stack([np.cos(k * a.x_m), np.sin(k * a.x_m), np.ones_like(r)])
+    coef, *_ = np.linalg.lstsq(A, r, rcond=None)
+    amp = float(math.hypot(coef[0], coef[1]))
+    var = float(np.var(r))
+    fitted = A[:, :2] @ coef[:2]
+    return amp, float(100.0 * np.var(fitted) / var) if var > 0 else 0.0
+
+
+def spectral_peaks(a: Aligned, band_hz: float, n: int = 3) -> list[tuple[float, float]]:
+    """Up to ``n`` (frequency Hz, measured/model PSD ratio) where the measurement has a local
+    spectral maximum at least twice the model's and above it by 5 % of the measured
+    spectrum's peak, below ``band_hz``."""
+    fs = 1.0 / float(np.median(np.diff(a.t_s)))
+    nper = min(len(a.t_s), int(4 * fs))
+    f, pm = welch(a.measured_N - np.mean(a.measured_N), fs=fs, nperseg=nper)
+    _, ps = welch(a.model_N - np.mean(a.model_N), fs=fs, nperseg=nper)
+    keep = (f > 0.5) & (f < band_hz)
+    out = []
+    # a peak counts if the excess over the model is a visible part of the spectrum, not a
+    # dip of the model's under the noise floor
+    floor = 0.05 * float(np.max(pm[keep])) if np.any(keep) else 0.0
+    for i in np.flatnonzero(keep)[1:-1]:
+        if pm[i] >= pm[i - 1] and pm[i] >= pm[i + 1] and pm[i] - ps[i] > floor:
+            ratio = float(pm[i] / max(ps[i], 1e-30))
+            if ratio > 2.0:
+                out.append((float(f[i]), ratio))
+    out.sort(key=lambda p: -p[1])
+    return out[:n]
+
+
+def diagnose(pairs: list[tuple[MeasuredRun, Aligned]], span_m: float,
+             n_droppers: int) -> dict:
+    """The features over all time-series runs: ``{"features": [...], "per_run": [...],
+    "peak_hz": strongest missing spectral peak or None}``."""
+    per_run = []
+    lam_d = span_m / max(n_droppers, 1)
+    all_peaks = []
+    for run, a in pairs:
+        r = a.residual_N
+        band = run.lowpass_hz if run.lowpass_hz > 0 else 0.5 / float(np.median(np.diff(a.t_s)))
+        amp_s, pct_s = periodic_amplitude(a, span_m)
+        amp_d, pct_d = periodic_amplitude(a, lam_d)
+        up = a.model_head_v_m_s > 0
+        sign_diff = float(np.mean(r[up]) - np.mean(r[~up])) if up.any() and (~up).any() \
+            else 0.0
+        dev = a.model_N - np.mean(a.model_N)
+        X = np.column_stack([dev, np.abs(dev) - np.mean(np.abs(dev)), np.ones_like(dev)])
+        coef, *_ = np.linalg.lstsq(X, r, rcond=None)
+        peaks = spectral_peaks(a, band)
+        all_peaks += peaks
+        per_run.append({"file": run.label, "speed_kmh": run.speed_kmh,
+                        "mean_offset_N": float(np.mean(r)), "lag_s": lag_s(a),
+                        "span_amplitude_N": amp_s, "span_share_pct": pct_s,
+                        "dropper_amplitude_N": amp_d, "dropper_share_pct": pct_d,
+                        "velocity_sign_difference_N": sign_diff,
+                        "gain_error": float(coef[0]), "magnitude_slope": float(coef[1]),
+                        "spectral_peaks": [{"frequency_hz": f, "ratio": q} for f, q in peaks]})
+    feats = []
+    v = np.array([p["speed_kmh"] / 3.6 for p in per_run])
+    mo = np.array([p["mean_offset_N"] for p in per_run])
+    feats.append(_feature("mean_offset", "mean offset", float(np.mean(mo)), "N", "aero_uplift",
+                          ", ".join(f"{p['speed_kmh']:g} km/h: {p['mean_offset_N']:+.1f} N"
+                                    for p in per_run)))
+    if len(np.unique(np.round(v, 6))) >= 2:
+        for label, xv, unit in (("v^2", v ** 2, "N/(m/s)^2"), ("v", v, "N/(m/s)")):
+            sl, ic = np.polyfit(xv, mo, 1)
+            pred = sl * xv + ic
+            ss = float(np.sum((mo - np.mean(mo)) ** 2))
+            r2 = 1 - float(np.sum((mo - pred) ** 2)) / ss if ss > 0 else 0.0
+            feats.append(_feature(f"trend_{label}", f"mean offset trend against {label}",
+                                  float(sl), unit, "aero_uplift",
+                                  f"intercept {ic:+.2f} N, R^2 {r2:.2f}"))
+    else:
+        feats.append(_feature("trend_v^2", "mean offset trend with speed", None, "N/(m/s)^2",
+                              "aero_uplift", "one speed only: no trend"))
+    feats.append(_feature("lag", "lag of force behind position", float(np.mean(
+        [p["lag_s"] for p in per_run])), "s", "time_offset",
+        ", ".join(f"{p['speed_kmh']:g} km/h: {p['lag_s'] * 1e3:+.1f} ms" for p in per_run)))
+    feats.append(_feature("span_periodicity", "periodicity with the span", float(np.mean(
+        [p["span_amplitude_N"] for p in per_run])), "N", "wire_irregularity",
+        f"{span_m:g} m; share of residual variance " + ", ".join(
+            f"{p['span_share_pct']:.0f} %" for p in per_run)))
+    feats.append(_feature("dropper_periodicity", "periodicity with the dropper spacing",
+                          float(np.mean([p["dropper_amplitude_N"] for p in per_run])), "N",
+                          "wire_irregularity",
+        f"{lam_d:g} m; share of residual variance " + ", ".join(
+            f"{p['dropper_share_pct']:.0f} %" for p in per_run)))
+    best = max(all_peaks, key=lambda p: p[1]) if all_peaks else None
+    feats.append(_feature("spectral_peak", "spectral peak the model lacks",
+                          best[0] if best else None, "Hz", "head_mode",
+                          f"measured/model PSD ratio {best[1]:.1f}" if best
+                          else "none above twice the model's PSD"))
+    feats.append(_feature("velocity_sign", "dependence on the sign of the head velocity",
+                          float(np.mean([p["velocity_sign_difference_N"] for p in per_run])),
+                          "N", "frame_friction",
+        "mean residual with the head rising minus falling"))
+    feats.append(_feature("gain", "dependence on amplitude (gain)", float(np.mean(
+        [p["gain_error"] for p in per_run])), "-", "head_stiffness_nonlinear",
+        "slope of the residual against the model's deviation from its mean"))
+    feats.append(_feature("magnitude", "dependence on amplitude (magnitude)", float(np.mean(
+        [p["magnitude_slope"] for p in per_run])), "-", "head_stiffness_nonlinear",
+        "slope of the residual against the magnitude of that deviation"))
+    return {"features": feats, "per_run": per_run, "peak_hz": best[0] if best else None}
+
+
+def evidence_for(keys: tuple[str, ...], diag: dict) -> str:
+    """The diagnosis numbers behind an effect (its features' keys), as one line."""
+    out = []
+    for f in diag["features"]:
+        if f["key"] in keys:
+            val = f["value"]
+            shown = "n/a" if val is None else f"{val:.4g} {f['unit']}"
+            out.append(f"{f['name']}: {shown} ({f['detail']})")
+    return "; ".join(out)
+
+
+__all__ = ["diagnose", "lag_s", "periodic_amplitude", "spectral_peaks", "evidence_for"]

@@ -1,0 +1,393 @@
+"""The selection loop: screen the library's candidates, fit the best, keep it only if it
+lowers the held-out error by clearly more than the noise, repeat.
+
+Held-out data are the other runs (leave one run out) when there are two or more time-series
+runs, else the two halves of the one record. Each round:
+
+1. **screen** every candidate not yet on: a linear surrogate of the residual in its
+   parameters, from one finite-difference re-simulation per parameter and run around its
+   screening point (the best of a scan, on the middle run, for a strongly nonlinear one);
+   bounded linear least squares fits it on all data and on each leave-one-out training
+   set, giving a predicted held-out RMS. Later rounds reuse these sensitivities around the
+   new residual (effects additive to first order): screening then costs no simulation;
+2. **fit** the best candidate together with the effects already kept:
+   ``scipy.optimize.least_squares`` on the re-simulated residual, in coordinates scaled by
+   each parameter's typical step, with the surrogate's Jacobian corrected by Broyden
+   updates (no re-simulation for derivatives);
+3. **verify**: for each fold, the fitted parameters moved by one Gauss-Newton step on the
+   training folds only (the Jacobian of step 2), then the held-out fold re-simulated; the
+   effect stays if this held-out RMS is lower than before by more than
+   ``max(MIN_GAIN, 2 / sqrt(2 N_eff))`` (N_eff: the independent samples of the records,
+   2 x band x duration; 1/sqrt(2 N_eff) is the relative standard error of an RMS).
+
+The surrogate's best two are fitted and verified, and the better one that passes is kept,
+its parameters polished by one more Gauss-Newton step on all rows
+(a linearisation can rank a cheap look-alike first: a channel lag mimics part of a head
+mode); the loop ends when none passes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares, lsq_linear
+
+from orchestrator.coupling.effects import MAGNITUDE, EffectSpec, library, wavelength_of
+from orchestrator.workflows.calibration.diagnosis import diagnose, evidence_for
+from orchestrator.workflows.calibration.measured import MeasuredRun
+from orchestrator.workflows.calibration.residual import Aligned, align, errors, rms_over, x_end_for
+from orchestrator.workflows.calibration.simulate import Simulator
+
+MIN_GAIN = 0.05  # smallest relative held-out RMS reduction that keeps an effect
+MAX_EFFECTS = 3
+FD_STEP = 0.3  # finite-difference step in scaled coordinates (a third of a typical step)
+MAX_NFEV = 8  # least_squares evaluations per fit (each: one re-simulation per run)
+VERIFY_PER_ROUND = 2
+
+
+@dataclass
+class Kept:
+    spec: EffectSpec
+    theta: np.ndarray
+    base: dict[str, float]
+    evidence: str
+    error_reduction_pct: float
+
+
+@dataclass
+class Problem:
+    """The time-series runs, the simulator, and the folds of the held-out test."""
+
+    sim: Simulator
+    runs: list[MeasuredRun]
+    folds: list[tuple[int, np.ndarray]] = field(default_factory=list)  # (run, row mask)
+    log: list[str] = field(default_factory=list)
+
+    def aligned(self, active: dict[str, dict[str, float]]) -> list[Aligned]:
+        # an effect at zero magnitude is off: the same (cached) run as without it
+        active = {k: v for k, v in active.items() if v[MAGNITUDE[k]] != 0.0}
+        off = active.get("time_offset", {}).get("offset_s", 0.0)
+        return [align(self.sim.run(r.speed_kmh, x_end_for(r), active), r, off)
+                for r in self.runs]
+
+    def residual(self, active) -> np.ndarray:
+        return np.concatenate([a.residual_N for a in self.aligned(active)])
+
+    def residual_run(self, active, i: int) -> np.ndarray:
+        """The residual of run ``i`` alone."""
+        active = {k: v for k, v in active.items() if v[MAGNITUDE[k]] != 0.0}
+        off = active.get("time_offset", {}).get("offset_s", 0.0)
+        r = self.runs[i]
+        return align(self.sim.run(r.speed_kmh, x_end_for(r), active), r, off).residual_N
+
+    def fold_masks(self, n_rows: list[int]) -> list[np.ndarray]:
+        """Each fold as a mask over the concatenated rows."""
+        offs = np.cumsum([0] + n_rows)
+        out = []
+        for i, m in self.folds:
+            mask = np.zeros(offs[-1], dtype=bool)
+            mask[offs[i]:offs[i + 1]] = m
+            out.append(mask)
+        return out
+
+
+def make_folds(aligned: list[Aligned]) -> list[tuple[int, np.ndarray]]:
+    if len(aligned) >= 2:
+        return [(i, np.ones(len(a.x_m), dtype=bool)) for i, a in enumerate(aligned)]
+    n = len(aligned[0].x_m)
+    first = np.arange(n) < n // 2
+    return [(0, first), (0, ~first)]
+
+
+def noise_gain(runs: list[MeasuredRun]) -> float:
+    """Relative held-out RMS reduction that counts as clearly more than the noise."""
+    n_eff = 0.0
+    for r in runs:
+        fs = r.sampling_hz
+        band = r.lowpass_hz if 0 < r.lowpass_hz < fs / 2 else fs / 2
+        n_eff += 2.0 * band * float(r.t_s[-1] - r.t_s[0])
+    return max(MIN_GAIN, 2.0 / math.sqrt(2.0 * max(n_eff, 1.0)))
+
+
+# ---------------------------------------------------------------------------- parameters
+
+def _active(kept: list[Kept], extra: tuple[EffectSpec, np.ndarray, dict] | None = None):
+    out = {k.spec.name: k.spec.params(k.theta, k.base) for k in kept}
+    if extra is not None:
+        spec, th, base = extra
+        out[spec.name] = spec.params(th, base)
+    return out
+
+
+def _base(spec: EffectSpec, span_m: float, n_droppers: int) -> dict[str, float]:
+    """The effect's parameters that are not fitted: the section's defaults (and the
+    wavelength of a wire-irregularity candidate)."""
+    from dataclasses import fields
+
+    d = {f.name: f.default for f in fields(spec.section)}
+    if spec.name == "wire_irregularity":
+        d["wavelength_m"] = wavelength_of(spec, span_m, n_droppers)
+        d.pop("amplitude_m")
+        d.pop("phase_rad")
+    else:
+        for n in spec.fit:
+            d.pop(n, None)
+    return d
+
+
+class _Stack:
+    """Several effects' fitted coordinates as one scaled vector u (theta = start + u*step)."""
+
+    def __init__(self, items: list[tuple[EffectSpec, np.ndarray, dict]],
+                 origin: np.ndarray | None = None):
+        """``origin``: where u = 0 lies (default: each spec's screening start)."""
+        self.items = items
+        self.start = np.concatenate([np.asarray(s.start, float) for s, _, _ in items]) \
+            if origin is None else np.asarray(origin, float)
+        self.step = np.concatenate([np.asarray(s.step, float) for s, _, _ in items])
+        self.lo = (np.concatenate([np.asarray(s.lower, float) for s, _, _ in items])
+                   - self.start) / self.step
+        self.hi = (np.concatenate([np.asarray(s.upper, float) for s, _, _ in items])
+                   - self.start) / self.step
+
+    def u_of(self) -> np.ndarray:
+        th = np.concatenate([t for _, t, _ in self.items])
+        return (th - self.start) / self.step
+
+    def active(self, u: np.ndarray) -> dict[str, dict[str, float]]:
+        th = self.start + u * self.step
+        out, i = {}, 0
+        for s, _, base in self.items:
+            p = len(s.fit)
+            out[s.name] = s.params(th[i:i + p], base)
+            i += p
+        return out
+
+    def split(self, u: np.ndarray) -> list[np.ndarray]:
+        th = self.start + u * self.step
+        out, i = [], 0
+        for s, _, _ in self.items:
+            out.append(th[i:i + len(s.fit)])
+            i += len(s.fit)
+        return out
+
+
+def _jacobian(prob: Problem, stack: _Stack, u: np.ndarray, r0: np.ndarray) -> np.ndarray:
+    J = np.empty((len(r0), len(u)))
+    for j in range(len(u)):
+        du = FD_STEP if u[j] + FD_STEP <= stack.hi[j] else -FD_STEP
+        uj = u.copy()
+        uj[j] += du
+        J[:, j] = (prob.residual(stack.active(uj)) - r0) / du
+    return J
+
+
+# ---------------------------------------------------------------------------- steps
+
+def screen(prob: Problem, kept: list[Kept], spec: EffectSpec, base: dict,
+           masks: list[np.ndarray], memo: dict) -> dict:
+    """Linear surrogate of one candidate: predicted held-out RMS and its all-data fit.
+
+    The first time, the surrogate is built from re-simulations: a scan of screening points
+    (on the middle run only) picks where to linearise, then one finite-difference run per
+    parameter and run. Later rounds reuse that candidate's sensitivities (``memo``) around
+    the new residual, taking effects as additive to first order, and simulate nothing.
+    """
+    r_cur = prob.residual(_active(kept))  # cached: the current model's runs
+    hit = memo.get(spec.key)
+    if hit is None:
+        start = np.asarray(spec.start, float)
+        if spec.scan:
+            mid = len(prob.runs) // 2
+            best = None
+            for point in (spec.start, *spec.scan):
+                th = np.asarray(point, float)
+                r = prob.residual_run({**_active(kept), spec.name: spec.params(th, base)}, mid)
+                if best is None or np.sum(r ** 2) < best:
+                    best, start = float(np.sum(r ** 2)), th
+        stack = _Stack([(spec, start, base)])
+        r0 = prob.residual({**_active(kept), **stack.active(np.zeros(len(spec.fit)))})
+        J = np.empty((len(r0), len(spec.fit)))
+        for j in range(len(spec.fit)):
+            uj = np.zeros(len(spec.fit))
+            uj[j] = 1.0 if 1.0 <= stack.hi[j] else -1.0
+            J[:, j] = (prob.residual({**_active(kept), **stack.active(uj)}) - r0) / uj[j]
+        memo[spec.key] = hit = (start, r0 - r_cur, J)
+    start, d, J = hit
+    stack = _Stack([(spec, start, base)], origin=start)
+    r0 = r_cur + d  # the candidate at its screening point, on the current model
+
+    def solve(rows):
+        # the residual is measurement - model: minimise |r0 + J u| over the rows
+        res = lsq_linear(J[rows], -r0[rows], bounds=(stack.lo, stack.hi))
+        return res.x
+
+    u_all = solve(np.ones(len(r0), dtype=bool))
+    ss = 0.0
+    for m in masks:
+        u_i = solve(~m)
+        ss += float(np.sum((r0[m] + J[m] @ u_i) ** 2))
+    n = sum(int(m.sum()) for m in masks)
+    return {"spec": spec, "base": base, "theta": stack.start + u_all * stack.step,
+            "predicted_held_out_rms_N": math.sqrt(ss / n)}
+
+
+def fit_joint(prob: Problem, items: list[tuple[EffectSpec, np.ndarray, dict]],
+              memo: dict):
+    """least_squares on the re-simulated residual over all runs; returns (stack, u, J).
+
+    The Jacobian is the screening surrogate's (each effect's sensitivities from ``memo``),
+    corrected by a Broyden secant update after every evaluation, so the fit re-simulates
+    only to evaluate the residual (one run per measured run) and never for derivatives.
+    """
+    stack = _Stack(items)
+    u0 = np.clip(stack.u_of(), stack.lo, stack.hi)
+    cols = [memo.get(s.key) for s, _, _ in items]
+    state: dict = {"u": None, "r": None, "J": None}
+    if all(c is not None for c in cols):
+        state["J"] = np.column_stack([c[2] for c in cols])
+
+    def fun(u):
+        r = prob.residual(stack.active(u))
+        if state["u"] is not None and state["J"] is not None:
+            du = u - state["u"]
+            n2 = float(du @ du)
+            if n2 > 0:
+                J = state["J"]
+                J += np.outer((r - state["r"]) - J @ du, du) / n2
+        state["u"], state["r"] = u.copy(), r
+        return r
+
+    def jac(u):
+        if state["u"] is None or not np.array_equal(state["u"], u):
+            fun(u)
+        if state["J"] is None:  # no surrogate: finite differences of re-simulations
+            state["J"] = _jacobian(prob, stack, u, state["r"])
+        return state["J"].copy()
+
+    # tolerances at 1e-3: the residual's noise makes finer steps meaningless
+    res = least_squares(fun, u0, jac=jac, bounds=(stack.lo, stack.hi), method="trf",
+                        max_nfev=MAX_NFEV, x_scale=1.0, ftol=1e-3, xtol=1e-3, gtol=1e-6)
+    return stack, res.x, state["J"].copy()
+
+
+def held_out(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray,
+             masks: list[np.ndarray]) -> tuple[float, list[np.ndarray]]:
+    """Held-out RMS: per fold, u moved by a Gauss-Newton step on the training rows, then
+    the held-out fold re-simulated."""
+    r = prob.residual(stack.active(u))
+    ss, n, us = 0.0, 0, []
+    for m in masks:
+        tr = ~m
+        step = lsq_linear(J[tr], -r[tr], bounds=(stack.lo - u, stack.hi - u)).x
+        u_i = u + step
+        us.append(u_i)
+        r_i = prob.residual(stack.active(u_i))
+        ss += float(np.sum(r_i[m] ** 2))
+        n += int(m.sum())
+    return math.sqrt(ss / n), us
+
+
+def _polish(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """One more Gauss-Newton step on all rows (one run per measured run), kept if it
+    lowers the residual: the fit stops at the noise's tolerance or its evaluation budget."""
+    r = prob.residual(stack.active(u))
+    u1 = u + lsq_linear(J, -r, bounds=(stack.lo - u, stack.hi - u)).x
+    r1 = prob.residual(stack.active(u1))
+    return u1 if float(r1 @ r1) < float(r @ r) else u
+
+
+# ---------------------------------------------------------------------------- the loop
+
+def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
+                     say=lambda msg: None) -> dict:
+    """The whole selection loop on the time-series runs; returns the pieces of the report."""
+    t0 = time.perf_counter()
+    prob = Problem(sim=sim, runs=runs)
+    cat = sim.sc.catenary
+    span, nd = cat.span_m, len(cat.dropper_x_m)
+    al0 = prob.aligned({})
+    prob.folds = make_folds(al0)
+    masks = prob.fold_masks([len(a.x_m) for a in al0])
+    diag = diagnose(list(zip(runs, al0)), span, nd)
+    gain_needed = noise_gain(runs)
+    rms0 = rms_over(al0)
+    ho_cur = rms0  # nothing is fitted yet: the held-out error is the plain model's
+    say(f"plain model: RMS {rms0:.2f} N over {len(runs)} run(s); an effect must lower the "
+        f"held-out RMS by {100 * gain_needed:.1f} %")
+    kept: list[Kept] = []
+    tried, untried, screens = [], [], []
+    memo: dict = {}  # candidate -> its screening point, contribution and sensitivities
+    specs = library(span, nd, diag["peak_hz"])
+    for spec in specs:
+        if spec.name == "frame_friction" and sim.frame_force_problem:
+            untried.append({"name": spec.name, "reason": sim.frame_force_problem})
+    for _round in range(MAX_EFFECTS):
+        names = {k.spec.name for k in kept}
+        cands = [s for s in specs if s.name not in names and not (
+            s.name == "frame_friction" and sim.frame_force_problem)]
+        if not cands:
+            break
+        scored = []
+        for spec in cands:
+            sc = screen(prob, kept, spec, _base(spec, span, nd), masks, memo)
+            scored.append(sc)
+            screens.append({"round": _round + 1, "name": spec.key,
+                            "predicted_held_out_rms_N": sc["predicted_held_out_rms_N"]})
+            say(f"  screen {spec.key}: predicted held-out RMS "
+                f"{sc['predicted_held_out_rms_N']:.2f} N")
+        scored.sort(key=lambda s: s["predicted_held_out_rms_N"])
+        # verify the surrogate's best few and keep the best that passes: a surrogate is only
+        # a linearisation, and a cheap effect (a channel lag) can mimic part of another
+        best = None
+        fits: dict = {}
+        for sc in scored[:VERIFY_PER_ROUND]:
+            if sc["predicted_held_out_rms_N"] > (1 - gain_needed) * ho_cur:
+                break  # the surrogate already says it cannot pass
+            spec = sc["spec"]
+            items = [(k.spec, k.theta, k.base) for k in kept] + [(spec, sc["theta"],
+                                                                  sc["base"])]
+            stack, u, J = fit_joint(prob, items, memo)
+            fits[spec.key] = J
+            ho, _ = held_out(prob, stack, u, J, masks)
+            gain = (ho_cur - ho) / ho_cur
+            rec = {"name": spec.key, "held_out_rms_before_N": ho_cur,
+                   "held_out_rms_after_N": ho, "gain_pct": 100 * gain,
+                   "parameters": stack.active(u)[spec.name], "kept": False}
+            tried.append(rec)
+            say(f"  fit {spec.key}: held-out RMS {ho_cur:.2f} -> {ho:.2f} N "
+                f"({100 * gain:+.1f} %)")
+            if gain > gain_needed and (best is None or ho < best[0]):
+                best = (ho, gain, spec, sc, stack, u, rec)
+        accepted = best is not None
+        if accepted:
+            ho, gain, spec, sc, stack, u, rec = best
+            rec["kept"] = True
+            u = _polish(prob, stack, u, fits[spec.key])
+            thetas = stack.split(u)
+            for k, th in zip(kept, thetas):
+                k.theta = th
+            kept.append(Kept(spec=spec, theta=thetas[-1], base=sc["base"],
+                             evidence=evidence_for(spec.evidence, diag),
+                             error_reduction_pct=100 * gain))
+            ho_cur = ho
+            say(f"  kept {spec.key}")
+        if not accepted:
+            break
+    final = _active(kept)
+    al1 = prob.aligned(final)
+    return {"kept": kept, "tried": tried, "untried": untried, "screening": screens,
+            "diagnosis": diag, "runs": runs,
+            "aligned_before": al0, "aligned_after": al1, "rms_before_N": rms0,
+            "rms_after_N": rms_over(al1), "held_out_before_N": rms0,
+            "held_out_after_N": ho_cur, "gain_needed_pct": 100 * gain_needed,
+            "active": final, "errors_before": [errors(a) for a in al0],
+            "errors_after": [errors(a) for a in al1],
+            "folds": "each run in turn" if len(runs) >= 2 else "each half of the record",
+            "wall_s": time.perf_counter() - t0}
+
+
+__all__ = ["calibrate_series", "noise_gain", "make_folds", "MIN_GAIN"]

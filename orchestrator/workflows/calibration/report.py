@@ -1,0 +1,273 @@
+"""The calibration's output folder: ``report.md`` with PNGs, ``calibration.json`` (what
+``--json`` prints) and ``scenario_out.toml`` (the scenario with the fitted effects on)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from orchestrator.scenario import Scenario, scenario_table
+
+# ---------------------------------------------------------------------------- scenario_out
+
+def write_scenario_out(path: Path, sc: Scenario, effects_sec) -> Path:
+    """``extends`` the measured scenario and gives only what the calibration changed: its
+    overrides (``--set``, ``--element-length``) and the fitted ``[effects]``, so the file
+    stays true to the scenario it came from. A scenario that has no file (built in code) is
+    written in full."""
+    import os
+    from dataclasses import replace
+
+    from orchestrator.scenario import scenario_overrides, split_dotted_key, toml_text
+
+    path = Path(path)
+    fitted = scenario_table(replace(sc, effects=effects_sec))["effects"]
+    head = (f"# Written by pcsim calibrate from {sc.source}: that scenario with the fitted "
+            f"effects on.\n# Run it with: pcsim run {path.name}\n")
+    if sc.source == "<memory>":
+        path.write_text(head + toml_text(scenario_table(replace(sc, effects=effects_sec))))
+        return path
+    if sc.source.startswith("builtin:"):
+        parent = sc.source[len("builtin:"):].removesuffix(".toml")
+    else:
+        parent = os.path.relpath(Path(sc.source).resolve(), path.parent.resolve())
+    table: dict[str, Any] = {"extends": parent, "name": sc.name}
+    if sc.description:
+        table["description"] = sc.description
+    for key, value in scenario_overrides(sc).items():
+        *where, last = split_dotted_key(key)
+        if where and where[0] == "effects":
+            continue  # replaced whole below
+        node = table
+        for part in where:
+            node = node.setdefault(part, {})
+        node[last] = value
+    table["effects"] = fitted
+    path.write_text(head + toml_text(table))
+    return path
+
+
+# ---------------------------------------------------------------------------- plots
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_series(path: Path, runs, before, after, what: str) -> str:
+    plt = _plt()
+    n = len(runs)
+    fig, axes = plt.subplots(n, 1, figsize=(10, 2.6 * n + 0.6), squeeze=False)
+    for ax, run, b, a in zip(axes[:, 0], runs, before, after):
+        if what == "force":
+            ax.plot(b.x_m, b.measured_N, color="k", lw=0.8, label="measurement")
+            ax.plot(b.x_m, b.model_N, color="tab:red", lw=0.8, label="model before")
+            ax.plot(a.x_m, a.model_N, color="tab:blue", lw=0.8, label="model after")
+            ax.set_ylabel("contact force (N)")
+        else:
+            ax.plot(b.x_m, b.residual_N, color="tab:red", lw=0.7, label="before")
+            ax.plot(a.x_m, a.residual_N, color="tab:blue", lw=0.7, label="after")
+            ax.axhline(0, color="k", lw=0.5)
+            ax.set_ylabel("measured - model (N)")
+        ax.set_title(f"{run.label}, {run.speed_kmh:g} km/h", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("position (m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+def plot_spectrum(path: Path, runs, before, after) -> str:
+    from scipy.signal import welch
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for run, b, a in zip(runs, before, after):
+        fs = 1.0 / float(np.median(np.diff(b.t_s)))
+        nper = min(len(b.t_s), int(4 * fs))
+        f, pb = welch(b.residual_N, fs=fs, nperseg=nper)
+        _, pa = welch(a.residual_N, fs=fs, nperseg=nper)
+        top = run.lowpass_hz * 1.5 if run.lowpass_hz > 0 else fs / 2
+        k = f <= top
+        ax.semilogy(f[k], pb[k], lw=0.9, label=f"{run.speed_kmh:g} km/h before")
+        ax.semilogy(f[k], pa[k], lw=0.9, ls="--", label=f"{run.speed_kmh:g} km/h after")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("residual PSD (N^2/Hz)")
+    ax.set_title("Residual spectrum (Welch)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+def plot_mean_vs_speed(path: Path, rows: list[dict]) -> str:
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    v = [r["speed_kmh"] for r in rows]
+    ax.plot(v, [r["measured_mean_N"] for r in rows], "ko", label="measurement")
+    ax.plot(v, [r["before_mean_N"] for r in rows], "s", color="tab:red", mfc="none",
+            label="model before")
+    ax.plot(v, [r["after_mean_N"] for r in rows], "^", color="tab:blue", mfc="none",
+            label="model after")
+    ax.set_xlabel("speed (km/h)")
+    ax.set_ylabel("mean contact force (N)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+# ---------------------------------------------------------------------------- report.md
+
+def _f(v, fmt="{:.2f}"):
+    return "-" if v is None else fmt.format(v) if isinstance(v, float) else str(v)
+
+
+def write_report_md(path: Path, result: dict, plots: dict[str, str]) -> None:
+    L = [f"# Calibration of {result['scenario']} against {result['measured']}", ""]
+    L.append(f"{result['simulations']} simulations in {result['wall_s']:.0f} s "
+             f"(element length {result['element_length_m']:g} m). An effect is kept when it "
+             f"lowers the held-out RMS by more than {result['gain_needed_pct']:.1f} % "
+             f"(held out: {result['held_out']['folds']}).")
+    L.append("")
+    if result["error_before"].get("rms_N") is not None:
+        L.append(f"**RMS error, all time-series runs:** {result['error_before']['rms_N']:.2f} N "
+                 f"before, {result['error_after']['rms_N']:.2f} N after; held out "
+                 f"{result['held_out']['rms_before_N']:.2f} -> "
+                 f"{result['held_out']['rms_after_N']:.2f} N.")
+        L.append("")
+    L.append("## Effects added")
+    L.append("")
+    if result["effects"]:
+        for e in result["effects"]:
+            pars = ", ".join(f"`{k} = {v:.4g}`" for k, v in e["parameters"].items())
+            L.append(f"- **{e['name']}** ({pars}): held-out error "
+                     f"-{e['error_reduction_pct']:.1f} %. Evidence: {e['evidence']}")
+    else:
+        L.append("None: no candidate lowered the held-out error by more than the noise.")
+    L.append("")
+    if result.get("tried"):
+        L.append("Candidates fitted and tested on held-out data:")
+        L.append("")
+        L.append("| candidate | held-out RMS before (N) | after (N) | change | kept |")
+        L.append("|---|---|---|---|---|")
+        for t in result["tried"]:
+            L.append(f"| {t['name']} | {t['held_out_rms_before_N']:.2f} | "
+                     f"{t['held_out_rms_after_N']:.2f} | {-t['gain_pct']:+.1f} % | "
+                     f"{'yes' if t['kept'] else 'no'} |")
+        L.append("")
+    for u in result.get("cannot_try", []):
+        L.append(f"- **{u['name']}** cannot be tried with this FMU: {u['reason']}.")
+    if result.get("cannot_try"):
+        L.append("")
+    if result.get("screening"):
+        L.append("Screening (linear surrogate, predicted held-out RMS in N): " + "; ".join(
+            f"{s['name']} {s['predicted_held_out_rms_N']:.2f}" for s in result["screening"]))
+        L.append("")
+    L.append("## Runs")
+    L.append("")
+    L.append("| run | km/h | RMS before | after | mean err before | after | std err before | "
+             "after | max err before | after | min err before | after |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in result["runs"]:
+        b, a = r["before"], r["after"]
+        if "rms_N" in b:
+            L.append(f"| {r['file']} | {r['speed_kmh']:g} | {b['rms_N']:.2f} | {a['rms_N']:.2f} "
+                     f"| {b['mean_error_N']:+.2f} | {a['mean_error_N']:+.2f} | "
+                     f"{b['std_error_N']:+.2f} | {a['std_error_N']:+.2f} | "
+                     f"{b['max_error_N']:+.2f} | {a['max_error_N']:+.2f} | "
+                     f"{b['min_error_N']:+.2f} | {a['min_error_N']:+.2f} |")
+        else:
+            L.append(f"| {r['file']} | {r['speed_kmh']:g} | - | - | "
+                     f"{_f(b.get('mean_error_N'), '{:+.2f}')} | "
+                     f"{_f(a.get('mean_error_N'), '{:+.2f}')} | "
+                     f"{_f(b.get('std_error_N'), '{:+.2f}')} | "
+                     f"{_f(a.get('std_error_N'), '{:+.2f}')} | "
+                     f"{_f(b.get('max_error_N'), '{:+.2f}')} | "
+                     f"{_f(a.get('max_error_N'), '{:+.2f}')} | "
+                     f"{_f(b.get('min_error_N'), '{:+.2f}')} | "
+                     f"{_f(a.get('min_error_N'), '{:+.2f}')} |")
+    L.append("")
+    L.append("Errors are model minus measurement; RMS of measurement minus model, over the "
+             "measured rows where the model runs at full speed, after the measurement's "
+             "low-pass applied to the model.")
+    L.append("")
+    if result.get("diagnosis"):
+        L.append("## Diagnosis of the residual (plain model)")
+        L.append("")
+        L.append("| feature | value | unit | points to | detail |")
+        L.append("|---|---|---|---|---|")
+        for f in result["diagnosis"]["features"]:
+            val = f["value"]
+            L.append(f"| {f['name']} | {'-' if val is None else f'{val:.4g}'} | {f['unit']} | "
+                     f"{f['points_to']} | {f['detail']} |")
+        L.append("")
+    for s in result.get("statistics_runs", []):
+        L.append(f"## Statistics only: {s['file']}")
+        L.append("")
+        L.append("| statistic | measured (N) | model (N) |")
+        L.append("|---|---|---|")
+        for k, v in s["measured"].items():
+            L.append(f"| {k} | {v:.1f} | {s['model'][k]:.1f} |")
+        L.append("")
+        L.append("What can and cannot be separated:")
+        L.append("")
+        for n in s["separability"]:
+            L.append(f"- {n['quantity']}: {n['statement']}.")
+        L.append("")
+    if plots:
+        L.append("## Figures")
+        L.append("")
+        for title, name in plots.items():
+            L.append(f"![{title}]({name})")
+            L.append("")
+    if result.get("scenario_out"):
+        L.append(f"Scenario with the fitted effects: `{result['scenario_out']}` "
+                 f"(`pcsim run {result['scenario_out']}`).")
+        L.append("")
+    path.write_text("\n".join(L))
+
+
+def write_outputs(out_dir: Path, result: dict, fit: dict | None) -> dict[str, str]:
+    """Plots (when there are time series) and report.md; calibration.json is the caller's."""
+    plots: dict[str, str] = {}
+    if fit is not None:
+        runs = fit["runs"]
+        plots["Measurement against model, before and after"] = plot_series(
+            out_dir / "force_before_after.png", runs, fit["aligned_before"],
+            fit["aligned_after"], "force")
+        plots["Residual before and after"] = plot_series(
+            out_dir / "residual_before_after.png", runs, fit["aligned_before"],
+            fit["aligned_after"], "residual")
+        plots["Residual spectrum"] = plot_spectrum(out_dir / "residual_spectrum.png", runs,
+                                                   fit["aligned_before"], fit["aligned_after"])
+    rows = result.get("mean_vs_speed", [])
+    if rows:
+        plots["Mean force against speed"] = plot_mean_vs_speed(out_dir / "mean_vs_speed.png",
+                                                               rows)
+    write_report_md(out_dir / "report.md", result, plots)
+    return plots
+
+
+def finite(d):
+    """JSON-safe: NaN/inf as None."""
+    if isinstance(d, dict):
+        return {k: finite(v) for k, v in d.items()}
+    if isinstance(d, list):
+        return [finite(v) for v in d]
+    if isinstance(d, float) and not math.isfinite(d):
+        return None
+    return d
+
+
+__all__ = ["write_scenario_out", "write_outputs", "finite"]

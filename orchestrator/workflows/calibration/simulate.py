@@ -1,0 +1,136 @@
+"""Cheap re-simulation for the calibration: one static solution and one factorised stepper
+for every run, effects attached at the FMU's port, no run folder.
+
+The static states (gravity, raised pantograph) and the stepper's factorised dynamic matrix
+depend on neither the speed nor the effects, so :class:`Simulator` builds them once
+(:func:`orchestrator.coupling.prepare`, :func:`orchestrator.coupling.new_stepper`) and restores the
+stepper's first state before each run. A run ends just past the last measured position.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from catenary_fe.errors import InputError, ModelError
+from orchestrator.coupling import Kinematics, new_stepper, prepare, run_cosim
+from orchestrator.scenario import Scenario
+from orchestrator.coupling import effects as fx
+
+# how far off (in static forces) a candidate whose run diverged is scored: the run guard's
+# own force bound (orchestrator.coupling.guards, 25 x the static force)
+DIVERGED_PENALTY_X_STATIC = 25.0
+
+
+@dataclass(frozen=True)
+class SimRecord:
+    """A simulated run, one row per macro step (SI)."""
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    force_N: np.ndarray
+    head_v_m_s: np.ndarray
+    completed: bool
+
+
+class Simulator:
+    """Simulates the scenario at any speed with any set of effects, reusing the set-up."""
+
+    def __init__(self, sc: Scenario, fmu_path: Path):
+        self.sc = sc
+        self.fmu_path = Path(fmu_path)
+        self.setup = prepare(sc)
+        self.stepper = new_stepper(self.setup)
+        self._first = self.stepper.save()
+        self.n_runs = 0
+        self.n_diverged = 0
+        self.wall_s = 0.0
+        self._cache: dict[tuple, SimRecord] = {}
+        self.frame_force_problem = self._probe_frame_force()
+
+    def _probe_frame_force(self) -> str:
+        """'' when frame_friction can act on this FMU, else why not."""
+        from orchestrator.run import open_pantograph
+
+        fmu, _ = open_pantograph(self.sc, self.fmu_path, self.setup)
+        try:
+            setter, why = fx.frame_force_setter(fmu, self.sc.pantograph.mapping)
+        finally:
+            fmu.close()
+        return why
+
+    @property
+    def line_length_m(self) -> float:
+        return self.sc.catenary.length_m
+
+    def run(self, speed_kmh: float, x_end_m: float,
+            active: dict[str, dict[str, float]]) -> SimRecord:
+        """The run at ``speed_kmh`` up to ``x_end_m`` with the simulated effects of
+        ``active`` (``time_offset`` is the comparison's); cached by its arguments."""
+        active = {k: v for k, v in active.items() if k != "time_offset"}
+        key = (round(speed_kmh, 9), round(x_end_m, 6),
+               tuple(sorted((k, tuple(sorted(v.items()))) for k, v in active.items())))
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        from orchestrator.run import open_pantograph
+
+        base = self.setup
+        sim = self.sc.simulation
+        kin = Kinematics(base.kin.x0_m, speed_kmh / 3.6, sim.settle_s, sim.ramp_s)
+        H = sim.macro_step_s
+        x_end = min(x_end_m, self.line_length_m - 2 * self.sc.catenary.element_length_m)
+        setup = replace(base, kin=kin, x_end_m=x_end,
+                        t_end_s=math.ceil(kin.time_at(x_end) / H) * H)
+        t0 = time.perf_counter()
+        fmu, z_off = open_pantograph(self.sc, self.fmu_path, setup)
+        try:
+            port = fx.wrap(fmu, active, fx.context_for(setup), self.sc.pantograph.mapping)
+            self.stepper.restore(self._first)
+            self.stepper.active_set_failures = 0
+            r = run_cosim(setup, port, z_offset_m=z_off, stepper=self.stepper)
+        except ModelError:
+            # These effect parameters make the coupled run diverge (the run guard stopped
+            # it): the candidate is scored as a model off by the guard's force bound
+            # everywhere, so a fit moves away from it and the selection rejects it, instead
+            # of the whole calibration failing. The plain model has no effects to blame.
+            if not active:
+                raise
+            self.n_runs += 1
+            self.n_diverged += 1
+            self.wall_s += time.perf_counter() - t0
+            plain = self.run(speed_kmh, x_end_m, {})
+            rec = SimRecord(t_s=plain.t_s, x_m=plain.x_m,
+                            force_N=plain.force_N + DIVERGED_PENALTY_X_STATIC
+                            * self.sc.pantograph.static_force_N,
+                            head_v_m_s=plain.head_v_m_s, completed=False)
+            self._cache[key] = rec
+            return rec
+        finally:
+            fmu.close()
+        self.n_runs += 1
+        self.wall_s += time.perf_counter() - t0
+        rec = SimRecord(t_s=r.col("t_s"), x_m=r.col("x_m"), force_N=r.col("contact_force_N"),
+                        head_v_m_s=r.col("head_v_m_s"), completed=r.completed)
+        if len(self._cache) > 400:
+            self._cache.clear()
+        self._cache[key] = rec
+        return rec
+
+
+def check_covered(sim: Simulator, x_max_m: float, label: str) -> None:
+    """The measured stretch must lie on the modelled line, past the start position."""
+    x0 = sim.setup.kin.x0_m
+    if x_max_m > sim.line_length_m - 2 * sim.sc.catenary.element_length_m:
+        raise InputError(f"{label}: positions reach {x_max_m:g} m, past the end of the "
+                         f"modelled line ({sim.line_length_m:g} m)")
+    if x_max_m <= x0:
+        raise InputError(f"{label}: positions end before the pantograph's start position "
+                         f"({x0:g} m, simulation.start_position_m)")
+
+
+__all__ = ["Simulator", "SimRecord", "check_covered"]

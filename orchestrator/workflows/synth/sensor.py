@@ -1,0 +1,127 @@
+"""The sensor model of a synthetic measurement: what a measuring system does to the truth.
+
+From the truth's time series (the master's rows: ``t_s``, ``x_m``, ``contact_force_N`` at the
+truth's macro step) to a record as a measuring train writes it:
+
+1. **low-pass** ``lowpass_hz`` (0: none) on the force, zero-phase Butterworth of
+   ``filter_order`` per pass: by default 4, the project's meaning of a low-pass
+   (``orchestrator.results.stats.lowpass_zero_phase``), which is what ``lowpass_hz`` in runs.toml
+   tells a calibration; another order is a sensor the calibration is not told about.
+   Zero-phase because a causal filter's group delay would itself be a channel offset, which
+   is the ``time_offset`` effect's business, not the sensor's;
+2. **channel offset**: the force channel is read ``offset_s + drift_s_per_s * tau`` late
+   (``tau``: time since the record's start), on the continuous filtered force, between the
+   truth's samples;
+3. **sampling** at ``sample_rate_hz``, with the first sample a fraction of a period after the
+   pantograph enters the recorded stretch, so the record's instants are not the truth's;
+4. **noise**: Gaussian, low-passed like the signal (the system's band), scaled so that its
+   RMS over the record is exactly ``noise_N``; seeded, so a data set is reproducible;
+5. **stretch and time origin**: only the samples with the pantograph inside
+   ``record_m = (from, to)`` are kept, and ``time_s`` starts at ``time_origin_s``.
+
+The position channel is the master's ``x_m`` (the pantograph's position from the first
+support, as in ``timeseries.csv``), interpolated to the sample instants.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal
+
+from catenary_fe.errors import InputError
+
+FIRST_SAMPLE_PHASE = 0.37  # of a sampling period, after entering the stretch
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """What the measuring system does (units in the names)."""
+
+    sample_rate_hz: float = 200.0
+    lowpass_hz: float = 20.0
+    noise_N: float = 0.0
+    record_m: tuple[float, float] = (100.0, 400.0)
+    time_origin_s: float = 43217.25
+    offset_s: float = 0.0
+    drift_s_per_s: float = 0.0
+    filter_order: int = 4  # per pass, zero-phase
+
+    def problems(self) -> list[str]:
+        out = []
+        if not (math.isfinite(self.sample_rate_hz) and self.sample_rate_hz > 0):
+            out.append(f"--sample-rate-hz: must be > 0 Hz, got {self.sample_rate_hz:g}")
+        elif not (math.isfinite(self.lowpass_hz) and
+                  0 <= self.lowpass_hz < self.sample_rate_hz / 2):
+            out.append(f"--lowpass-hz: must lie in [0, {self.sample_rate_hz / 2:g}) Hz (below "
+                       f"the Nyquist frequency of --sample-rate-hz; 0 = none), got "
+                       f"{self.lowpass_hz:g}")
+        if not (math.isfinite(self.noise_N) and self.noise_N >= 0):
+            out.append(f"--noise-N: must be an RMS force >= 0 N, got {self.noise_N:g}")
+        a, b = self.record_m
+        if not (math.isfinite(a) and math.isfinite(b) and 0 <= a < b):
+            out.append(f"--record: need 0 <= FROM < TO (m), got {a:g} {b:g}")
+        if not 1 <= self.filter_order <= 10:
+            out.append(f"--filter-order: must be 1..10, got {self.filter_order}")
+        if not math.isfinite(self.time_origin_s):
+            out.append(f"--time-origin-s: must be finite, got {self.time_origin_s!r}")
+        return out
+
+
+def zero_phase_lowpass(y: np.ndarray, fs_hz: float, cutoff_hz: float, order: int = 4
+                       ) -> np.ndarray:
+    """The sensor's filter (a copy of ``y`` when ``cutoff_hz`` is 0): the statistics' filter
+    without its short-signal check, which the truth's long rows never need."""
+    if cutoff_hz <= 0 or cutoff_hz >= fs_hz / 2:
+        return np.array(y, dtype=float)
+    sos = signal.butter(order, cutoff_hz, btype="low", output="sos", fs=fs_hz)
+    return signal.sosfiltfilt(sos, y)
+
+
+def measure(t_s: np.ndarray, x_m: np.ndarray, force_N: np.ndarray, sensor: SensorModel,
+            rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The record of one run: ``time_s``, ``position_m``, ``contact_force_N`` (and the
+    noise-free ``force_clean_N`` for the tests), from the truth's uniformly sampled rows.
+
+    Raises
+    ------
+    InputError
+        The truth does not cover the stretch (or the delayed force channel), or the stretch
+        holds too few samples.
+    """
+    t_s, x_m, F = (np.asarray(a, dtype=float) for a in (t_s, x_m, force_N))
+    fs_truth = (len(t_s) - 1) / (t_s[-1] - t_s[0])
+    Ff = zero_phase_lowpass(F, fs_truth, sensor.lowpass_hz, sensor.filter_order)
+    a, b = sensor.record_m
+    if x_m[-1] < b:
+        raise InputError(f"--record {a:g} {b:g}: the truth run ends at {x_m[-1]:.1f} m, "
+                         f"before the stretch ends")
+    # first instants inside the stretch (x is non-decreasing: the train never backs up)
+    t_a = float(np.interp(a, x_m, t_s)) if a > x_m[0] else float(t_s[0])
+    t_b = float(np.interp(b, x_m, t_s))
+    h = 1.0 / sensor.sample_rate_hz
+    n = int(math.floor((t_b - t_a) / h - FIRST_SAMPLE_PHASE)) + 1
+    if n < 50:
+        raise InputError(f"--record {a:g} {b:g}: only {max(n, 0)} samples at "
+                         f"{sensor.sample_rate_hz:g} Hz; record a longer stretch")
+    tau = (np.arange(n) + FIRST_SAMPLE_PHASE) * h  # from t = k*h, never accumulated
+    t = t_a + tau
+    delay = sensor.offset_s + sensor.drift_s_per_s * tau
+    t_force = t - delay
+    if t_force[0] < t_s[0] or t_force[-1] > t_s[-1]:
+        raise InputError(f"time_offset: a delay of {delay.max():g} s reaches outside the "
+                         f"truth run ({t_s[0]:g}-{t_s[-1]:g} s); record a later stretch")
+    pos = np.interp(t, t_s, x_m)
+    clean = np.interp(t_force, t_s, Ff)
+    noise = np.zeros(n)
+    if sensor.noise_N > 0:
+        w = zero_phase_lowpass(rng.standard_normal(n), sensor.sample_rate_hz,
+                               sensor.lowpass_hz, sensor.filter_order)
+        noise = w * (sensor.noise_N / math.sqrt(np.mean(w * w)))
+    return {"time_s": sensor.time_origin_s + tau, "position_m": pos,
+            "contact_force_N": clean + noise, "force_clean_N": clean}
+
+
+__all__ = ["SensorModel", "measure", "zero_phase_lowpass"]
