@@ -16,8 +16,8 @@ from dataclasses import MISSING, dataclass, field
 G_STANDARD = 9.81  # m/s^2, the paper's value
 
 
-def _f(default=MISSING, *, unit: str = "", doc: str = "", check: str | None = None,
-       default_factory=MISSING, required: bool | str = False):
+def field_spec(default=MISSING, *, unit: str = "", doc: str = "", check: str | None = None,
+               default_factory=MISSING, required: bool | str = False):
     """A dataclass field with the metadata the scenario loader reads; no default = required
     (``required`` as in the module docstring)."""
     return field(default=default, default_factory=default_factory,
@@ -28,24 +28,26 @@ def _f(default=MISSING, *, unit: str = "", doc: str = "", check: str | None = No
 class WireParams:
     """One tensioned wire (messenger or contact wire), modelled as a tensioned beam."""
 
-    tension_N: float = _f(unit="N", doc="Axial tension (initial axial force of the beam).",
-                          check="positive")
-    mass_per_length_kg_m: float = _f(unit="kg/m", doc="Mass per unit length.", check="positive")
-    area_mm2: float = _f(0.0, unit="mm^2", doc="Cross-section area; sets EI = E*A^2/(4*pi) for a "
-                         "round solid section unless bending_stiffness_N_m2 is given (then "
-                         "not needed).", check="nonnegative",
-                         required="unless:bending_stiffness_N_m2")
-    youngs_modulus_GPa: float = _f(0.0, unit="GPa", doc="Young's modulus (with area_mm2, for EI; "
-                                   "not needed when bending_stiffness_N_m2 is given).",
-                                   check="nonnegative", required="unless:bending_stiffness_N_m2")
-    bending_stiffness_N_m2: float = _f(0.0, unit="N*m^2", doc="Bending stiffness EI; 0 means "
-                                       "from area_mm2 and youngs_modulus_GPa. Given, it wins "
-                                       "over them.", check="nonnegative")
-    damping_mass_1_s: float = _f(0.0, unit="1/s", doc="Rayleigh mass-proportional damping "
-                                 "factor alpha (C = alpha*M + beta*K). The paper's 'damping' "
-                                 "column is read as this.", check="nonnegative")
-    damping_stiffness_s: float = _f(0.0, unit="s", doc="Rayleigh stiffness-proportional damping "
-                                    "factor beta.", check="nonnegative")
+    tension_N: float = field_spec(unit="N", doc="Axial tension (initial axial force of the beam).",
+                                  check="positive")
+    mass_per_length_kg_m: float = field_spec(unit="kg/m", doc="Mass per unit length.",
+                                             check="positive")
+    area_mm2: float = field_spec(0.0, unit="mm^2", doc="Cross-section area; sets EI = E*A^2/(4*pi) "
+                                 "for a round solid section unless bending_stiffness_N_m2 is given "
+                                 "(then not needed).", check="nonnegative",
+                                 required="unless:bending_stiffness_N_m2")
+    youngs_modulus_GPa: float = field_spec(0.0, unit="GPa", doc="Young's modulus (with area_mm2, "
+                                           "for EI; not needed when bending_stiffness_N_m2 is "
+                                           "given).", check="nonnegative",
+                                           required="unless:bending_stiffness_N_m2")
+    bending_stiffness_N_m2: float = field_spec(0.0, unit="N*m^2", doc="Bending stiffness EI; 0 "
+                                               "means from area_mm2 and youngs_modulus_GPa. Given, "
+                                               "it wins over them.", check="nonnegative")
+    damping_mass_1_s: float = field_spec(0.0, unit="1/s", doc="Rayleigh mass-proportional damping "
+                                         "factor alpha (C = alpha*M + beta*K). The paper's "
+                                         "'damping' column is read as this.", check="nonnegative")
+    damping_stiffness_s: float = field_spec(0.0, unit="s", doc="Rayleigh stiffness-proportional "
+                                            "damping factor beta.", check="nonnegative")
 
     @property
     def bending_stiffness(self) -> float:
@@ -60,68 +62,72 @@ class WireParams:
 class CatenaryParams:
     """A simple stitchless catenary of identical spans (SPEC sections 1 and 2)."""
 
-    span_m: float = _f(unit="m", doc="Span length between two supports.", check="positive")
-    dropper_x_m: tuple[float, ...] = _f(unit="m", doc="Dropper positions from the span's first "
-                                        "support, strictly increasing, inside (0, span_m).")
-    encumbrance_m: float = _f(unit="m", doc="Messenger-to-contact-wire height at the support.",
-                              check="positive")
-    messenger: WireParams = _f(doc="Messenger wire.")
-    contact_wire: WireParams = _f(doc="Contact wire.")
-    n_spans: int = _f(10, unit="-", doc="Number of spans in the FE model.", check="positive",
-                       required=True)
-    presag_design_m: float = _f(0.0, unit="m", doc="Design presag of the contact wire at "
-                                "mid-span, between the first and last droppers (S/2000 = 0.025 "
-                                "m in the paper). 0 = level contact wire.", check="nonnegative",
-                                required=True)
-    dropper_weight_N: float = _f(0.0, unit="N", doc="Weight of one dropper (the paper's w_d); "
-                                 "added to each dropper's load and, as mass, half to each wire.",
-                                 check="nonnegative", required=True)
-    dropper_stiffness_N_m: float = _f(50_000.0, unit="N/m", doc="Axial stiffness of a dropper "
-                                      "(tension only).", check="positive", required=True)
-    messenger_support_stiffness_N_m: float = _f(1.0e7, unit="N/m", doc="Vertical ground spring "
-                                                "holding the messenger at each support (the "
-                                                "paper gives no value; stiff).", check="positive",
-                                                required=True)
-    registration_arm_stiffness_N_m: float = _f(213.0, unit="N/m", doc="Vertical ground spring "
-                                               "of the registration arm holding the contact wire "
-                                               "at each support.", check="nonnegative",
-                                               required=True)
-    registration_arm_mass_kg: float = _f(0.0, unit="kg", doc="Mass of the registration "
-                                         "arm moving with the contact wire at each support, "
-                                         "lumped on the wire's node (dynamic only: the arm's "
-                                         "weight is carried by its hinge; it shares the "
-                                         "contact wire's mass-proportional damping). The paper "
-                                         "gives none: 0.", check="nonnegative")
-    end_anchor_stiffness_N_m: float = _f(1.0e7, unit="N/m", doc="Vertical spring holding both "
-                                         "wires at the two ends of the line (anchoring).",
+    span_m: float = field_spec(unit="m", doc="Span length between two supports.", check="positive")
+    dropper_x_m: tuple[float, ...] = field_spec(unit="m", doc="Dropper positions from the span's "
+                                                "first support, strictly increasing, inside (0, "
+                                                "span_m).")
+    encumbrance_m: float = field_spec(unit="m", doc="Messenger-to-contact-wire height at the "
+                                      "support.", check="positive")
+    messenger: WireParams = field_spec(doc="Messenger wire.")
+    contact_wire: WireParams = field_spec(doc="Contact wire.")
+    n_spans: int = field_spec(10, unit="-", doc="Number of spans in the FE model.",
+                              check="positive", required=True)
+    presag_design_m: float = field_spec(0.0, unit="m", doc="Design presag of the contact wire at "
+                                        "mid-span, between the first and last droppers (S/2000 = "
+                                        "0.025 m in the paper). 0 = level contact wire.",
+                                        check="nonnegative", required=True)
+    dropper_weight_N: float = field_spec(0.0, unit="N", doc="Weight of one dropper (the paper's "
+                                         "w_d); added to each dropper's load and, as mass, half to "
+                                         "each wire.", check="nonnegative", required=True)
+    dropper_stiffness_N_m: float = field_spec(50_000.0, unit="N/m", doc="Axial stiffness of a "
+                                              "dropper (tension only).", check="positive",
+                                              required=True)
+    messenger_support_stiffness_N_m: float = field_spec(1.0e7, unit="N/m", doc="Vertical ground "
+                                                        "spring holding the messenger at each "
+                                                        "support (the paper gives no value; "
+                                                        "stiff).", check="positive", required=True)
+    registration_arm_stiffness_N_m: float = field_spec(213.0, unit="N/m", doc="Vertical ground "
+                                                       "spring of the registration arm holding the "
+                                                       "contact wire at each support.",
+                                                       check="nonnegative", required=True)
+    registration_arm_mass_kg: float = field_spec(0.0, unit="kg", doc="Mass of the registration arm "
+                                                 "moving with the contact wire at each support, "
+                                                 "lumped on the wire's node (dynamic only: the "
+                                                 "arm's weight is carried by its hinge; it shares "
+                                                 "the contact wire's mass-proportional damping). "
+                                                 "The paper gives none: 0.", check="nonnegative")
+    end_anchor_stiffness_N_m: float = field_spec(1.0e7, unit="N/m", doc="Vertical spring holding "
+                                                 "both wires at the two ends of the line "
+                                                 "(anchoring).", check="nonnegative")
+    stagger_m: float = field_spec(0.2, unit="m", doc="Lateral offset of the contact wire at the "
+                                  "registration arms, alternating +/- from support to support.",
+                                  check="nonnegative", required=True)
+    element_length_m: float = field_spec(0.05, unit="m", doc="Beam element length; must divide the "
+                                         "span and put a node at every dropper.", check="positive")
+    gravity_m_s2: float = field_spec(G_STANDARD, unit="m/s^2", doc="Gravitational acceleration.",
+                                     check="positive")
+    damping_mass_1_s: float = field_spec(0.0, unit="1/s", doc="Global Rayleigh mass-proportional "
+                                         "factor alpha: adds alpha*M of the whole assembled system "
+                                         "(both wires, dropper and arm masses) to the damping, on "
+                                         "top of the per-wire values (the two add up).",
                                          check="nonnegative")
-    stagger_m: float = _f(0.2, unit="m", doc="Lateral offset of the contact wire at the "
-                          "registration arms, alternating +/- from support to support.",
-                          check="nonnegative", required=True)
-    element_length_m: float = _f(0.05, unit="m", doc="Beam element length; must divide the span "
-                                 "and put a node at every dropper.", check="positive")
-    gravity_m_s2: float = _f(G_STANDARD, unit="m/s^2", doc="Gravitational acceleration.",
-                             check="positive")
-    damping_mass_1_s: float = _f(0.0, unit="1/s", doc="Global Rayleigh mass-proportional "
-                                 "factor alpha: adds alpha*M of the whole assembled system "
-                                 "(both wires, dropper and arm masses) to the damping, on top "
-                                 "of the per-wire values (the two add up).",
-                                 check="nonnegative")
-    damping_stiffness_s: float = _f(0.0, unit="s", doc="Global Rayleigh stiffness-proportional "
-                                    "factor beta: adds beta*K of the assembled catenary: both "
-                                    "wires' beams, the messenger supports, the registration "
-                                    "arms, the end anchors and (see damping_stiffness_droppers) "
-                                    "the taut droppers; never the pantograph contact. Adds to "
-                                    "the per-wire values.", check="nonnegative")
-    damping_stiffness_droppers: bool = _f(True, unit="-", doc="Whether the global beta also "
-                                          "acts on the droppers (beta*k_d while a dropper is "
-                                          "taut, none while slack, like its stiffness). The "
-                                          "per-wire beta never does.")
-    dropper_length_correction: str = _f("none", unit="-", doc="'none': lengths from the design "
-                                        "formulas (the paper); 'stretch': shortened by the static "
-                                        "stretch F_i/k_d; 'iterate': corrected against the FE "
-                                        "static solution until the presag meets the design.",
-                                        check="choice:none,stretch,iterate")
+    damping_stiffness_s: float = field_spec(0.0, unit="s", doc="Global Rayleigh "
+                                            "stiffness-proportional factor beta: adds beta*K of "
+                                            "the assembled catenary: both wires' beams, the "
+                                            "messenger supports, the registration arms, the end "
+                                            "anchors and (see damping_stiffness_droppers) the taut "
+                                            "droppers; never the pantograph contact. Adds to the "
+                                            "per-wire values.", check="nonnegative")
+    damping_stiffness_droppers: bool = field_spec(True, unit="-", doc="Whether the global beta "
+                                                  "also acts on the droppers (beta*k_d while a "
+                                                  "dropper is taut, none while slack, like its "
+                                                  "stiffness). The per-wire beta never does.")
+    dropper_length_correction: str = field_spec("none", unit="-", doc="'none': lengths from the "
+                                                "design formulas (the paper); 'stretch': shortened "
+                                                "by the static stretch F_i/k_d; 'iterate': "
+                                                "corrected against the FE static solution until "
+                                                "the presag meets the design.",
+                                                check="choice:none,stretch,iterate")
 
     @property
     def n_droppers(self) -> int:
@@ -136,10 +142,10 @@ class CatenaryParams:
 class ContactParams:
     """Penalty contact between the pan head and the contact wire."""
 
-    stiffness_N_m: float = _f(50_000.0, unit="N/m", doc="Penalty contact stiffness.",
-                              check="positive")
-    damping_N_s_m: float = _f(0.0, unit="N*s/m", doc="Penalty contact damping (acts only while "
-                              "in contact).", check="nonnegative")
-    collector_half_width_m: float = _f(0.6, unit="m", doc="Half-length of the collector strip: "
-                                       "the lateral contact position must stay within it.",
-                                       check="positive", required=True)
+    stiffness_N_m: float = field_spec(50_000.0, unit="N/m", doc="Penalty contact stiffness.",
+                                      check="positive")
+    damping_N_s_m: float = field_spec(0.0, unit="N*s/m", doc="Penalty contact damping (acts only "
+                                      "while in contact).", check="nonnegative")
+    collector_half_width_m: float = field_spec(0.6, unit="m", doc="Half-length of the collector "
+                                               "strip: the lateral contact position must stay "
+                                               "within it.", check="positive", required=True)

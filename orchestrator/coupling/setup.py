@@ -22,7 +22,7 @@ from catenary_fe.mesh import W_C
 from catenary_fe.model import CatenaryModel
 from catenary_fe.static import solve_static, static_catenary
 from orchestrator.coupling.guards import RunGuard, bounds_for
-from orchestrator.scenario import Scenario, _check_pantographs, pantograph_sections
+from orchestrator.scenario import Scenario, check_pantographs, pantograph_sections
 
 
 def lateral_position(x_m: np.ndarray | float, span_m: float, stagger_m: float):
@@ -106,7 +106,7 @@ def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
     if not v_kmh > 0:
         raise InputError(f"speed must be > 0 km/h, got {v_kmh}")
     if sc.pantographs:  # a Scenario built in code skips the loader's checks
-        problems = _check_pantographs(sc)
+        problems = check_pantographs(sc)
         if problems:
             raise InputError([f"{sc.source}: {q}" for q in problems])
     pans = pantograph_sections(sc)

@@ -1,0 +1,277 @@
+"""The scenario schema: the frozen dataclasses of a scenario file's sections.
+
+Each field is a :func:`catenary_fe.params.field_spec`: its metadata gives the unit, the
+meaning and the check that the loader applies (:mod:`orchestrator.scenario.checks`) and that
+the reference documents (:mod:`orchestrator.scenario.doc`). The catenary's and the contact's
+sections are those of :mod:`catenary_fe.params`, the effects' those of
+:mod:`orchestrator.scenario.effects`.
+
+Also here: the ``builtin:`` prefix that names what ships with pcsim (a scenario,
+``builtin:paper``, or an FMU, ``builtin:Pantograph3DOF``), and the small queries on a loaded
+scenario that the run and the workflows share.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from catenary_fe.errors import InputError
+from catenary_fe.mesh import check_geometry
+from catenary_fe.params import CatenaryParams, ContactParams, field_spec
+from orchestrator.scenario.effects import EffectsSection
+
+#: What a reference to something shipped with pcsim starts with: ``builtin:paper`` (a
+#: scenario in ``orchestrator/scenario/builtin/``), ``builtin:Pantograph3DOF`` (an FMU).
+BUILTIN_PREFIX = "builtin:"
+
+
+def is_builtin(ref: str) -> bool:
+    """Whether ``ref`` names something shipped with pcsim (``builtin:NAME``)."""
+    return ref.startswith(BUILTIN_PREFIX)
+
+
+def builtin_name(ref: str) -> str:
+    """``NAME`` of ``builtin:NAME`` (``ref`` unchanged if it has no prefix)."""
+    return ref.removeprefix(BUILTIN_PREFIX)
+
+
+@dataclass(frozen=True)
+class FmuMapping:
+    """How the master's interface maps onto the FMU's variable names.
+
+    A scale says how many SI units one FMU unit is: a force in kN has ``*_scale = 1000``,
+    a displacement in mm ``0.001``; a negative scale flips the direction (an FMU whose
+    displacement points down has ``head_displacement_scale = -1``). The master's head
+    position is ``head_displacement_offset_m + head_displacement_scale * z_FMU``, in the
+    wire's frame (upward from the contact wire's height at the supports). An empty name means
+    the FMU has no such variable.
+    """
+
+    contact_force: str = field_spec("contact_force", unit="-", doc="FMU input: contact force on "
+                                    "the head, compressive positive (pushes the head down).")
+    contact_force_scale: float = field_spec(1.0, unit="N per FMU unit", doc="Scale of the contact "
+                                            "force input (negative: the FMU's force points the "
+                                            "other way).", check="nonzero")
+    head_displacement: str = field_spec("head_displacement", unit="-", doc="FMU output: vertical "
+                                        "position of the head, upward positive.")
+    head_displacement_scale: float = field_spec(1.0, unit="m per FMU unit", doc="Scale of the head "
+                                                "displacement output (negative: the FMU's "
+                                                "displacement points down).", check="nonzero")
+    head_displacement_offset_m: float | None = field_spec(None, unit="m", doc="Where the FMU's "
+                                                          "head-displacement zero lies in the "
+                                                          "wire's frame (e.g. -5.3 for an FMU "
+                                                          "reporting the height above the rail in "
+                                                          "mm under a 5.3 m contact wire). Not "
+                                                          "given: read at t0, assuming the FMU "
+                                                          "starts in static equilibrium under the "
+                                                          "static force where the master puts the "
+                                                          "head (the offset is 0 when it honours "
+                                                          "initial_position). Given: the initial "
+                                                          "position is handed to the FMU in its "
+                                                          "own frame, and a head away from that "
+                                                          "position at t0 is reported.")
+    head_velocity: str = field_spec("head_velocity", unit="-", doc="FMU output: vertical velocity "
+                                    "of the head, upward positive.")
+    head_velocity_scale: float = field_spec(1.0, unit="m/s per FMU unit", doc="Scale of the head "
+                                            "velocity output (negative: points down).",
+                                            check="nonzero")
+    static_force: str = field_spec("static_force", unit="-", doc="FMU parameter receiving the "
+                                   "static uplift force ('' = the FMU has none).")
+    static_force_scale: float = field_spec(1.0, unit="N per FMU unit", doc="Scale of the static "
+                                           "force parameter (negative: the FMU counts it "
+                                           "downward).", check="nonzero")
+    initial_position: str = field_spec("head_initial_position", unit="-", doc="FMU parameter: head "
+                                       "position at t0, in the FMU's frame (as head_displacement); "
+                                       "the FMU starts in static equilibrium there ('' = none).")
+    initial_position_scale: float = field_spec(1.0, unit="m per FMU unit", doc="Scale of the "
+                                               "initial position parameter (negative: points "
+                                               "down).", check="nonzero")
+    frame_force: str = field_spec("frame_force", unit="-", doc="Optional FMU input: extra upward "
+                                  "force on the frame (used by effects.frame_friction; '' = none; "
+                                  "an FMU without it cannot take that effect).")
+    frame_force_scale: float = field_spec(1.0, unit="N per FMU unit", doc="Scale of the frame "
+                                          "force input.", check="nonzero")
+    upper_frame_force: str = field_spec("upper_frame_force", unit="-", doc="Optional FMU input: "
+                                        "extra upward force on the frame under the head suspension "
+                                        "(the reaction of effects.head_stiffness_nonlinear; '' or "
+                                        "absent = that force acts on the head alone).")
+    upper_frame_force_scale: float = field_spec(1.0, unit="N per FMU unit", doc="Scale of the "
+                                                "upper frame force input.", check="nonzero")
+    frame_velocity: str = field_spec("lower_frame_velocity", unit="-", doc="Optional FMU output: "
+                                     "velocity of the frame that frame_force acts on, upward (used "
+                                     "by effects.frame_friction; '' or absent = the head "
+                                     "velocity).")
+    frame_velocity_scale: float = field_spec(1.0, unit="m/s per FMU unit", doc="Scale of the frame "
+                                             "velocity output.", check="nonzero")
+    frame_displacement: str = field_spec("frame_displacement", unit="-", doc="Optional FMU output: "
+                                         "position of the frame under the head suspension, upward "
+                                         "(the head's stroke for effects.head_stiffness_nonlinear; "
+                                         "'' or absent = the head's motion about its slow "
+                                         "average).")
+    frame_displacement_scale: float = field_spec(1.0, unit="m per FMU unit", doc="Scale of the "
+                                                 "frame displacement output.", check="nonzero")
+
+
+@dataclass(frozen=True)
+class PantographSection:
+    """Which pantograph FMU to use and how to set it up."""
+
+    fmu: str = field_spec(f"{BUILTIN_PREFIX}Pantograph3DOF", unit="-", doc="A built-in FMU, built "
+                          "on first use (into the user cache, see the README): "
+                          "'builtin:Pantograph3DOF' (ours, pythonfmu), 'builtin:Panto3DOF_C' (the "
+                          "same model as a vendor-style C FMU, kN) or 'builtin:Panto2Mass_C' (a "
+                          "two-mass C FMU); or a path to an FMI 2.0 co-simulation FMU, relative to "
+                          "the scenario file.", required=True)
+    static_force_N: float = field_spec(145.0, unit="N", doc="Static uplift force on the lower "
+                                       "frame.", check="positive", required=True)
+    parameters: dict[str, float] = field_spec(default_factory=dict, unit="FMU units", doc="FMU "
+                                              "parameters set by name before initialisation, e.g. "
+                                              "m1 = 6.0 (not given: the FMU's own values). "
+                                              "Inherited key by key through extends, unless the "
+                                              "extending file names another pantograph.fmu.")
+    mapping: FmuMapping = field_spec(FmuMapping(), doc="Interface mapping onto the FMU's variables "
+                                     "(inherited like parameters).")
+    process: str = field_spec("auto", unit="-", doc="Where the FMU runs: 'in' (in pcsim's process: "
+                              "fastest, but an FMU that crashes or hangs takes the run with it), "
+                              "'child' (a child process: a crash, abort or hang becomes a clean "
+                              "error and the rows before it are kept) or 'auto' ('in' for the "
+                              "built-in FMUs, 'child' for any other FMU).",
+                              check="choice:auto,in,child")
+    call_timeout_s: float = field_spec(10.0, unit="s", doc="With the FMU in a child process: "
+                                       "longest wait for one FMU call (e.g. a doStep) before the "
+                                       "FMU is declared hung and the run fails (instantiation and "
+                                       "initialisation get at least 60 s).", check="positive")
+
+
+PANTOGRAPH_NAME_RE = r"[A-Za-z_][A-Za-z0-9_-]*"
+
+
+@dataclass(frozen=True)
+class PantographEntry(PantographSection):
+    """One of several pantographs: an entry of the top-level array of tables
+    ``[[pantographs]]``. Besides its name and offset it takes any key of ``[pantograph]``,
+    each defaulting to ``[pantograph]``'s value (``fmu``, ``static_force_N``, ``parameters``,
+    ``mapping``, ``process``, ``call_timeout_s``); an entry that names another ``fmu`` drops
+    the inherited ``parameters`` and ``mapping``, as ``extends`` does."""
+
+    name: str = field_spec("", unit="-", doc="Name of the pantograph; prefixes its result columns "
+                           "(NAME.contact_force_N). Letters, digits, _ and -, starting with a "
+                           "letter or _; unique. Not given: p1, p2, ... by the entry's place in "
+                           "the file.")
+    offset_m: float = field_spec(0.0, unit="m", doc="Distance behind the leading pantograph "
+                                 "(exactly one entry has 0: the leading one). Entries are kept in "
+                                 "order of offset, leading first.", check="nonnegative",
+                                 required=True)
+    # the entry's own keys as written (after relative FMU paths were rebased): what
+    # scenario_table writes back, so that the other keys keep following [pantograph]
+    given: dict = field(default_factory=dict, compare=False, metadata={"internal": True})
+
+
+@dataclass(frozen=True)
+class SimulationSection:
+    """Time integration, coupling and the run procedure."""
+
+    speed_kmh: float = field_spec(305.0, unit="km/h", doc="Running speed after the ramp.",
+                                  check="positive", required=True)
+    time_step_s: float = field_spec(2.5e-4, unit="s", doc="Time step of the FE catenary stepper "
+                                    "(0.25 ms: statistics converged to about 1 % at 250-450 km/h; "
+                                    "1 ms is off by up to 30 % where contact is lost, "
+                                    "docs/results.md).", check="positive")
+    macro_step_s: float = field_spec(1.0e-3, unit="s", doc="Co-simulation macro step H (a whole "
+                                     "multiple of time_step_s).", check="positive")
+    scheme: str = field_spec("gauss-seidel", unit="-", doc="Coupling scheme: 'gauss-seidel' "
+                             "(sequential: catenary first with the extrapolated head motion, then "
+                             "the FMU with the resulting force), 'jacobi' (parallel) or "
+                             "'iterative' (repeat the step with states restored until the "
+                             "interface converges).", check="choice:gauss-seidel,jacobi,iterative")
+    extrapolation_order: int = field_spec(2, unit="-", doc="Order (0, 1, 2) of the polynomial "
+                                          "extrapolation of the exchanged signals.",
+                                          check="choice:0,1,2")
+    max_iterations: int = field_spec(20, unit="-", doc="Iterative scheme: most repetitions of a "
+                                     "step.", check="positive")
+    tolerance_N: float = field_spec(1.0e-3, unit="N", doc="Iterative scheme: convergence tolerance "
+                                    "on the contact force.", check="positive")
+    settle_s: float = field_spec(0.5, unit="s", doc="Standstill with the pantograph raised before "
+                                 "the run (step 3 of the paper's procedure).", check="nonnegative")
+    ramp_s: float = field_spec(0.5, unit="s", doc="Time to reach full speed (linear ramp).",
+                               check="nonnegative")
+    start_position_m: float = field_spec(0.0, unit="m", doc="Pantograph position at the start "
+                                         "(with several pantographs: the rearmost one's; the "
+                                         "leading one starts its offset ahead).",
+                                         check="nonnegative")
+    eval_first_span: int = field_spec(3, unit="-", doc="First span (1-based) of the evaluation "
+                                      "window.", check="positive", required=True)
+    eval_last_span: int = field_spec(8, unit="-", doc="Last span (1-based, inclusive) of the "
+                                     "evaluation window; the run ends when the pantograph leaves "
+                                     "it.", check="positive", required=True)
+
+
+@dataclass(frozen=True)
+class OutputSection:
+    """What a run writes and how statistics are taken."""
+
+    directory: str = field_spec("runs", unit="-", doc="Parent folder of run folders (relative to "
+                                "the working directory).")
+    lowpass_hz: float = field_spec(20.0, unit="Hz", doc="Zero-phase low-pass cut-off applied "
+                                   "before the statistics (0 = none).", check="nonnegative")
+    plots: bool = field_spec(True, unit="-", doc="Write PNG plots into the run folder.")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One study. ``source`` is the file it came from (for messages and relative paths)."""
+
+    catenary: CatenaryParams = field_spec(doc="The catenary.")
+    contact: ContactParams = field_spec(ContactParams(), doc="Pan-head / wire contact.")
+    pantograph: PantographSection = field_spec(PantographSection(), doc="The pantograph FMU.")
+    pantographs: tuple[PantographEntry, ...] = field_spec((), unit="-", doc="Several pantographs "
+                                                          "(see [[pantographs]]); not given: one, "
+                                                          "the [pantograph].")
+    simulation: SimulationSection = field_spec(SimulationSection(), doc="Simulation settings.")
+    output: OutputSection = field_spec(OutputSection(), doc="Output settings.")
+    effects: EffectsSection = field_spec(EffectsSection(), doc="Effects the plain model lacks "
+                                         "(calibration).")
+    name: str = field_spec("scenario", unit="-", doc="Short name of the study (used in run "
+                           "folders); not inherited through extends. Not given: the file's name "
+                           "without .toml.")
+    description: str = field_spec("", unit="-", doc="Free text; not inherited through extends.")
+    source: str = field(default="<memory>", metadata={"internal": True})
+    # the scenarios this one extends, nearest first (file paths or builtin:NAME.toml)
+    extends_chain: tuple[str, ...] = field(default=(), compare=False,
+                                           metadata={"internal": True})
+
+    def with_overrides(self, **catenary_overrides: Any) -> "Scenario":
+        """A copy with some catenary fields replaced, validated like a file."""
+        cat = replace(self.catenary, **catenary_overrides)
+        problems = [f"{self.source}: {p}" for p in check_geometry(cat)]
+        if problems:
+            raise InputError(problems)
+        return replace(self, catenary=cat)
+
+
+def pantograph_sections(sc: Scenario) -> list[tuple[str, float, PantographSection]]:
+    """The run's pantographs, leading first, as ``(name, offset_m, section)``: the
+    ``[[pantographs]]`` entries, or the one ``[pantograph]`` (named "pantograph", offset
+    0) when there are none."""
+    if not sc.pantographs:
+        return [("pantograph", 0.0, sc.pantograph)]
+    return [(p.name, p.offset_m, p) for p in sc.pantographs]
+
+
+def one_pantograph(sc: Scenario, what: str) -> None:
+    """Refuse a scenario with several pantographs where ``what`` supports one (an
+    :class:`InputError` naming the command or feature)."""
+    if len(sc.pantographs) > 1:
+        raise InputError(f"{sc.source}: pantographs: {what} supports one pantograph; this "
+                         f"scenario has {len(sc.pantographs)} "
+                         f"({', '.join(p.name for p in sc.pantographs)})")
+
+
+def resolve_relative(sc: Scenario, rel: str) -> Path:
+    """A path given in the scenario, relative to the scenario file's folder."""
+    p = Path(rel)
+    if p.is_absolute() or is_builtin(sc.source) or sc.source == "<memory>":
+        return p
+    return Path(sc.source).parent / p
