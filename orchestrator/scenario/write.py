@@ -1,18 +1,19 @@
 """Writing a scenario: the TOML-shaped table of a :class:`Scenario` and TOML text.
 
 :func:`scenario_table` is the inverse of the loader (``parse_scenario(scenario_table(sc))``
-gives ``sc`` back); :func:`toml_text` writes such a table as TOML text; :func:`scenario_text`
-is the scenario a run folder keeps.
+gives ``sc`` back); :func:`toml_text` is pcsim's one TOML writer (tomli-w: the standard
+library reads TOML but does not write it), used for scenario files and every other TOML
+file pcsim writes; :func:`scenario_text` is the scenario a run folder keeps.
 """
 
 from __future__ import annotations
 
 import copy
-import json
-import re
 from dataclasses import fields, is_dataclass
 from pathlib import Path
 from typing import Any
+
+import tomli_w
 
 from orchestrator.scenario.load import load_scenario, read_builtin
 from orchestrator.scenario.schema import PantographEntry, Scenario, builtin_name, is_builtin
@@ -54,46 +55,12 @@ def entry_table(e: PantographEntry) -> dict[str, Any]:
     return {**copy.deepcopy(e.given), "name": e.name, "offset_m": e.offset_m}
 
 
-def _toml_key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else _toml_value(k)
-
-
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"no TOML form for {type(v).__name__}")
-
-
 def toml_text(table: dict[str, Any]) -> str:
-    """A TOML document of a scenario-shaped table (values, arrays, nested tables)."""
-    lines: list[str] = []
-
-    def is_aot(v) -> bool:  # an array of tables
-        return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
-
-    def section(t: dict, path: list[str], header: str | None = None) -> None:
-        scalars = [(k, v) for k, v in t.items() if not isinstance(v, dict) and not is_aot(v)]
-        subs = [(k, v) for k, v in t.items() if isinstance(v, dict)]
-        if header or path and (scalars or not subs):
-            lines.append("")
-            lines.append(header or "[" + ".".join(_toml_key(p) for p in path) + "]")
-        lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in scalars)
-        for k, v in subs:
-            section(v, path + [k])
-        for k, v in t.items():
-            if is_aot(v):
-                for item in v:
-                    section(item, path + [k],
-                            "[[" + ".".join(_toml_key(p) for p in path + [k]) + "]]")
-
-    section(table, [])
-    return "\n".join(lines).lstrip("\n") + "\n"
+    """A TOML document of a table of strings, booleans, numbers, arrays and tables:
+    values first, then each sub-table as a ``[a.b]`` section; arrays one item a line; an
+    array of tables as inline tables when each fits on a line, else as ``[[a]]`` sections.
+    ``tomllib.loads(toml_text(t)) == t`` for such a table (tuples come back as lists)."""
+    return tomli_w.dumps(table)
 
 
 def scenario_text(sc: Scenario) -> str:

@@ -25,8 +25,13 @@ from typing import Any, Callable
 import numpy as np
 
 from catenary_fe.errors import InputError, ModelError
-from orchestrator.scenario import Scenario, apply_overrides, resolve_relative, scenario_table
-from orchestrator.workflows.synth import tomlout
+from orchestrator.scenario import (
+    Scenario,
+    apply_overrides,
+    resolve_relative,
+    scenario_table,
+    toml_text,
+)
 from orchestrator.workflows.synth.effects import EFFECTS, TruthPort, check_effects_fit
 from orchestrator.workflows.synth.pantograph import ModelPantograph
 from orchestrator.workflows.synth.sensor import SensorModel, measure
@@ -219,16 +224,16 @@ def synthesize(sc: Scenario, speeds_kmh: list[float], effects: dict[str, dict[st
                              "effect_mean_N": float(np.mean(d))})
     (out_dir / "scenario.toml").write_text(
         f"# model scenario for the calibration (from {sc.source}); written by pcsim "
-        "synth-measurement\n" + tomlout.dumps(_model_scenario_table(sc)))
-    lines = ['# measured-data folder written by pcsim synth-measurement (truth.json: the answer'
-             ' key)', 'scenario = "scenario.toml"', ""]
+        "synth-measurement\n" + toml_text(_model_scenario_table(sc)))
+    run_tables = []
     for run in runs:
-        lines += ["[[run]]", f"file = {tomlout.value(run['file'])}",
-                  f"speed_kmh = {tomlout.value(float(run['speed_kmh']))}"]
+        entry = {"file": run["file"], "speed_kmh": float(run["speed_kmh"])}
         if sensor.lowpass_hz > 0:
-            lines.append(f"lowpass_hz = {tomlout.value(float(sensor.lowpass_hz))}")
-        lines.append("")
-    (out_dir / "runs.toml").write_text("\n".join(lines))
+            entry["lowpass_hz"] = float(sensor.lowpass_hz)
+        run_tables.append(entry)
+    (out_dir / "runs.toml").write_text(
+        "# measured-data folder written by pcsim synth-measurement (truth.json: the answer "
+        "key)\n" + toml_text({"scenario": "scenario.toml", "run": run_tables}))
     eq = library_equivalent(effects, speeds_kmh)
     if "time_offset" in eq:  # the delay at the middle of the records
         mid = float(np.mean([(r["n_samples"] - 1) / sensor.sample_rate_hz / 2 for r in runs]))
