@@ -19,9 +19,14 @@ from catenary_fe.errors import InputError, PcsimError
 from orchestrator.coupling import (RunResult, RunSetup, columns_for, prepare, run_cosim,
                                    run_monolithic)
 from orchestrator.interrupts import signal_name, sigterm_as_interrupt
-from orchestrator.scenario import Scenario, pantograph_sections, resolve_relative, scenario_text
+from orchestrator.scenario import (
+    BUILTIN_PREFIX,
+    Scenario,
+    pantograph_sections,
+    resolve_relative,
+    scenario_text,
+)
 
-BUILTIN_PREFIX = "builtin:"
 # name -> C FMU kind (None: the pythonfmu one). Built on first use into
 # pantograph_fmu.build.builtin_fmu_dir() (the user cache unless run inside a checkout).
 BUILTIN_FMUS = {"Pantograph3DOF": None, "Panto3DOF_C": "c3dof", "Panto2Mass_C": "c2mass"}
@@ -56,7 +61,7 @@ def resolve_fmu(sc: Scenario, override: str | Path | None = None, *, pantograph=
         if name not in BUILTIN_FMUS:
             where = "--fmu" if override is not None else f"{sc.source}: {key}.fmu"
             raise InputError(f"{where}: unknown built-in FMU '{name}'; built-in ones: "
-                             + ", ".join(f"builtin:{n}" for n in BUILTIN_FMUS))
+                             + ", ".join(f"{BUILTIN_PREFIX}{n}" for n in BUILTIN_FMUS))
         return ensure_builtin(name)
     p = Path(ref) if override is not None else resolve_relative(sc, ref)
     if not p.is_file():

@@ -21,7 +21,13 @@ def write_scenario_out(path: Path, sc: Scenario, effects_sec) -> Path:
     import os
     from dataclasses import replace
 
-    from orchestrator.scenario import scenario_overrides, split_dotted_key, toml_text
+    from orchestrator.scenario import (
+        builtin_name,
+        is_builtin,
+        scenario_overrides,
+        split_dotted_key,
+        toml_text,
+    )
 
     path = Path(path)
     fitted = scenario_table(replace(sc, effects=effects_sec))["effects"]
@@ -30,8 +36,8 @@ def write_scenario_out(path: Path, sc: Scenario, effects_sec) -> Path:
     if sc.source == "<memory>":
         path.write_text(head + toml_text(scenario_table(replace(sc, effects=effects_sec))))
         return path
-    if sc.source.startswith("builtin:"):
-        parent = sc.source[len("builtin:"):].removesuffix(".toml")
+    if is_builtin(sc.source):
+        parent = builtin_name(sc.source).removesuffix(".toml")
     else:
         parent = os.path.relpath(Path(sc.source).resolve(), path.parent.resolve())
     table: dict[str, Any] = {"extends": parent, "name": sc.name}

@@ -299,7 +299,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     if any(k == SPEED_KEY for k, _ in axes[:-1]):  # speed last: the plot's x axis
         axes = [a for a in axes if a[0] != SPEED_KEY] + [a for a in axes if a[0] == SPEED_KEY]
     points = build_points(base, axes)
-    from orchestrator.scenario import one_pantograph
+    from orchestrator.scenario import is_builtin, one_pantograph
 
     one_pantograph(base, "pcsim sweep")  # each point's worker opens one FMU
     swept = [k for k, _ in axes]
@@ -314,7 +314,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     previous = _load_previous(out_dir, identity)
 
     items, rows = [], {}
-    source = base.source if base.source.startswith(("builtin:", "<")) else \
+    source = base.source if is_builtin(base.source) or base.source.startswith("<") else \
         str(Path(base.source).resolve())
     for p in points:
         fmu, sha = fmus.get(p.index, (None, None))

@@ -28,6 +28,7 @@ from catenary_fe.errors import InputError, ModelError
 from orchestrator.scenario import (
     Scenario,
     apply_overrides,
+    is_builtin,
     resolve_relative,
     scenario_table,
     toml_text,
@@ -124,7 +125,7 @@ def _model_scenario_table(sc: Scenario) -> dict[str, Any]:
     since the file moves."""
     table = scenario_table(sc)
     fmu = sc.pantograph.fmu
-    if not fmu.startswith("builtin:"):
+    if not is_builtin(fmu):
         table["pantograph"]["fmu"] = str(resolve_relative(sc, fmu).resolve())
     return table
 
