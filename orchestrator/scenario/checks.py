@@ -27,7 +27,8 @@ def check_table(table: dict) -> tuple[Scenario | None, list[str], list[str]]:
     """``(scenario, key problems, cross-key problems)`` of a scenario table: the scenario is
     None when there is any problem. A key problem starts with its dotted key
     (``simulation.speed_kmh: must be > 0, got -3``), so that the loader can name the file
-    that gave the key; the cross-key problems concern the table as a whole."""
+    that gave the key; a cross-key problem involves several keys, so the loader names the file
+    being loaded for it."""
     errors: list[str] = []
     sc = _build(Scenario, table, "", errors)
     if sc is MISSING:
