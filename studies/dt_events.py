@@ -17,7 +17,7 @@ import textwrap
 
 import catenary_fe.dynamic as dyn
 from orchestrator.coupling import prepare, run_monolithic
-from orchestrator.run import summarize
+from orchestrator.results.summary import summarize
 from orchestrator.scenario import apply_overrides, load_scenario
 
 _BUILT = dyn.Stepper._advance_with_sets

@@ -9,7 +9,7 @@ import pytest
 
 from orchestrator.coupling import prepare, run_monolithic
 from orchestrator.results.convergence import STATISTICS, compare_statistics, halved_step
-from orchestrator.run import summarize
+from orchestrator.results.summary import summarize
 
 
 def summary(**over):

@@ -15,10 +15,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orchestrator.results import plots
 from orchestrator.coupling import (PANTOGRAPH_COLUMNS, PantographRun, RunResult, RunSetup,
                                    columns_for, prepare, run_monolithic)
-from orchestrator.run import FORCE_KEYS, run_warnings, summarize, write_plots
+from orchestrator.results import plots
+from orchestrator.results.plots import write_plots
+from orchestrator.results.summary import FORCE_KEYS, run_warnings, summarize
 
 WINDOW_M = (100.0, 200.0)  # spans 3-4: the base run goes on to 255 m, past it
 NAMES = ("leading", "trailing")

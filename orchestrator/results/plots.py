@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -17,10 +18,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from orchestrator.results.stats import EN50119_STAT_MAX_N, EN50119_STAT_MIN_N, UIC799_UPLIFT_MAX_MM
+from orchestrator.results.stats import (  # noqa: E402
+    EN50119_STAT_MAX_N,
+    EN50119_STAT_MIN_N,
+    UIC799_UPLIFT_MAX_MM,
+    lowpass_zero_phase,
+)
+
+if TYPE_CHECKING:
+    from orchestrator.coupling import RunResult, RunSetup
 
 __all__ = ["plot_contact_force", "plot_contact_forces", "plot_uplift", "plot_force_histogram",
-           "file_safe"]
+           "file_safe", "write_plots"]
 
 _DPI = 150
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
@@ -263,3 +272,40 @@ def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
     ax.grid(True, alpha=0.3)
     fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     return _save(fig, path)
+
+
+def write_plots(run_dir: Path, setup: RunSetup, r: RunResult, summary: dict) -> list[str]:
+    """The run folder's plots: contact force against position (one trace per pantograph),
+    the uplift at the arms (against the leading pantograph's position), and the force
+    histogram with its statistics: ``force_histogram.png`` with one pantograph, one
+    ``force_histogram_NAME.png`` per pantograph that reached the window with several."""
+    sc = setup.scenario
+    names = tuple(r.pantograph_names)
+    one = len(names) == 1
+    fs = 1.0 / r.macro_step_s
+    traces = []
+    for i, name in enumerate(names):
+        x, F = r.pcol(i, "x_m"), r.pcol(i, "contact_force_N")
+        traces.append((None if one else name, x, F,
+                       lowpass_zero_phase(F, fs, sc.output.lowpass_hz)))
+    title = f"{sc.name}: {summary['speed_kmh']:.0f} km/h, {r.scheme}"
+    # the arms the pantograph passes: not the anchored line ends, not those beyond the run
+    passed = (setup.support_x_m > 0) & (setup.support_x_m <= setup.x_end_m)
+    files = [plot_contact_forces(run_dir / "contact_force.png", traces, sc.catenary.span_m,
+                                 setup.window_m, title, lowpass_hz=sc.output.lowpass_hz),
+             plot_uplift(run_dir / "uplift.png", traces[0][1], r.uplift_mm[:, passed],
+                         setup.support_x_m[passed], window_m=setup.window_m,
+                         title=f"Uplift at the registration arms: {title}",
+                         x_label=None if one else f"position of the leading pantograph "
+                         f"({names[0]}) x (m)")]
+    hist_title = f"Contact force in the window, low-pass {sc.output.lowpass_hz:g} Hz: {title}"
+    # (pantograph index, its statistics, file, title) of each histogram
+    hists = ([(0, summary, "force_histogram.png", hist_title)] if one and "mean_N" in summary
+             else [(i, p, f"force_histogram_{file_safe(p['name'])}.png",
+                    f"{p['name']}: {hist_title}")
+                   for i, p in enumerate(summary.get("pantographs", [])) if p.get("reached")])
+    for i, st, fname, t in hists:
+        _, x, _, Ff = traces[i]
+        w = (x >= setup.window_m[0]) & (x <= setup.window_m[1])
+        files.append(plot_force_histogram(run_dir / fname, Ff[w], st, title=t))
+    return [str(Path(f).name) for f in files]
