@@ -19,7 +19,8 @@ from orchestrator.coupling import (PANTOGRAPH_COLUMNS, PantographRun, RunResult,
                                    columns_for, prepare, run_monolithic)
 from orchestrator.results import plots
 from orchestrator.results.plots import write_plots
-from orchestrator.results.summary import FORCE_KEYS, run_warnings, summarize
+from orchestrator.results.stats import FORCE_KEYS
+from orchestrator.results.summary import run_warnings, summarize
 
 WINDOW_M = (100.0, 200.0)  # spans 3-4: the base run goes on to 255 m, past it
 NAMES = ("leading", "trailing")

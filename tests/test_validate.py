@@ -10,7 +10,7 @@ from orchestrator.workflows.validation.table import make_row, markdown, verdict
 
 # The EN 50318:2002 quantities docs/validation.md reports in range (0.1 m elements, dt 1 ms):
 # all eight at 300 km/h, and mean, actual maximum, uplift and loss of contact at 250 km/h.
-IN_RANGE = {300.0: list(R.QUANTITIES),
+IN_RANGE = {300.0: list(R.EN50318_2002[300.0]),
             250.0: ["mean_N", "max_N", "uplift_support_max_mm", "loss_of_contact_pct"]}
 
 
@@ -41,7 +41,7 @@ def test_validate_en50318_json(run_cli, tmp_path):
     rows = case["rows"]
     assert len(rows) == 16  # 8 quantities x 2 speeds
     assert {(row["key"], row["speed_kmh"]) for row in rows} == {
-        (k, v) for v in (250.0, 300.0) for k in R.QUANTITIES}
+        (k, v) for v in (250.0, 300.0) for k in R.EN50318_2002[v]}
     for row in rows:
         lo, hi = R.EN50318_2002[row["speed_kmh"]][row["key"]]
         assert (row["low"], row["high"]) == (lo, hi)

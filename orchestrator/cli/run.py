@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from orchestrator.cli.common import add_scenario_args, collect, scenario_from_args
+from orchestrator.results.stats import FORCE_KEYS
 from orchestrator.results.tables import format_table
 
 
@@ -146,8 +147,7 @@ def _fmt(v):
     return "-" if v is None else (f"{v:.1f}" if isinstance(v, float) else str(v))
 
 
-_STAT_ROWS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
-              "loss_of_contact_pct")
+_STAT_ROWS = FORCE_KEYS
 
 
 def table_run(r: dict) -> str:

@@ -6,9 +6,8 @@ from pathlib import Path
 
 from catenary_fe.errors import InputError
 from orchestrator.cli.common import add_scenario_args, scenario_from_args
+from orchestrator.results.stats import FORCE_STAT_KEYS
 from orchestrator.results.tables import format_table
-
-STAT_KEYS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N")
 
 
 def register(sub) -> None:
@@ -84,7 +83,7 @@ def run_ssp_file(path: str, set_values: list[str]) -> dict:
 
 
 def table_ssp_run(r: dict) -> str:
-    rows = [[k, r[k]] for k in STAT_KEYS]
+    rows = [[k, r[k]] for k in FORCE_STAT_KEYS]
     return (f"{r['ssp']}: pcsim master, {r['scheme']}, step {r['macro_step_s']:g} s; "
             f"{r['simulated_s']:.2f} s simulated in {r['wall_s']:.1f} s\ncontact force over "
             f"{r['window_m'][0]:g}-{r['window_m'][1]:g} m:\n"
@@ -108,7 +107,7 @@ def cmd_ssp_compare(args) -> dict:
         r.pop("time_series")
     ref = runs["pcsim jacobi"]
     diff = {k: 100.0 * (runs["libcosim"][k] - ref[k]) / abs(ref[k]) if ref[k] else None
-            for k in STAT_KEYS}
+            for k in FORCE_STAT_KEYS}
     return {"ssp": str(p), "runs": runs, "libcosim_vs_pcsim_jacobi_pct": diff}
 
 
@@ -116,6 +115,6 @@ def table_ssp_compare(r: dict) -> str:
     names = list(r["runs"])
     rows = [[k] + [r["runs"][n][k] for n in names]
             + ["-" if r["libcosim_vs_pcsim_jacobi_pct"][k] is None
-               else f"{r['libcosim_vs_pcsim_jacobi_pct'][k]:+.4f}"] for k in STAT_KEYS]
+               else f"{r['libcosim_vs_pcsim_jacobi_pct'][k]:+.4f}"] for k in FORCE_STAT_KEYS]
     return format_table(["statistic"] + names + ["libcosim vs pcsim jacobi %"], rows,
                         floatfmt="{:.3f}")

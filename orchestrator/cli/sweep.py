@@ -8,6 +8,7 @@ import textwrap
 from pathlib import Path
 
 from orchestrator.cli.common import add_scenario_args, collect
+from orchestrator.results.stats import STAT_KEYS
 from orchestrator.results.tables import format_table
 
 
@@ -122,9 +123,7 @@ def table_sweep(r: dict) -> str:
         if x.get("status") != "completed":
             rows.append(vals + ["failed"] + [""] * (len(head) - len(vals) - 1))
             continue
-        row = vals + [_cell(x, k) for k in ("mean_N", "std_N", "stat_max_N", "stat_min_N",
-                                            "max_N", "min_N", "loss_of_contact_pct",
-                                            "uplift_support_max_mm")]
+        row = vals + [_cell(x, k) for k in STAT_KEYS]
         row.append("pass" if x["passed"] else "FAIL")
         if conv:
             row.append({True: "yes", False: "NO"}.get(x.get("converged"), "-"))

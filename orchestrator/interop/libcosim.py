@@ -33,7 +33,7 @@ def run_ssp_libcosim(path: Path, *, step_s: float | None = None) -> dict:
     from libcosimpy.CosimObserver import CosimObserver
 
     from orchestrator.interop.ssp import read_ssp
-    from orchestrator.results.stats import contact_statistics
+    from orchestrator.results.stats import FORCE_KEYS, contact_statistics
 
     log_output_level(CosimLogLevel.ERROR)
     with tempfile.TemporaryDirectory(prefix="pcsim_lc_") as tmp:
@@ -71,8 +71,7 @@ def run_ssp_libcosim(path: Path, *, step_s: float | None = None) -> dict:
     out = out[1:]
     stats = contact_statistics(out[:, 0], out[:, 1], out[:, 2], tuple(st["window_m"]),
                                st.get("lowpass_hz", 0))
-    res = {k: stats[k] for k in ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N",
-                                 "min_N", "loss_of_contact_pct")}
+    res = {k: stats[k] for k in FORCE_KEYS}
     res.update(ssp=str(path), scheme="jacobi (libcosim fixed step)", macro_step_s=H,
                wall_s=wall, simulated_s=float(out[-1, 0]), window_m=st["window_m"],
                time_series={"t_s": out[:, 0], "x_m": out[:, 1], "contact_force_N": out[:, 2]})

@@ -217,7 +217,7 @@ def run_ssp(path: Path, *, scheme: str | None = None, step_s: float | None = Non
     import time
 
     from orchestrator.fmi.system import Connection, SystemFMU, run_system
-    from orchestrator.results.stats import contact_statistics
+    from orchestrator.results.stats import FORCE_KEYS, contact_statistics
 
     with tempfile.TemporaryDirectory(prefix="pcsim_ssprun_") as tmp:
         sysd = read_ssp(path, Path(tmp))
@@ -248,8 +248,7 @@ def run_ssp(path: Path, *, scheme: str | None = None, step_s: float | None = Non
     x = res[".".join(rec["x_m"])]
     F = res[".".join(rec["contact_force_N"])]
     stats = contact_statistics(res["t_s"], x, F, tuple(st["window_m"]), st.get("lowpass_hz", 0))
-    out = {k: stats[k] for k in ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N",
-                                 "min_N", "loss_of_contact_pct")}
+    out = {k: stats[k] for k in FORCE_KEYS}
     out.update(ssp=str(path), scheme=scheme, macro_step_s=H, wall_s=wall,
                simulated_s=float(res["t_s"][-1]), window_m=st["window_m"],
                time_series={"t_s": res["t_s"], "x_m": x, "contact_force_N": F})

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from orchestrator.results.stats import QUANTITIES, STAT_KEYS
 from orchestrator.scenario import Scenario, apply_overrides
 
 __all__ = ["halved_step", "compare_statistics", "STATISTICS", "DEFAULT_TOLERANCE_PCT",
@@ -26,16 +27,9 @@ __all__ = ["halved_step", "compare_statistics", "STATISTICS", "DEFAULT_TOLERANCE
 
 # statistic -> (unit, scale): "self" = its own fine value, "mean" = the fine mean force,
 # "absolute" = the loss tolerance in percentage points
-STATISTICS: dict[str, tuple[str, str]] = {
-    "mean_N": ("N", "self"),
-    "std_N": ("N", "self"),
-    "stat_max_N": ("N", "self"),
-    "stat_min_N": ("N", "mean"),
-    "max_N": ("N", "self"),
-    "min_N": ("N", "mean"),
-    "loss_of_contact_pct": ("%", "absolute"),
-    "uplift_support_max_mm": ("mm", "self"),
-}
+_SCALES = {"stat_min_N": "mean", "min_N": "mean", "loss_of_contact_pct": "absolute"}
+STATISTICS: dict[str, tuple[str, str]] = {k: (QUANTITIES[k][1], _SCALES.get(k, "self"))
+                                          for k in STAT_KEYS}
 DEFAULT_TOLERANCE_PCT = 2.0
 DEFAULT_LOSS_TOLERANCE_PCT = 0.5
 

@@ -22,11 +22,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import signal
 
 from catenary_fe.errors import InputError
 
 __all__ = [
+    "FORCE_STAT_KEYS",
+    "FORCE_KEYS",
+    "UPLIFT_KEY",
+    "STAT_KEYS",
+    "QUANTITIES",
     "lowpass_zero_phase",
     "contact_statistics",
     "support_uplift",
@@ -45,6 +49,29 @@ __all__ = [
     "UIC799_UPLIFT_MAX_MM",
     "EN50119_MEAN_LIMIT_ABOVE_KMH",
 ]
+
+# The names of a run's figures, as a summary, sweep.csv and the tables give them; every list
+# of statistics elsewhere is made of these.
+#: The statistics of the contact force in the window (the filtered force's at the top level
+#: of :func:`contact_statistics`, the raw force's under ``"unfiltered"``).
+FORCE_STAT_KEYS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N")
+#: One pantograph's contact-force figures: those statistics and the loss of contact.
+FORCE_KEYS = (*FORCE_STAT_KEYS, "loss_of_contact_pct")
+#: The largest uplift at the registration arms in the window (the wire's, one per run).
+UPLIFT_KEY = "uplift_support_max_mm"
+#: A run's figures: the contact force's and the uplift.
+STAT_KEYS = (*FORCE_KEYS, UPLIFT_KEY)
+#: Each of :data:`STAT_KEYS` -> (label, unit), for tables and reports.
+QUANTITIES = {
+    "mean_N": ("mean contact force", "N"),
+    "std_N": ("standard deviation", "N"),
+    "stat_max_N": ("statistical maximum (mean + 3 sigma)", "N"),
+    "stat_min_N": ("statistical minimum (mean - 3 sigma)", "N"),
+    "max_N": ("actual maximum", "N"),
+    "min_N": ("actual minimum", "N"),
+    "loss_of_contact_pct": ("loss of contact", "%"),
+    UPLIFT_KEY: ("maximum uplift at the support", "mm"),
+}
 
 # SPEC Table 7 (EN 50119, V > 200 km/h; UIC 799 OR). One place, so tests and plots agree.
 EN50119_MEAN_MAX_N = 200.0
@@ -96,6 +123,8 @@ def lowpass_zero_phase(y: np.ndarray, fs_hz: float, cutoff_hz: float,
         raise InputError(f"low-pass filter: order must be >= 1, got {order!r}")
     if cutoff_hz == 0 or cutoff_hz >= fs_hz / 2:
         return y.copy()
+    from scipy import signal  # not at the top: the CLI reads the keys above without SciPy
+
     sos = signal.butter(order, cutoff_hz, btype="low", output="sos", fs=fs_hz)
     # sosfiltfilt pads each end by up to this many samples (its default, less for an odd
     # order); a shorter signal would make it raise a bare ValueError, so say what is wrong.
@@ -373,8 +402,8 @@ def lateral_criterion(lateral_max_m: float, half_width_m: float) -> dict:
 # statistic -> which end is the worse one, for the run's "worst" over several pantographs:
 # the limits bound the mean (EN 50119: < 200 N), std, maxima, loss of contact and lateral
 # position from above and the minima from below.
-WORST = {"mean_N": max, "std_N": max, "stat_max_N": max, "stat_min_N": min, "max_N": max,
-         "min_N": min, "loss_of_contact_pct": max, "lateral_max_m": max}
+WORST = {k: min if k in ("stat_min_N", "min_N") else max
+         for k in (*FORCE_KEYS, "lateral_max_m")}
 
 
 def worst_of(figures: dict[str, dict]) -> dict[str, dict]:

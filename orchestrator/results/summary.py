@@ -13,6 +13,7 @@ from catenary_fe.errors import PcsimError
 from orchestrator.coupling import RunResult, RunSetup
 from orchestrator.coupling.guards import ENERGY_WARN_SHARE, bounds_for
 from orchestrator.results.stats import (
+    FORCE_KEYS,
     contact_statistics,
     criteria,
     criteria_passed,
@@ -24,13 +25,7 @@ from orchestrator.results.stats import (
     worst_of,
 )
 
-__all__ = ["FORCE_KEYS", "summarize", "run_warnings"]
-
-
-# The contact-force figures of one pantograph, in the order a one-pantograph summary gives
-# them (the uplift, shared, sits between them there).
-FORCE_KEYS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
-              "loss_of_contact_pct")
+__all__ = ["summarize", "run_warnings"]
 
 
 def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:

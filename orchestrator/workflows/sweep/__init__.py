@@ -27,11 +27,10 @@ from pathlib import Path
 from typing import Any
 
 from catenary_fe.errors import InputError, PcsimError
+from orchestrator.results.stats import STAT_KEYS
 from orchestrator.scenario import Scenario, apply_overrides, scenario_table, split_dotted_key
 
 SPEED_KEY = "simulation.speed_kmh"
-STAT_KEYS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
-             "loss_of_contact_pct", "uplift_support_max_mm")
 SWEEP_JSON, SWEEP_CSV, SWEEP_PNG = "sweep.json", "sweep.csv", "sweep.png"
 # output.* keys that do not change a point's figures (they are not part of its identity)
 _NOT_IDENTITY = ("directory", "plots")

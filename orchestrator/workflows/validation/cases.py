@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from catenary_fe.errors import InputError, PcsimError
+from orchestrator.results.stats import FORCE_STAT_KEYS, QUANTITIES, UPLIFT_KEY
 from orchestrator.workflows.validation import ranges as R
 from orchestrator.workflows.validation.parallel import map_tasks
 from orchestrator.workflows.validation.table import make_row
@@ -43,7 +44,7 @@ def _run_rows(case: str, runs: list[dict], table: Callable[[float], dict | None]
         v = run["speed_kmh"]
         rng = table(v) or {}
         for k in keys:
-            label, unit = R.QUANTITIES[k]
+            label, unit = QUANTITIES[k]
             lo_hi = rng.get(k)
             result = run.get(k) if run.get("status") == "completed" else None
             lo, hi = lo_hi if lo_hi else (None, None)
@@ -71,8 +72,9 @@ def en50318_case(ctx: dict) -> dict:
     runs = map_tasks([("run_speed", {"scenario": scen, "overrides": ctx["overrides"],
                                      "speed_kmh": v, "out_parent": out, "fmu": fmu})
                       for v in speeds], ctx["workers"], ctx["scheduler"])
+    # the quantities the standard gives ranges for, in the order of its table
     rows = _run_rows("en50318-2002", runs, lambda v: R.EN50318_2002.get(v),
-                     list(R.QUANTITIES))
+                     list(R.EN50318_2002[speeds[0]]))
     for r in rows:
         r["source"] = ""
     return {"case": "en50318-2002", "title": "EN 50318:2002 reference model",
@@ -132,16 +134,15 @@ def paper_case(ctx: dict) -> dict:
         lo, hi = R.tolerance_range(ref, tol["receptance_peak_hz"])
         rows.append(make_row(case, f"receptance peak {i + 1}", "Hz", None, lo, hi, float(got),
                              reference=ref, source="Table 6", key="receptance_peak_hz"))
-    keys = ["mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
-            "uplift_support_max_mm"]
+    keys = [*FORCE_STAT_KEYS, UPLIFT_KEY]
     for run in runs:
         v = run["speed_kmh"]
         name, table = R.PAPER_TABLES[v]
         for k in keys:
-            ref = max(table["uplift_mm"]) if k == "uplift_support_max_mm" else table.get(k)
+            ref = max(table["uplift_mm"]) if k == UPLIFT_KEY else table.get(k)
             if ref is None:
                 continue
-            label, unit = R.QUANTITIES[k]
+            label, unit = QUANTITIES[k]
             t = tol.get(v, {}).get(k)
             lo, hi = R.tolerance_range(ref, t) if t else (None, None)
             result = run.get(k) if run.get("status") == "completed" else None

@@ -6,18 +6,6 @@ tolerances are those the project set itself (README comparison, issue 5 targets)
 
 from __future__ import annotations
 
-# quantity key (as in a run summary) -> (label, unit)
-QUANTITIES = {
-    "mean_N": ("mean contact force", "N"),
-    "std_N": ("standard deviation", "N"),
-    "stat_max_N": ("statistical maximum (mean + 3 sigma)", "N"),
-    "stat_min_N": ("statistical minimum (mean - 3 sigma)", "N"),
-    "max_N": ("actual maximum", "N"),
-    "min_N": ("actual minimum", "N"),
-    "uplift_support_max_mm": ("maximum uplift at the support", "mm"),
-    "loss_of_contact_pct": ("loss of contact", "%"),
-}
-
 #: EN 50318:2002 acceptance ranges, speed (km/h) -> quantity -> (low, high), inclusive.
 EN50318_2002 = {
     250.0: {"mean_N": (110.0, 120.0), "std_N": (26.0, 31.0), "stat_max_N": (190.0, 210.0),

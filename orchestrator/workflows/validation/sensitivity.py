@@ -15,6 +15,7 @@ import json
 import sys
 from pathlib import Path
 
+from orchestrator.results.stats import FORCE_STAT_KEYS, QUANTITIES, UPLIFT_KEY
 from orchestrator.workflows.validation import ranges as R
 from orchestrator.workflows.validation.cases import EN50318_FILE, scenario_path
 from orchestrator.workflows.validation.parallel import map_tasks
@@ -45,8 +46,7 @@ EXTRA = {FRAME_ZERO: "k_frame unstretched at the mean head height over the windo
                      "static_force_offset_N)",
          BRICKWALL: "the chosen runs' forces cut at 20 Hz by FFT instead of the zero-phase "
                     "Butterworth (post-processing only; no uplift)"}
-KEYS = ["mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
-        "uplift_support_max_mm"]
+KEYS = [*FORCE_STAT_KEYS, UPLIFT_KEY]
 
 
 def _mean_head_rise_m(run_dir: str, window_m: tuple[float, float]) -> float:
@@ -127,7 +127,7 @@ def markdown(study: dict) -> str:
         rng = R.EN50318_2002[v]
         base = study["runs"].get(f"chosen@{v:g}", {})
         head = "| variant | " + " | ".join(
-            R.QUANTITIES[k][0].split(" (")[0] + f" {R.QUANTITIES[k][1]}" for k in KEYS) + " |"
+            QUANTITIES[k][0].split(" (")[0] + f" {QUANTITIES[k][1]}" for k in KEYS) + " |"
         out += [f"**{v:g} km/h**", "", head, "|---" * (len(KEYS) + 1) + "|",
                 "| range | " + " | ".join(f"{rng[k][0]:g}-{rng[k][1]:g}" for k in KEYS) + " |"]
         for n in study["variants"]:

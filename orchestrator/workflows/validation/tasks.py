@@ -7,10 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from catenary_fe.errors import PcsimError
+from orchestrator.results.stats import STAT_KEYS
 
-RUN_KEYS = ("status", "mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N",
-            "loss_of_contact_pct", "uplift_support_max_mm", "uplift_per_support", "wall_s",
-            "run_dir", "element_length_m", "time_step_s", "active_set_failures")
+RUN_KEYS = ("status", *STAT_KEYS, "uplift_per_support", "wall_s", "run_dir",
+            "element_length_m", "time_step_s", "active_set_failures")
 
 
 def load(scenario: str, overrides: dict[str, Any]):
