@@ -276,14 +276,14 @@ def test_convergence_is_compared_per_pantograph(base, pair):
 def captured(monkeypatch):
     """Every figure write_plots saves: {file name: [line labels]}."""
     seen = {}
-    save = plots._save
+    save = plots.save_figure
 
-    def spy(fig, path):
+    def spy(fig, path, **kwargs):
         seen[path.name] = [ln.get_label() for ax in fig.axes for ln in ax.get_lines()
                            if not ln.get_label().startswith("_")]
-        return save(fig, path)
+        return save(fig, path, **kwargs)
 
-    monkeypatch.setattr(plots, "_save", spy)
+    monkeypatch.setattr(plots, "save_figure", spy)
     return seen
 
 

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
 
 import matplotlib.colors as mcolors
@@ -9,6 +13,7 @@ import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 import numpy as np
 
+import orchestrator
 from orchestrator.results.plots import plot_contact_force, plot_force_histogram, plot_uplift
 from orchestrator.results.stats import contact_statistics, lowpass_zero_phase
 
@@ -79,13 +84,33 @@ def test_each_plot_writes_a_png_and_closes_its_figure(tmp_path):
     assert plt.get_fignums() == [], "every figure is closed after saving"
 
 
-def test_plot_uses_agg_backend():
-    assert plt.get_backend().lower() == "agg"
+def test_plots_switch_no_backend_and_need_no_pyplot(tmp_path):
+    """Drawing leaves the session's backend as it was (a user's interactive one stays) and
+    does not import pyplot: in a fresh interpreter with another backend chosen."""
+    code = textwrap.dedent(f"""
+        import sys
+        import matplotlib
+        matplotlib.use("svg")
+        import numpy as np
+        from orchestrator.results.plots import plot_force_histogram
+        f = np.random.default_rng(1).normal(150.0, 30.0, 2000)
+        m, s = float(f.mean()), float(f.std())
+        stats = {{"mean_N": m, "std_N": s, "stat_max_N": m + 3 * s, "stat_min_N": m - 3 * s}}
+        plot_force_histogram({str(tmp_path / "h.png")!r}, f, stats)
+        assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
+        assert "matplotlib.pyplot" not in sys.modules
+    """)
+    # the child imports the same orchestrator package as this test
+    root = str(Path(orchestrator.__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [root, *filter(None, [os.environ.get("PYTHONPATH")])]))
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "h.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 if __name__ == "__main__":  # python -m tests.test_results_plots OUT_DIR: look at them
-    import sys
-
     out_dir = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
     out_dir.mkdir(parents=True, exist_ok=True)
     for p in draw_all(out_dir):

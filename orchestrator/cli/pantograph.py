@@ -118,7 +118,12 @@ def cmd_receptance(args) -> dict:
     if args.bench:
         res["bench"] = _bench(p)
     if args.plot is not None:
-        res["plot"] = str(_plot(p, (f1, f2), args.plot, res.get("bench_curve")))
+        from orchestrator.results.plots import plot_receptance
+
+        try:
+            res["plot"] = str(plot_receptance(args.plot, p, (f1, f2)))
+        except OSError as exc:
+            raise InputError(f"--plot: cannot write {Path(args.plot)} ({exc.strerror})") from None
     res.pop("bench_curve", None)
     return res
 
@@ -149,40 +154,6 @@ def _bench(p) -> dict:
                 np.abs(est.R_m_N[sel] - Rd[sel]) / np.abs(Rd[sel]))),
             "min_coherence": float(est.coherence[sel].min())})
     return out
-
-
-def _plot(p, peaks, path: Path, _unused=None) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from pantograph_fmu.model import receptance
-
-    f = np.linspace(0.5, 25.0, 2000)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.semilogy(f, np.abs(receptance(p, f)), label="|R1| (Eq. 27)")
-    for fp in peaks:
-        ax.axvline(fp, color="0.6", ls="--", lw=0.8)
-        ax.annotate(f"{fp:.2f} Hz", (fp, abs(receptance(p, fp))), textcoords="offset points",
-                    xytext=(5, 5))
-    for ft in (6.5, 10.0):
-        ax.axvline(ft, color="C3", ls=":", lw=0.8)
-    ax.plot([], [], color="C3", ls=":", label="test peaks 6.5 / 10 Hz")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("|R1| (m/N)")
-    ax.set_title(f"Head receptance: m1+plate={p.m1 + p.plate_mass:g} kg, m2={p.m2:g} kg, "
-                 f"m3={p.m3:g} kg, k2={p.k2:g} N/m", fontsize=9)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    path = Path(path)
-    try:
-        fig.savefig(path, dpi=120, bbox_inches="tight")
-    except OSError as exc:
-        raise InputError(f"--plot: cannot write {path} ({exc.strerror})") from None
-    finally:
-        plt.close(fig)
-    return path
 
 
 def table_receptance(r: dict) -> str:

@@ -109,17 +109,17 @@ def _cell(x: dict, k: str) -> str:
 
 
 def table_sweep(r: dict) -> str:
-    from orchestrator.workflows.sweep import SPEED_KEY, _fmt_value, _short
+    from orchestrator.workflows.sweep import SPEED_KEY, format_value, short_key
 
     others = [k for k in r["swept"] if k != SPEED_KEY]
     conv = any("converged" in x for x in r["runs"])
-    head = [_short(k) for k in others] + ["km/h", "mean N", "std N", "stat max", "stat min",
+    head = [short_key(k) for k in others] + ["km/h", "mean N", "std N", "stat max", "stat min",
                                           "max N", "min N", "loss %", "uplift mm", "checks"]
     if conv:
         head.append("converged")
     rows = []
     for x in r["runs"]:
-        vals = [_fmt_value(x["values"].get(k)) for k in others] + [f"{x['speed_kmh']:g}"]
+        vals = [format_value(x["values"].get(k)) for k in others] + [f"{x['speed_kmh']:g}"]
         if x.get("status") != "completed":
             rows.append(vals + ["failed"] + [""] * (len(head) - len(vals) - 1))
             continue

@@ -1,7 +1,10 @@
-"""The plots a railway engineer expects in a run folder (PNG, no display needed).
+"""Every plot pcsim draws (PNG, no display needed): a run folder's, a sweep's, the
+validation table's, the calibration report's and the pantograph's receptance.
 
-Each function draws one figure, saves it and closes it, so a long batch of runs does not
-accumulate open figures. Limits drawn are those of :mod:`orchestrator.results.stats` (SPEC Table 7).
+Each figure is a :class:`matplotlib.figure.Figure` on its own Agg canvas, not a pyplot
+figure: no global backend is switched (a user's interactive session keeps its own), nothing
+stays registered after saving, so a long batch of runs accumulates no open figures. Limits
+drawn are those of :mod:`orchestrator.results.stats` (SPEC Table 7).
 """
 
 from __future__ import annotations
@@ -11,14 +14,14 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
-# Before pyplot is imported: runs happen on servers and in CI without a display, and the
-# PNG files are the product.
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from orchestrator.results.stats import (  # noqa: E402
+from orchestrator.results.stats import (
+    EN50119_MEAN_LIMIT_ABOVE_KMH,
+    EN50119_MEAN_MAX_N,
     EN50119_STAT_MAX_N,
     EN50119_STAT_MIN_N,
     UIC799_UPLIFT_MAX_MM,
@@ -29,19 +32,27 @@ if TYPE_CHECKING:
     from orchestrator.coupling import RunResult, RunSetup
 
 __all__ = ["plot_contact_force", "plot_contact_forces", "plot_uplift", "plot_force_histogram",
-           "file_safe", "write_plots"]
+           "write_plots", "plot_sweep", "plot_range_positions", "plot_calibration_series",
+           "plot_residual_spectrum", "plot_mean_force_against_speed", "plot_receptance",
+           "save_figure", "file_safe"]
 
 _DPI = 150
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
 _WINDOW_STYLE = {"color": "tab:green", "alpha": 0.10}
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def _figure(**kwargs) -> Figure:
+    """A figure (``Figure``'s arguments) drawn on its own Agg canvas."""
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_figure(fig: Figure, path: Path, dpi: float = _DPI, **kwargs) -> Path:
+    """Write ``fig`` to ``path`` (PNG at ``dpi``; further ``savefig`` arguments in
+    ``kwargs``) and return the path."""
     path = Path(path)
-    try:
-        fig.savefig(path, dpi=_DPI)
-    finally:
-        plt.close(fig)
+    fig.savefig(path, dpi=dpi, **kwargs)
     return path
 
 
@@ -114,7 +125,8 @@ def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float
                np.asarray(ff, dtype=float)) for n, x, f, ff in traces]
     x_lo = min(float(np.nanmin(x)) for _, x, _, _ in traces)
     x_hi = max(float(np.nanmax(x)) for _, x, _, _ in traces)
-    fig, ax = plt.subplots(figsize=(12, 5), layout="constrained")
+    fig = _figure(figsize=(12, 5), layout="constrained")
+    ax = fig.subplots()
     ax.axvspan(*window_m, **_WINDOW_STYLE, label=f"evaluation window "
                f"{window_m[0]:g}-{window_m[1]:g} m")
     supports = _span_boundaries(span_m, x_lo, x_hi)
@@ -156,7 +168,7 @@ def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float
     ax.grid(True, axis="y", alpha=0.3)
     # Below the axes: inside, it would hide the 350 N line or the force peaks.
     fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m: np.ndarray,
@@ -195,10 +207,11 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     x_m = np.asarray(x_m, dtype=float)
     uplift_mm = np.asarray(uplift_mm, dtype=float).reshape(x_m.size, -1)
     support_x_m = np.atleast_1d(np.asarray(support_x_m, dtype=float))
-    fig, ax = plt.subplots(figsize=(12, 5), layout="constrained")
+    fig = _figure(figsize=(12, 5), layout="constrained")
+    ax = fig.subplots()
     if window_m is not None and not time_axis:
         ax.axvspan(*window_m, **_WINDOW_STYLE, label="evaluation window")
-    colours = plt.cm.viridis(np.linspace(0.0, 0.9, support_x_m.size))
+    colours = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.9, support_x_m.size))
     for j, (xs, c) in enumerate(zip(support_x_m, colours)):
         inside = window_m is None or window_m[0] <= xs <= window_m[1]
         ax.plot(x_m, uplift_mm[:, j], color=c, linewidth=1.4 if inside else 0.7,
@@ -220,7 +233,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     # Below the axes, as for the force: inside, it would hide the 120 mm line.
     fig.legend(loc="outside lower center", ncol=4 if support_x_m.size > 6 else 2, fontsize=8,
                frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
@@ -249,7 +262,8 @@ def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
     """
     f = np.asarray(force_N_in_window, dtype=float)
     mean, std = float(stats["mean_N"]), float(stats["std_N"])
-    fig, ax = plt.subplots(figsize=(9, 5), layout="constrained")
+    fig = _figure(figsize=(9, 5), layout="constrained")
+    ax = fig.subplots()
     ax.hist(f, bins=bins, density=True, color="tab:blue", alpha=0.55, edgecolor="white",
             linewidth=0.4, label=f"force samples (n = {f.size})")
     if std > 0:
@@ -271,7 +285,7 @@ def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
     ax.set_title(f"{title}\nσ = {std:.1f} N")
     ax.grid(True, alpha=0.3)
     fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def write_plots(run_dir: Path, setup: RunSetup, r: RunResult, summary: dict) -> list[str]:
@@ -309,3 +323,255 @@ def write_plots(run_dir: Path, setup: RunSetup, r: RunResult, summary: dict) -> 
         w = (x >= setup.window_m[0]) & (x <= setup.window_m[1])
         files.append(plot_force_histogram(run_dir / fname, Ff[w], st, title=t))
     return [str(Path(f).name) for f in files]
+
+
+def plot_sweep(path: Path, groups: dict[str, list[dict]], title: str) -> Path:
+    """A sweep's figures against speed: mean, statistical max and min, std, support uplift
+    and loss of contact, one line per group of points; the EN 50119 and UIC 799 limits
+    drawn in, points failing a criterion ringed in red, failed runs marked at the bottom,
+    and where the statistical minimum first reaches 0 N (loss of contact predicted) marked
+    on every panel.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    groups : dict
+        Label (the values the points of a line share; ``""`` for a sweep over speed alone,
+        drawn without a key of lines) -> its points: summary rows with ``speed_kmh``,
+        ``status``, the :data:`~orchestrator.results.stats.STAT_KEYS` figures and
+        ``failed_criteria`` (names of the criteria that failed) when completed.
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    speeds = [r["speed_kmh"] for rs in groups.values() for r in rs]
+    lo, hi = (min(speeds), max(speeds)) if speeds else (0.0, 1.0)
+    fig = _figure(figsize=(12, 8))
+    axs = fig.subplots(2, 2, sharex=True)
+    (a_force, a_std), (a_up, a_loss) = axs
+    colors = matplotlib.rcParams["axes.prop_cycle"].by_key()["color"]
+    ring = dict(marker="o", s=120, facecolors="none", edgecolors="tab:red", linewidths=1.6,
+                zorder=5)
+    ringed = (("mean contact", "mean_N", a_force), ("maximum", "stat_max_N", a_force),
+              ("minimum", "stat_min_N", a_force), ("uplift", "uplift_support_max_mm", a_up))
+    group_handles, any_failed_run = [], False
+    for gi, (lab, rs) in enumerate(groups.items()):
+        c = colors[gi % len(colors)]
+        rs = sorted(rs, key=lambda r: r["speed_kmh"])
+        ok = [r for r in rs if r.get("status") == "completed"]
+        v = [r["speed_kmh"] for r in ok]
+
+        def col(k, ok=ok):
+            return [r[k] for r in ok]
+
+        a_force.plot(v, col("mean_N"), "-o", color=c, ms=4)
+        a_force.plot(v, col("stat_max_N"), "--^", color=c, ms=4)
+        a_force.plot(v, col("stat_min_N"), ":v", color=c, ms=4)
+        a_std.plot(v, col("std_N"), "-o", color=c, ms=4)
+        a_up.plot(v, col("uplift_support_max_mm"), "-o", color=c, ms=4)
+        a_loss.plot(v, col("loss_of_contact_pct"), "-o", color=c, ms=4)
+        group_handles.append(Line2D([], [], color=c, marker="o", ms=4, label=lab or "points"))
+        for r in ok:  # ring each statistic that fails its limit
+            crit = r.get("failed_criteria") or []
+            for word, key, ax in ringed:
+                if any(word in n for n in crit):
+                    ax.scatter([r["speed_kmh"]], [r[key]], **ring)
+        lost = [r["speed_kmh"] for r in ok if r["stat_min_N"] <= EN50119_STAT_MIN_N]
+        if lost:
+            x0 = min(lost)
+            for ax in axs.flat:
+                if len(groups) == 1:
+                    ax.axvspan(x0, hi, color="tab:red", alpha=0.07, lw=0)
+                ax.axvline(x0, color=c, linestyle="-.", linewidth=1.0, alpha=0.9)
+            a_loss.text(x0, 0.97 - 0.06 * gi, f" loss of contact from {x0:g} km/h ",
+                        transform=a_loss.get_xaxis_transform(), color=c, fontsize=8,
+                        ha="right", va="top")
+        bad = [r["speed_kmh"] for r in rs if r.get("status") != "completed"]
+        if bad:
+            any_failed_run = True
+            for ax in axs.flat:
+                ax.scatter(bad, [0.0] * len(bad), marker="X", s=80, color=c,
+                           edgecolors="black", zorder=6)
+    a_force.axhline(EN50119_STAT_MAX_N, **_LIMIT_STYLE)
+    a_force.axhline(EN50119_STAT_MIN_N, **dict(_LIMIT_STYLE, linestyle="-."))
+    if hi > EN50119_MEAN_LIMIT_ABOVE_KMH:
+        a_force.hlines(EN50119_MEAN_MAX_N, max(lo, EN50119_MEAN_LIMIT_ABOVE_KMH), hi,
+                       **dict(_LIMIT_STYLE, linestyle=":"))
+    a_up.axhline(UIC799_UPLIFT_MAX_MM, **_LIMIT_STYLE,
+                 label=f"UIC 799: uplift < {UIC799_UPLIFT_MAX_MM:g} mm")
+    k = dict(color="0.3", ms=4)
+    styles = [Line2D([], [], linestyle="-", marker="o", label="mean", **k),
+              Line2D([], [], linestyle="--", marker="^", label="stat. max (mean + 3σ)", **k),
+              Line2D([], [], linestyle=":", marker="v", label="stat. min (mean − 3σ)", **k),
+              Line2D([], [], **_LIMIT_STYLE, label=f"EN 50119: stat. max < "
+                     f"{EN50119_STAT_MAX_N:g} N"),
+              Line2D([], [], **dict(_LIMIT_STYLE, linestyle="-."),
+                     label=f"EN 50119: stat. min > {EN50119_STAT_MIN_N:g} N"),
+              Line2D([], [], **dict(_LIMIT_STYLE, linestyle=":"),
+                     label=f"EN 50119: mean < {EN50119_MEAN_MAX_N:g} N (above "
+                     f"{EN50119_MEAN_LIMIT_ABOVE_KMH:g} km/h)"),
+              Line2D([], [], linestyle="none", marker="o", markerfacecolor="none",
+                     markeredgecolor="tab:red", ms=9, label="criterion fails")]
+    if any_failed_run:
+        styles.append(Line2D([], [], linestyle="none", marker="X", color="0.3",
+                             markeredgecolor="black", ms=8, label="run failed"))
+    lo_y, hi_y = a_force.get_ylim()  # headroom above the lines for the key
+    a_force.set_ylim(lo_y, hi_y + 0.45 * (hi_y - lo_y))
+    a_force.legend(handles=styles, fontsize=7, loc="upper left", ncol=2, framealpha=0.9)
+    if any(groups):
+        a_std.legend(handles=group_handles, fontsize=7, loc="best")
+    a_up.legend(fontsize=7, loc="best")
+    a_force.set_ylabel("contact force (N), low-pass")
+    a_std.set_ylabel("standard deviation (N)")
+    a_up.set_ylabel("uplift at the registration arms (mm)")
+    a_loss.set_ylabel("loss of contact (% of samples)")
+    for ax in axs[1]:
+        ax.set_xlabel("speed (km/h)")
+    for ax in axs.flat:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"{title}: dash-dot line and red band where the statistical minimum "
+                 "reaches 0 N (loss of contact)", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_range_positions(path: Path, points: list[tuple[str, float, bool]],
+                         title: str) -> Path:
+    """Quantities as points against their ranges, each range normalised to [0, 1] (a grey
+    bar), top to bottom in the order given.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    points : list of (label, position, in_range)
+        The label on the y axis, the result's position in its range (0 = low end, 1 = high
+        end; outside the bar when out of range) and whether it is in range (green, else red).
+    title : str
+        Figure title.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    n = max(len(points), 1)
+    fig = _figure(figsize=(8.5, 0.28 * n + 1.4))
+    ax = fig.subplots()
+    for i, (_, pos, in_range) in enumerate(points):
+        y = n - 1 - i
+        ax.plot([0, 1], [y, y], color="0.75", lw=6, solid_capstyle="butt")
+        ax.plot([pos], [y], "o", color="tab:green" if in_range else "tab:red", ms=6)
+    ax.set_yticks(range(n - 1, n - 1 - len(points), -1))
+    ax.set_yticklabels([label for label, _, _ in points], fontsize=7)
+    ax.axvline(0, color="0.5", lw=0.5)
+    ax.axvline(1, color="0.5", lw=0.5)
+    ax.set_xlabel("position in the range (0 = low end, 1 = high end; grey bar = range)")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=110)
+
+
+def plot_calibration_series(path: Path, runs, before, after, what: str) -> Path:
+    """One panel per measured run against position: the measured force and the model's
+    before and after calibration (``what="force"``), or the residual before and after
+    (``what="residual"``).
+
+    ``runs``: the measured runs (``label``, ``speed_kmh``); ``before``, ``after``: the model
+    aligned with each run (``x_m``, ``measured_N``, ``model_N``, ``residual_N``), as
+    :mod:`orchestrator.workflows.calibration` aligns them."""
+    n = len(runs)
+    fig = _figure(figsize=(10, 2.6 * n + 0.6))
+    axes = fig.subplots(n, 1, squeeze=False)
+    for ax, run, b, a in zip(axes[:, 0], runs, before, after):
+        if what == "force":
+            ax.plot(b.x_m, b.measured_N, color="k", lw=0.8, label="measurement")
+            ax.plot(b.x_m, b.model_N, color="tab:red", lw=0.8, label="model before")
+            ax.plot(a.x_m, a.model_N, color="tab:blue", lw=0.8, label="model after")
+            ax.set_ylabel("contact force (N)")
+        else:
+            ax.plot(b.x_m, b.residual_N, color="tab:red", lw=0.7, label="before")
+            ax.plot(a.x_m, a.residual_N, color="tab:blue", lw=0.7, label="after")
+            ax.axhline(0, color="k", lw=0.5)
+            ax.set_ylabel("measured - model (N)")
+        ax.set_title(f"{run.label}, {run.speed_kmh:g} km/h", fontsize=9)
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("position (m)")
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=110)
+
+
+def plot_residual_spectrum(path: Path, runs, before, after) -> Path:
+    """The residual's power spectral density (Welch) of each run before and after
+    calibration, up to 1.5 times the run's low-pass cut-off (or Nyquist without one).
+    Arguments as for :func:`plot_calibration_series` (with ``lowpass_hz`` of each run and
+    ``t_s`` of each aligned series)."""
+    from scipy.signal import welch
+
+    fig = _figure(figsize=(8, 4))
+    ax = fig.subplots()
+    for run, b, a in zip(runs, before, after):
+        fs = 1.0 / float(np.median(np.diff(b.t_s)))
+        nper = min(len(b.t_s), int(4 * fs))
+        f, pb = welch(b.residual_N, fs=fs, nperseg=nper)
+        _, pa = welch(a.residual_N, fs=fs, nperseg=nper)
+        top = run.lowpass_hz * 1.5 if run.lowpass_hz > 0 else fs / 2
+        k = f <= top
+        ax.semilogy(f[k], pb[k], lw=0.9, label=f"{run.speed_kmh:g} km/h before")
+        ax.semilogy(f[k], pa[k], lw=0.9, ls="--", label=f"{run.speed_kmh:g} km/h after")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("residual PSD (N^2/Hz)")
+    ax.set_title("Residual spectrum (Welch)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=110)
+
+
+def plot_mean_force_against_speed(path: Path, rows: list[dict]) -> Path:
+    """The mean contact force against speed: measured, and the model's before and after
+    calibration (``rows``: ``speed_kmh``, ``measured_mean_N``, ``before_mean_N``,
+    ``after_mean_N``)."""
+    fig = _figure(figsize=(6, 4))
+    ax = fig.subplots()
+    v = [r["speed_kmh"] for r in rows]
+    ax.plot(v, [r["measured_mean_N"] for r in rows], "ko", label="measurement")
+    ax.plot(v, [r["before_mean_N"] for r in rows], "s", color="tab:red", mfc="none",
+            label="model before")
+    ax.plot(v, [r["after_mean_N"] for r in rows], "^", color="tab:blue", mfc="none",
+            label="model after")
+    ax.set_xlabel("speed (km/h)")
+    ax.set_ylabel("mean contact force (N)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save_figure(fig, path, dpi=110)
+
+
+def plot_receptance(path: Path, p, peaks) -> Path:
+    """The head receptance |R1| of the 3-DOF pantograph ``p`` (a
+    :class:`pantograph_fmu.model.PantographParams`) from 0.5 to 25 Hz, its ``peaks`` (Hz)
+    marked, beside the test's 6.5 and 10 Hz peaks."""
+    from pantograph_fmu.model import receptance
+
+    f = np.linspace(0.5, 25.0, 2000)
+    fig = _figure(figsize=(7, 4))
+    ax = fig.subplots()
+    ax.semilogy(f, np.abs(receptance(p, f)), label="|R1| (Eq. 27)")
+    for fp in peaks:
+        ax.axvline(fp, color="0.6", ls="--", lw=0.8)
+        ax.annotate(f"{fp:.2f} Hz", (fp, abs(receptance(p, fp))), textcoords="offset points",
+                    xytext=(5, 5))
+    for ft in (6.5, 10.0):
+        ax.axvline(ft, color="C3", ls=":", lw=0.8)
+    ax.plot([], [], color="C3", ls=":", label="test peaks 6.5 / 10 Hz")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|R1| (m/N)")
+    ax.set_title(f"Head receptance: m1+plate={p.m1 + p.plate_mass:g} kg, m2={p.m2:g} kg, "
+                 f"m3={p.m3:g} kg, k2={p.k2:g} N/m", fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    return save_figure(fig, path, dpi=120, bbox_inches="tight")

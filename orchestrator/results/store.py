@@ -38,8 +38,8 @@ import numpy as np
 
 from catenary_fe.errors import PcsimError
 
-__all__ = ["RunWriter", "make_run_dir", "write_json", "write_manifest", "read_timeseries",
-           "pantograph_names", "jsonable",
+__all__ = ["RunWriter", "make_run_dir", "write_atomic", "write_json", "write_manifest",
+           "read_timeseries", "pantograph_names", "jsonable",
            "TIMESERIES_NAME", "MANIFEST_NAME", "SCENARIO_COPY_NAME"]
 
 TIMESERIES_NAME = "timeseries.csv"
@@ -303,7 +303,7 @@ def jsonable(obj: Any) -> Any:
     raise TypeError(f"write_json: cannot store {type(obj).__name__} {obj!r}")
 
 
-def _write_atomic(path: Path, text: str) -> None:
+def write_atomic(path: Path, text: str) -> None:
     """Write a file whole or not at all: temp file in the same folder, fsync, rename."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -324,7 +324,7 @@ def write_json(path: Path, obj: Any) -> None:
     NumPy scalars and arrays, tuples and paths are converted; NaN and infinities are stored
     as ``null``.
     """
-    _write_atomic(Path(path), json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n")
+    write_atomic(Path(path), json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n")
 
 
 def _package_versions() -> dict[str, str | None]:
@@ -389,7 +389,7 @@ def write_manifest(run_dir: Path, scenario_text: str, scenario_source: str,
         The manifest as written.
     """
     run_dir = Path(run_dir)
-    _write_atomic(run_dir / SCENARIO_COPY_NAME, scenario_text)
+    write_atomic(run_dir / SCENARIO_COPY_NAME, scenario_text)
     manifest = {
         "created": datetime.now().astimezone().isoformat(timespec="seconds"),
         "command_line": list(argv),

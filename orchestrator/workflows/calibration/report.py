@@ -7,8 +7,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from orchestrator.scenario import Scenario, scenario_table
 
 # ---------------------------------------------------------------------------- scenario_out
@@ -48,83 +46,6 @@ def write_scenario_out(path: Path, sc: Scenario, effects_sec) -> Path:
     table["effects"] = fitted
     path.write_text(head + toml_text(table))
     return path
-
-
-# ---------------------------------------------------------------------------- plots
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_series(path: Path, runs, before, after, what: str) -> str:
-    plt = _plt()
-    n = len(runs)
-    fig, axes = plt.subplots(n, 1, figsize=(10, 2.6 * n + 0.6), squeeze=False)
-    for ax, run, b, a in zip(axes[:, 0], runs, before, after):
-        if what == "force":
-            ax.plot(b.x_m, b.measured_N, color="k", lw=0.8, label="measurement")
-            ax.plot(b.x_m, b.model_N, color="tab:red", lw=0.8, label="model before")
-            ax.plot(a.x_m, a.model_N, color="tab:blue", lw=0.8, label="model after")
-            ax.set_ylabel("contact force (N)")
-        else:
-            ax.plot(b.x_m, b.residual_N, color="tab:red", lw=0.7, label="before")
-            ax.plot(a.x_m, a.residual_N, color="tab:blue", lw=0.7, label="after")
-            ax.axhline(0, color="k", lw=0.5)
-            ax.set_ylabel("measured - model (N)")
-        ax.set_title(f"{run.label}, {run.speed_kmh:g} km/h", fontsize=9)
-        ax.legend(fontsize=7, loc="upper right")
-    axes[-1, 0].set_xlabel("position (m)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
-
-
-def plot_spectrum(path: Path, runs, before, after) -> str:
-    from scipy.signal import welch
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 4))
-    for run, b, a in zip(runs, before, after):
-        fs = 1.0 / float(np.median(np.diff(b.t_s)))
-        nper = min(len(b.t_s), int(4 * fs))
-        f, pb = welch(b.residual_N, fs=fs, nperseg=nper)
-        _, pa = welch(a.residual_N, fs=fs, nperseg=nper)
-        top = run.lowpass_hz * 1.5 if run.lowpass_hz > 0 else fs / 2
-        k = f <= top
-        ax.semilogy(f[k], pb[k], lw=0.9, label=f"{run.speed_kmh:g} km/h before")
-        ax.semilogy(f[k], pa[k], lw=0.9, ls="--", label=f"{run.speed_kmh:g} km/h after")
-    ax.set_xlabel("frequency (Hz)")
-    ax.set_ylabel("residual PSD (N^2/Hz)")
-    ax.set_title("Residual spectrum (Welch)")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
-
-
-def plot_mean_vs_speed(path: Path, rows: list[dict]) -> str:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6, 4))
-    v = [r["speed_kmh"] for r in rows]
-    ax.plot(v, [r["measured_mean_N"] for r in rows], "ko", label="measurement")
-    ax.plot(v, [r["before_mean_N"] for r in rows], "s", color="tab:red", mfc="none",
-            label="model before")
-    ax.plot(v, [r["after_mean_N"] for r in rows], "^", color="tab:blue", mfc="none",
-            label="model after")
-    ax.set_xlabel("speed (km/h)")
-    ax.set_ylabel("mean contact force (N)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
 
 
 # ---------------------------------------------------------------------------- report.md
@@ -240,21 +161,25 @@ def write_report_md(path: Path, result: dict, plots: dict[str, str]) -> None:
 
 def write_outputs(out_dir: Path, result: dict, fit: dict | None) -> dict[str, str]:
     """Plots (when there are time series) and report.md; calibration.json is the caller's."""
+    from orchestrator.results.plots import (
+        plot_calibration_series,
+        plot_mean_force_against_speed,
+        plot_residual_spectrum,
+    )
+
     plots: dict[str, str] = {}
     if fit is not None:
-        runs = fit["runs"]
-        plots["Measurement against model, before and after"] = plot_series(
-            out_dir / "force_before_after.png", runs, fit["aligned_before"],
-            fit["aligned_after"], "force")
-        plots["Residual before and after"] = plot_series(
-            out_dir / "residual_before_after.png", runs, fit["aligned_before"],
-            fit["aligned_after"], "residual")
-        plots["Residual spectrum"] = plot_spectrum(out_dir / "residual_spectrum.png", runs,
-                                                   fit["aligned_before"], fit["aligned_after"])
+        runs, before, after = fit["runs"], fit["aligned_before"], fit["aligned_after"]
+        plots["Measurement against model, before and after"] = plot_calibration_series(
+            out_dir / "force_before_after.png", runs, before, after, "force").name
+        plots["Residual before and after"] = plot_calibration_series(
+            out_dir / "residual_before_after.png", runs, before, after, "residual").name
+        plots["Residual spectrum"] = plot_residual_spectrum(
+            out_dir / "residual_spectrum.png", runs, before, after).name
     rows = result.get("mean_vs_speed", [])
     if rows:
-        plots["Mean force against speed"] = plot_mean_vs_speed(out_dir / "mean_vs_speed.png",
-                                                               rows)
+        plots["Mean force against speed"] = plot_mean_force_against_speed(
+            out_dir / "mean_vs_speed.png", rows).name
     write_report_md(out_dir / "report.md", result, plots)
     return plots
 

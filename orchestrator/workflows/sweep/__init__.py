@@ -151,15 +151,17 @@ class Point:
         return json.dumps(self.values, sort_keys=True)
 
     def label(self, skip: tuple[str, ...] = (SPEED_KEY,)) -> str:
-        return ", ".join(f"{_short(k)}={_fmt_value(v)}" for k, v in self.values.items()
+        return ", ".join(f"{short_key(k)}={format_value(v)}" for k, v in self.values.items()
                          if k not in skip)
 
 
-def _short(key: str) -> str:
+def short_key(key: str) -> str:
+    """A swept key's last part, as tables and labels name it (``speed_kmh``)."""
     return split_dotted_key(key)[-1]
 
 
-def _fmt_value(v: Any) -> str:
+def format_value(v: Any) -> str:
+    """A swept value as tables and labels show it (floats in ``%g``)."""
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
@@ -365,7 +367,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
                   file=sys.stderr, flush=True)
     runs = [rows[p.index] for p in points]
     # always drawn (output.plots is about the runs' own plots, which a sweep may skip)
-    plot = str(plot_sweep(out_dir / SWEEP_PNG, runs, swept, title=f"{base.name}: sweep"))
+    plot = str(_plot(out_dir / SWEEP_PNG, runs, swept, title=f"{base.name}: sweep"))
     result = dict(meta, runs=runs, resumed=n_resumed, ran=len(items),
                   failed=sum(1 for r in runs if r.get("status") != "completed"),
                   plot=plot, wall_s=time.monotonic() - t0)
@@ -437,7 +439,7 @@ def _write_files(out_dir: Path, meta: dict, state: dict, plot: str | None = None
     import csv
     import io
 
-    from orchestrator.results.store import _write_atomic, write_json
+    from orchestrator.results.store import write_atomic, write_json
 
     rows = _all_rows(state)
     write_json(out_dir / SWEEP_JSON, dict(meta, points=rows, plot=plot))
@@ -456,7 +458,7 @@ def _write_files(out_dir: Path, meta: dict, state: dict, plot: str | None = None
                 v = "; ".join(v)
             tail.append("" if v is None else (f"{v:.6g}" if isinstance(v, float) else v))
         w.writerow([r.get("index", 0) + 1, *[vals.get(k, "") for k in keys], *tail])
-    _write_atomic(out_dir / SWEEP_CSV, buf.getvalue())
+    write_atomic(out_dir / SWEEP_CSV, buf.getvalue())
 
 
 # --------------------------------------------------------------------------- progress
@@ -486,7 +488,7 @@ def progress_printer(stream=None):
             seen[0] = res
             v = res.item["values"]
             name = f"{v[SPEED_KEY]:g} km/h" + "".join(
-                f", {_short(k)}={_fmt_value(x)}" for k, x in v.items() if k != SPEED_KEY)
+                f", {short_key(k)}={format_value(x)}" for k, x in v.items() if k != SPEED_KEY)
             if not res.ok:
                 what = f"FAILED: {res.error}"
             elif res.value.get("status") != "completed":
@@ -505,113 +507,14 @@ def progress_printer(stream=None):
 
 # --------------------------------------------------------------------------- the plot
 
-def plot_sweep(path: Path, rows: list[dict], swept: list[str], title: str) -> Path:
-    """Mean, statistical max and min, std, support uplift and loss of contact against speed,
-    one line per combination of the other swept values; the EN 50119 and UIC 799 limits
-    drawn in, points failing a criterion ringed in red, failed runs marked at the bottom,
-    and where the statistical minimum first reaches 0 N (loss of contact predicted) marked
-    on every panel."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.lines import Line2D
-
-    from orchestrator.results.plots import _LIMIT_STYLE, _save
-    from orchestrator.results.stats import (EN50119_MEAN_LIMIT_ABOVE_KMH, EN50119_MEAN_MAX_N,
-                                            EN50119_STAT_MAX_N, EN50119_STAT_MIN_N,
-                                            UIC799_UPLIFT_MAX_MM)
+def _plot(path: Path, rows: list[dict], swept: list[str], title: str) -> Path:
+    """The sweep's figures against speed, one line per combination of the other swept
+    values (:func:`orchestrator.results.plots.plot_sweep` draws them)."""
+    from orchestrator.results.plots import plot_sweep
 
     others = [k for k in swept if k != SPEED_KEY]
     groups: dict[str, list[dict]] = {}
     for r in rows:
-        lab = ", ".join(f"{_short(k)}={_fmt_value(r['values'].get(k))}" for k in others)
-        groups.setdefault(lab, []).append(r)
-    speeds = [r["values"][SPEED_KEY] for r in rows]
-    lo, hi = (min(speeds), max(speeds)) if speeds else (0.0, 1.0)
-    fig, axs = plt.subplots(2, 2, figsize=(12, 8), sharex=True)
-    (a_force, a_std), (a_up, a_loss) = axs
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    ring = dict(marker="o", s=120, facecolors="none", edgecolors="tab:red", linewidths=1.6,
-                zorder=5)
-    ringed = (("mean contact", "mean_N", a_force), ("maximum", "stat_max_N", a_force),
-              ("minimum", "stat_min_N", a_force), ("uplift", "uplift_support_max_mm", a_up))
-    group_handles, any_failed_run = [], False
-    for gi, (lab, rs) in enumerate(groups.items()):
-        c = colors[gi % len(colors)]
-        rs = sorted(rs, key=lambda r: r["values"][SPEED_KEY])
-        ok = [r for r in rs if r.get("status") == "completed"]
-        v = [r["values"][SPEED_KEY] for r in ok]
-
-        def col(k, ok=ok):
-            return [r[k] for r in ok]
-
-        a_force.plot(v, col("mean_N"), "-o", color=c, ms=4)
-        a_force.plot(v, col("stat_max_N"), "--^", color=c, ms=4)
-        a_force.plot(v, col("stat_min_N"), ":v", color=c, ms=4)
-        a_std.plot(v, col("std_N"), "-o", color=c, ms=4)
-        a_up.plot(v, col("uplift_support_max_mm"), "-o", color=c, ms=4)
-        a_loss.plot(v, col("loss_of_contact_pct"), "-o", color=c, ms=4)
-        group_handles.append(Line2D([], [], color=c, marker="o", ms=4, label=lab or "points"))
-        for r in ok:  # ring each statistic that fails its limit
-            crit = r.get("failed_criteria") or []
-            for word, key, ax in ringed:
-                if any(word in n for n in crit):
-                    ax.scatter([r["values"][SPEED_KEY]], [r[key]], **ring)
-        lost = [r["values"][SPEED_KEY] for r in ok if r["stat_min_N"] <= EN50119_STAT_MIN_N]
-        if lost:
-            x0 = min(lost)
-            for ax in axs.flat:
-                if len(groups) == 1:
-                    ax.axvspan(x0, hi, color="tab:red", alpha=0.07, lw=0)
-                ax.axvline(x0, color=c, linestyle="-.", linewidth=1.0, alpha=0.9)
-            a_loss.text(x0, 0.97 - 0.06 * gi, f" loss of contact from {x0:g} km/h ",
-                        transform=a_loss.get_xaxis_transform(), color=c, fontsize=8,
-                        ha="right", va="top")
-        bad = [r["values"][SPEED_KEY] for r in rs if r.get("status") != "completed"]
-        if bad:
-            any_failed_run = True
-            for ax in axs.flat:
-                ax.scatter(bad, [0.0] * len(bad), marker="X", s=80, color=c,
-                           edgecolors="black", zorder=6)
-    a_force.axhline(EN50119_STAT_MAX_N, **_LIMIT_STYLE)
-    a_force.axhline(EN50119_STAT_MIN_N, **dict(_LIMIT_STYLE, linestyle="-."))
-    if hi > EN50119_MEAN_LIMIT_ABOVE_KMH:
-        a_force.hlines(EN50119_MEAN_MAX_N, max(lo, EN50119_MEAN_LIMIT_ABOVE_KMH), hi,
-                       **dict(_LIMIT_STYLE, linestyle=":"))
-    a_up.axhline(UIC799_UPLIFT_MAX_MM, **_LIMIT_STYLE,
-                 label=f"UIC 799: uplift < {UIC799_UPLIFT_MAX_MM:g} mm")
-    k = dict(color="0.3", ms=4)
-    styles = [Line2D([], [], linestyle="-", marker="o", label="mean", **k),
-              Line2D([], [], linestyle="--", marker="^", label="stat. max (mean + 3σ)", **k),
-              Line2D([], [], linestyle=":", marker="v", label="stat. min (mean − 3σ)", **k),
-              Line2D([], [], **_LIMIT_STYLE, label=f"EN 50119: stat. max < "
-                     f"{EN50119_STAT_MAX_N:g} N"),
-              Line2D([], [], **dict(_LIMIT_STYLE, linestyle="-."),
-                     label=f"EN 50119: stat. min > {EN50119_STAT_MIN_N:g} N"),
-              Line2D([], [], **dict(_LIMIT_STYLE, linestyle=":"),
-                     label=f"EN 50119: mean < {EN50119_MEAN_MAX_N:g} N (above "
-                     f"{EN50119_MEAN_LIMIT_ABOVE_KMH:g} km/h)"),
-              Line2D([], [], linestyle="none", marker="o", markerfacecolor="none",
-                     markeredgecolor="tab:red", ms=9, label="criterion fails")]
-    if any_failed_run:
-        styles.append(Line2D([], [], linestyle="none", marker="X", color="0.3",
-                             markeredgecolor="black", ms=8, label="run failed"))
-    lo_y, hi_y = a_force.get_ylim()  # headroom above the lines for the key
-    a_force.set_ylim(lo_y, hi_y + 0.45 * (hi_y - lo_y))
-    a_force.legend(handles=styles, fontsize=7, loc="upper left", ncol=2, framealpha=0.9)
-    if others:
-        a_std.legend(handles=group_handles, fontsize=7, loc="best")
-    a_up.legend(fontsize=7, loc="best")
-    a_force.set_ylabel("contact force (N), low-pass")
-    a_std.set_ylabel("standard deviation (N)")
-    a_up.set_ylabel("uplift at the registration arms (mm)")
-    a_loss.set_ylabel("loss of contact (% of samples)")
-    for ax in axs[1]:
-        ax.set_xlabel("speed (km/h)")
-    for ax in axs.flat:
-        ax.grid(True, alpha=0.3)
-    fig.suptitle(f"{title}: dash-dot line and red band where the statistical minimum "
-                 "reaches 0 N (loss of contact)", fontsize=10)
-    fig.tight_layout()
-    return _save(fig, path)
+        lab = ", ".join(f"{short_key(k)}={format_value(r['values'].get(k))}" for k in others)
+        groups.setdefault(lab, []).append({**r, "speed_kmh": r["values"][SPEED_KEY]})
+    return plot_sweep(path, groups, title)

@@ -91,50 +91,35 @@ def text_table(result: dict) -> str:
     return "\n".join(out)
 
 
-def plot(result: dict, path: Path) -> Path:
-    """Each quantity as a point against its range (normalised so every range is [0, 1];
-    rows without a range are left out)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = [(c["title"], r) for c in result["cases"] for r in c["rows"]
-            if r["low"] is not None and r["result"] is not None]
-    n = max(len(rows), 1)
-    fig, ax = plt.subplots(figsize=(8.5, 0.28 * n + 1.4))
-    labels = []
-    for i, (_, r) in enumerate(rows):
-        lo, hi = r["low"], r["high"]
-        width = hi - lo
-        if width <= 0:  # a single value (loss of contact 0 %): one unit of the quantity
-            width = 1.0
-        pos = (r["result"] - lo) / width
-        y = n - 1 - i
-        ax.plot([0, 1], [y, y], color="0.75", lw=6, solid_capstyle="butt")
-        ax.plot([pos], [y], "o", color="tab:green" if r["in_range"] else "tab:red", ms=6)
-        sp = "" if r["speed_kmh"] is None else f" @{r['speed_kmh']:g}"
-        labels.append(f"{r['quantity'][:38]}{sp}: {_num(r['result'], r['unit'])} {r['unit']}")
-    ax.set_yticks(range(n - 1, n - 1 - len(rows), -1))
-    ax.set_yticklabels(labels, fontsize=7)
-    ax.axvline(0, color="0.5", lw=0.5)
-    ax.axvline(1, color="0.5", lw=0.5)
-    ax.set_xlabel("position in the range (0 = low end, 1 = high end; grey bar = range)")
-    ax.set_title("pcsim validate: " + ", ".join(c["title"] for c in result["cases"]),
-                 fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+def range_points(result: dict) -> list[tuple[str, float, bool]]:
+    """Each row with a range and a result as (label, position in its range, in range), for
+    :func:`orchestrator.results.plots.plot_range_positions`; a range of a single value
+    (loss of contact 0 %) is taken one unit of the quantity wide."""
+    out = []
+    for c in result["cases"]:
+        for r in c["rows"]:
+            if r["low"] is None or r["result"] is None:
+                continue
+            lo, hi = r["low"], r["high"]
+            width = hi - lo
+            if width <= 0:
+                width = 1.0
+            sp = "" if r["speed_kmh"] is None else f" @{r['speed_kmh']:g}"
+            out.append((f"{r['quantity'][:38]}{sp}: {_num(r['result'], r['unit'])} {r['unit']}",
+                        (r["result"] - lo) / width, bool(r["in_range"])))
+    return out
 
 
 def write_outputs(result: dict[str, Any], out_dir: Path) -> dict[str, str]:
     import json
+
+    from orchestrator.results.plots import plot_range_positions
 
     out_dir.mkdir(parents=True, exist_ok=True)
     md = out_dir / "validation.md"
     md.write_text(markdown(result))
     js = out_dir / "validation.json"
     js.write_text(json.dumps(result, indent=2) + "\n")
-    png = plot(result, out_dir / "validation.png")
+    png = plot_range_positions(out_dir / "validation.png", range_points(result),
+                               "pcsim validate: " + ", ".join(c["title"] for c in result["cases"]))
     return {"markdown": str(md), "json": str(js), "png": str(png)}
