@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.coupling import RunSetup, columns_for, prepare, run_cosim, run_monolithic
@@ -254,7 +254,8 @@ def _release(fmu, fmu_pool) -> None:
 def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Path | None = None,
                 fmu_override: str | None = None, show_progress: bool = True,
                 argv: list[str] | None = None, reference: bool = False,
-                fmu_pool=None) -> dict[str, Any]:
+                fmu_pool=None,
+                progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
     """Run a study and write its run folder; returns the summary (also in summary.json).
 
     Every input problem (scenario sizing, FMU file, mapping and parameter checks, FMU
@@ -264,10 +265,16 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
     :class:`~orchestrator.interrupts.Terminated`) keeps its rows and a summary.json whose
     status says so (``"failed"`` with the error and where it happened, ``"interrupted"``
     with the signal). With ``fmu_pool`` the FMU comes from (and goes back to) that pool,
-    loaded once per process (sweeps)."""
+    loaded once per process (sweeps).
+
+    ``progress(done, total)`` is called as the run goes with the macro steps done and
+    their total (an exception it raises ends the run as any other would, the rows so far
+    kept); without it, ``show_progress`` shows a tqdm bar on stderr when that is a
+    terminal."""
     from datetime import datetime
 
     from orchestrator.coupling.effects import active_effects
+    from orchestrator.progress import ProgressBar
     from orchestrator.results.plots import write_plots
     from orchestrator.results.store import RunWriter, make_run_dir, write_json, write_manifest
     from orchestrator.results.summary import summarize
@@ -310,8 +317,10 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
                         "started": datetime.now().astimezone().isoformat(timespec="seconds"),
                         "simulated_end_s": setup.t_end_s})
             n_macro = int(round(setup.t_end_s / sc.simulation.macro_step_s))
-            bar = _progress(n_macro, show_progress,
-                            f"{sc.name} {setup.kin.speed_m_s * 3.6:.0f} km/h")
+            bar = None
+            if progress is None and show_progress and sys.stderr.isatty():
+                bar = progress = ProgressBar(f"{sc.name} {setup.kin.speed_m_s * 3.6:.0f} km/h")
+            steps = None if progress is None else (lambda n: progress(n, n_macro))
             with RunWriter(run_dir, columns_for(setup)) as writer:
                 def sink(block):
                     writer.append_block(block)
@@ -319,10 +328,10 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
 
                 try:
                     if reference:
-                        r = run_monolithic(setup, sink=sink, progress=bar.update_to)
+                        r = run_monolithic(setup, sink=sink, progress=steps)
                     else:
                         r = run_cosim(setup, port, z_offset_m=z_off, sink=sink,
-                                      progress=bar.update_to, source=source)
+                                      progress=steps, source=source)
                     summary = summarize(setup, r)
                     if active_effects(sc.effects):
                         summary["effects"] = active_effects(sc.effects)
@@ -331,12 +340,14 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
                     if sc.output.plots:
                         summary["plots"] = write_plots(run_dir, setup, r, summary)
                 except (KeyboardInterrupt, PcsimError) as exc:
-                    bar.close()
+                    if bar is not None:
+                        bar.close()
                     writer.flush()
                     _write_end_summary(run_dir, base, writer, exc)
                     raise
                 finally:
-                    bar.close()
+                    if bar is not None:
+                        bar.close()
         finally:
             for f in (fmu if isinstance(fmu, list) else [fmu]):
                 if f is not None:
@@ -362,33 +373,6 @@ def _write_end_summary(run_dir: Path, base: dict, writer, exc: BaseException) ->
         write_json(run_dir / "summary.json", out)
     except OSError:  # the disk that failed the run may fail this too; the error still shows
         pass
-
-
-class _Bar:
-    """tqdm on stderr (nothing when disabled), fed with absolute step counts."""
-
-    def __init__(self, total: int, enabled: bool, desc: str):
-        self._t = None
-        if enabled:
-            from tqdm import tqdm
-
-            self._t = tqdm(total=total, desc=desc, unit="step", file=sys.stderr,
-                           mininterval=0.5, leave=False)
-        self._n = 0
-
-    def update_to(self, n: int) -> None:
-        if self._t is not None:
-            self._t.update(n - self._n)
-            self._n = n
-
-    def close(self) -> None:
-        if self._t is not None:
-            self._t.close()
-            self._t = None
-
-
-def _progress(total: int, enabled: bool, desc: str) -> _Bar:
-    return _Bar(total, enabled and sys.stderr.isatty(), desc)
 
 
 __all__ = ["execute_run", "check_run_inputs", "resolve_fmu", "ensure_builtin",

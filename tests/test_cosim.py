@@ -200,21 +200,19 @@ def test_pcsim_run_json_and_run_folder(run_cli, tmp_path):
     assert man["scenario"]["overrides"] == {"catenary.element_length_m": 0.25}
 
 
-def test_interrupted_run_keeps_what_it_computed(quick_paper, tmp_path, monkeypatch):
-    import orchestrator.run as runmod
+def test_interrupted_run_keeps_what_it_computed(quick_paper, tmp_path):
+    seen = []
 
-    calls = {"n": 0}
-    real = runmod._Bar.update_to
-
-    def interrupt(self, n):
-        calls["n"] += 1
-        real(self, n)
-        if n >= 1500:
+    def interrupt(done, total):
+        seen.append((done, total))
+        if done >= 1500:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(runmod._Bar, "update_to", interrupt)
     with pytest.raises(KeyboardInterrupt):
-        execute_run(quick_paper, out_parent=tmp_path, show_progress=False)
+        execute_run(quick_paper, out_parent=tmp_path, show_progress=False, progress=interrupt)
+    # the steps done grow towards one total, the run's macro steps
+    (total,) = {n for _, n in seen}
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen) and 1500 <= seen[-1][0] < total
     (run_dir,) = list(tmp_path.iterdir())
     ts = read_timeseries(run_dir / "timeseries.csv")
     assert len(ts["t_s"]) >= 1500
@@ -294,17 +292,15 @@ def test_paper_370_kmh_targets(paper_scenario, tmp_path):
     assert static_mm < r["uplift_support_max_mm"] < 1e3 * sc.catenary.encumbrance_m
 
 
-def test_failed_run_leaves_rows_and_a_failed_summary(quick_paper, tmp_path, monkeypatch):
-    import orchestrator.run as runmod
+def test_failed_run_leaves_rows_and_a_failed_summary(quick_paper, tmp_path):
     from catenary_fe.errors import ModelError
 
-    def fail(self, n):
-        if n >= 1000:
+    def fail(done, total):
+        if done >= 1000:
             raise ModelError("simulated failure in the stepper")
 
-    monkeypatch.setattr(runmod._Bar, "update_to", fail)
     with pytest.raises(ModelError):
-        execute_run(quick_paper, out_parent=tmp_path, show_progress=False)
+        execute_run(quick_paper, out_parent=tmp_path, show_progress=False, progress=fail)
     (run_dir,) = list(tmp_path.iterdir())
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["status"] == "failed" and "simulated failure" in summary["error"]
