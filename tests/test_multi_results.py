@@ -15,10 +15,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orchestrator.results import plots
 from orchestrator.coupling import (PANTOGRAPH_COLUMNS, PantographRun, RunResult, RunSetup,
                                    columns_for, prepare, run_monolithic)
-from orchestrator.run import FORCE_KEYS, run_warnings, summarize, write_plots
+from orchestrator.results import plots
+from orchestrator.results.plots import write_plots
+from orchestrator.results.stats import FORCE_KEYS
+from orchestrator.results.summary import run_warnings, summarize
 
 WINDOW_M = (100.0, 200.0)  # spans 3-4: the base run goes on to 255 m, past it
 NAMES = ("leading", "trailing")
@@ -274,14 +276,14 @@ def test_convergence_is_compared_per_pantograph(base, pair):
 def captured(monkeypatch):
     """Every figure write_plots saves: {file name: [line labels]}."""
     seen = {}
-    save = plots._save
+    save = plots.save_figure
 
-    def spy(fig, path):
+    def spy(fig, path, **kwargs):
         seen[path.name] = [ln.get_label() for ax in fig.axes for ln in ax.get_lines()
                            if not ln.get_label().startswith("_")]
-        return save(fig, path)
+        return save(fig, path, **kwargs)
 
-    monkeypatch.setattr(plots, "_save", spy)
+    monkeypatch.setattr(plots, "save_figure", spy)
     return seen
 
 
