@@ -157,7 +157,7 @@ class BenchPanto3DOF(Fmi2Slave):
 def build_pythonfmu(out: Path) -> Path:
     from pythonfmu.builder import FmuBuilder
 
-    script = out / "bench_panto3dof_slave.py"  # a name no host module has (FMI_NOTES)
+    script = out / "bench_panto3dof_slave.py"  # a name no host module has (fmi_notes.md)
     script.write_text(textwrap.dedent(_SLAVE))
     return Path(FmuBuilder.build_FMU(script, dest=out))
 

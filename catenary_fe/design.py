@@ -1,4 +1,4 @@
-"""Dropper design of a simple catenary span (SPEC section 1, paper section 2).
+"""Dropper design of a simple catenary span (docs/references/paper.md, section 2).
 
 Pure functions of the span geometry and wire loads. Sign conventions: sags ``c_i`` (messenger)
 and presags ``d_i`` (contact wire) are positive downward; loads ``F_i`` are the tensions the
@@ -70,7 +70,8 @@ def messenger_sag(x_m, span_m, w_m_N_m, T_m_N, loads_N) -> tuple[np.ndarray, flo
 
 
 def design_droppers(cat: CatenaryParams) -> DropperDesign:
-    """Dropper loads, messenger sag and lengths from the design formulas of SPEC section 1."""
+    """Dropper loads, messenger sag and lengths from the design formulas (Eqs. 7-21 of
+    docs/references/paper.md, section 2)."""
     g = cat.gravity_m_s2
     x = np.asarray(cat.dropper_x_m, dtype=float)
     w_c = cat.contact_wire.mass_per_length_kg_m * g

@@ -58,7 +58,7 @@ class WireParams:
 
 @dataclass(frozen=True)
 class CatenaryParams:
-    """A simple stitchless catenary of identical spans (SPEC sections 1 and 2)."""
+    """A simple stitchless catenary of identical spans (docs/references/paper.md, sections 2-3)."""
 
     span_m: float = _f(unit="m", doc="Span length between two supports.", check="positive")
     dropper_x_m: tuple[float, ...] = _f(unit="m", doc="Dropper positions from the span's first "

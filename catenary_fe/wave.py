@@ -1,4 +1,4 @@
-"""The wave-propagation test of the paper (section 3.3, SPEC section 2).
+"""The wave-propagation test of the paper (docs/references/paper.md, section 3.3).
 
 A short force pulse hits the middle of the contact wire; displacement histories at three
 probes give the arrival time of the pulse at each, and the speed is the probe distance over

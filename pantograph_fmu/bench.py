@@ -1,4 +1,4 @@
-"""Simulated following-performance test (paper section 4.2, Figs. 14-15; SPEC section 3).
+"""Simulated following-performance test (docs/references/paper.md, section 4.4, Figs. 14-15).
 
 An actuator above the head moves with a prescribed displacement ``u(t)`` (m, upward) and
 pushes on the head through a contact spring ``k_s`` (50 kN/m). The FMU itself is driven
@@ -37,8 +37,8 @@ from scipy import signal
 from .fmi_driver import FmuPantograph
 from .model import PantographParams
 
-CONTACT_STIFFNESS_N_M = 50_000.0  # SPEC 3: the test's contact spring
-STATIC_FORCE_N = 175.0  # SPEC 3: static force on m3 in the test
+CONTACT_STIFFNESS_N_M = 50_000.0  # paper section 4.4: the test's contact spring
+STATIC_FORCE_N = 175.0  # paper section 4.4: static force on m3 in the test
 
 
 @dataclass(frozen=True)
@@ -53,8 +53,8 @@ class BenchCase:
         return f"{self.freq_hz:g} Hz / {self.amplitude_m * 1e3:g} mm"
 
 
-# SPEC section 3 (Fig. 14, 15): the four cases of the test.
-SPEC_CASES = (BenchCase(0.5, 0.040), BenchCase(6.5, 0.002), BenchCase(9.5, 0.0005),
+# docs/references/paper.md, section 4.4 (Fig. 15): the four cases of the test.
+PAPER_CASES = (BenchCase(0.5, 0.040), BenchCase(6.5, 0.002), BenchCase(9.5, 0.0005),
               BenchCase(10.0, 0.0009))
 
 

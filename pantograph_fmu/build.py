@@ -2,7 +2,8 @@
 
 The build runs PythonFMU's CLI in a subprocess: the builder imports the slave script to read
 its variables, and a slave module left in this process's ``sys.modules`` would later shadow
-the FMU's own copy when the FMU is loaded here (FMI_NOTES).
+the FMU's own copy when the FMU is loaded here (docs/references/fmi_notes.md, "Slave module
+names are global").
 """
 
 from __future__ import annotations

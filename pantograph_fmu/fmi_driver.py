@@ -1,9 +1,9 @@
 """A small fmpy driver for pantograph FMUs (ours or any with the same variable names).
 
 Used by the bench test and the tests; the co-simulation master in ``orchestrator`` may use its
-own. Follows FMI_NOTES: the low-level ``FMU2Slave``, preallocated ctypes arrays for the
-per-step set/get, ``noSetFMUStatePriorToCurrentPoint=False`` so steps can be rolled back, and
-time as ``t0 + k*h`` from a step counter.
+own. Follows docs/references/fmi_notes.md: the low-level ``FMU2Slave``, preallocated ctypes
+arrays for the per-step set/get, ``noSetFMUStatePriorToCurrentPoint=False`` so steps can be
+rolled back, and time as ``t0 + k*h`` from a step counter.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Parameter identification of the 3-DOF pantograph (paper section 4.3, SPEC section 3).
+"""Parameter identification of the 3-DOF pantograph (docs/references/paper.md, section 4.3).
 
 Design variables m1, m2, k2, m3 (Table 4 levels), the others fixed (c1 = 30, c2 = 0,
 c3 = 64.9 N*s/m, k1 = 12 340 N/m, k3 = 0). Objective: ``Y = |f1 - 6.5| + |f2 - 10.0|`` (Hz)

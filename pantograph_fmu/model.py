@@ -1,4 +1,4 @@
-"""The 3-DOF lumped pantograph (paper section 4, SPEC section 3) as plain NumPy.
+"""The 3-DOF lumped pantograph (docs/references/paper.md, section 4.2) as plain NumPy.
 
 Degrees of freedom, in this order: ``y1`` head, ``y2`` upper frame, ``y3`` lower frame, all
 measured UPWARD from a common datum (m). ``k1, c1`` join m1-m2, ``k2, c2`` join m2-m3 and
@@ -9,14 +9,14 @@ measured UPWARD from a common datum (m). ``k1, c1`` join m1-m2, ``k2, c2`` join 
 Sign convention (tested in ``tests/test_pantograph_model.py``):
 
 * ``F_c`` is the contact force MAGNITUDE, compressive positive: the wire pushes the head
-  DOWN, so ``b_contact = [-1, 0, 0]``. SPEC writes ``+F_c`` on the head's equation; that is the
-  same force taken positive downward.
+  DOWN, so ``b_contact = [-1, 0, 0]``. The paper writes ``+F_c`` on the head's equation (Eq. 25);
+  that is the same force taken positive downward.
 * ``F_s`` is the static uplift force on the lower frame m3, upward: ``b_static = [0, 0, 1]``.
 * ``g`` is the ground attachment of the k3 spring (the position of y3 at which k3 is
   unstretched). It only matters when ``k3 > 0``; see :func:`ground_offset`.
 
-The contact plate mass (SPEC section 4: 0.2 kg on the head) adds to m1: ``M[0,0] = m1 +
-plate_mass``.
+The contact plate mass (0.2 kg on the head, docs/references/paper.md, section 5.1) adds to
+m1: ``M[0,0] = m1 + plate_mass``.
 
 This module must stay self-contained (NumPy and SciPy only): the FMU build copies it into the
 FMU under another name (``pcsim_pantograph3dof_model``) so the FMU does not depend on the
@@ -277,7 +277,7 @@ def _as_omega(f_hz) -> np.ndarray:
 
 
 def receptance(p: PantographParams, f_hz) -> np.ndarray:
-    """Head receptance ``R_1 = Y1/F`` (m/N) of SPEC Eq. 27 at frequencies ``f_hz`` (Hz).
+    """Head receptance ``R_1 = Y1/F`` (m/N) of the paper's Eq. 27 at frequencies ``f_hz`` (Hz).
 
     ``F`` here is an UPWARD force on the head (the paper's convention, Eq. 27); the response
     of ``y1`` to the compressive contact force ``F_c`` is ``-R_1``.

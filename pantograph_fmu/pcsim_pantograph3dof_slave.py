@@ -3,8 +3,9 @@
 Thin by design: it registers the variables and forwards to the NumPy model, which the build
 bundles next to this script as ``pcsim_pantograph3dof_model`` (a copy of
 ``pantograph_fmu/model.py``). Both module names are unique on purpose: a host that already
-imported a module of the same name would silently run its own copy (FMI_NOTES), and the host
-need not be pcsim at all.
+imported a module of the same name would silently run its own copy
+(docs/references/fmi_notes.md, "Slave module names are global"), and the host need not be
+pcsim at all.
 
 Sign convention: ``contact_force`` is compressive positive (the wire pushes the head down);
 all displacements and velocities are upward positive.
@@ -53,7 +54,8 @@ OUTPUTS = {
 
 
 class Pantograph3DOF(Fmi2Slave):
-    """Three masses in a chain (SPEC section 3), stepped exactly for a held contact force."""
+    """Three masses in a chain (docs/references/paper.md, section 4.2), stepped exactly for a
+    held contact force."""
 
     author = "pcsim"
     description = ("3-DOF lumped pantograph (Jung et al. 2012, section 4): exact zero-order-hold "

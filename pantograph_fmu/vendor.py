@@ -7,7 +7,8 @@ so that the master can only use them through the scenario's ``pantograph.mapping
 Two kinds share one C source (``pantograph_fmu/c/panto_fmu.c``):
 
 ``"c3dof"`` -> ``Panto3DOF_C.fmu``
-    the 3-DOF chain of SPEC section 3 (same physics as our pythonfmu FMU).
+    the 3-DOF chain of docs/references/paper.md, section 4.2 (same physics as our pythonfmu
+    FMU).
 ``"c2mass"`` -> ``Panto2Mass_C.fmu``
     a different structure: head on a spring-damper over a frame mass, joined to ground by a
     damper and a spring ``panto.k_frame`` (default 0). The frame spring is unstretched at
@@ -88,8 +89,8 @@ class Kind:
     params: tuple[Param, ...]
 
 
-# Defaults: SPEC section 3 fixed values and the Table 5 optimum (as in scenarios/paper.toml),
-# static force 145 N (section 5.1).
+# Defaults: the fixed values and the Table 5 optimum of docs/references/paper.md, section 4.3
+# (as in scenarios/paper.toml), static force 145 N (section 5.1).
 _KINDS: dict[str, Kind] = {
     "c3dof": Kind(
         model_name="Panto3DOF_C",

@@ -1,11 +1,11 @@
 """Sensitivity of the 305/370/430 km/h figures to modelling choices the paper leaves open.
 
-Each case is one defensible reading of something the paper (Jung et al. 2012, SPEC sections
-2 and 4) does not pin down: the type of its Table 2 'damping' column, the messenger support
-spring (the paper defers to its Ref. [15]), the penalty contact stiffness and damping of the
-node-to-face contact. Runs are sequential in this one process (the machine is shared), with
-0.25 m elements unless a case says otherwise; a table is printed as it goes and everything is
-written to ``studies/sensitivity.json``.
+Each case is one defensible reading of something the paper (Jung et al. 2012,
+docs/references/paper.md, sections 3 and 5) does not pin down: the type of its Table 2
+'damping' column, the messenger support spring (the paper defers to its Ref. [15]), the
+penalty contact stiffness and damping of the node-to-face contact. Runs are sequential in
+this one process (the machine is shared), with 0.25 m elements unless a case says otherwise;
+a table is printed as it goes and everything is written to ``studies/sensitivity.json``.
 
 The pantograph is the built-in C FMU (``scenarios/vendor_c3dof.toml``), built on first use.
 
@@ -36,7 +36,8 @@ SCENARIO = ROOT / "scenarios" / "vendor_c3dof.toml"
 OUT_JSON = ROOT / "studies" / "sensitivity.json"
 RUNS_DIR = Path("/tmp/sens_runs")
 
-# Paper figures (SPEC section 4, Tables 8 and 9); uplift: the largest of the three arms.
+# Paper figures (docs/references/paper.md, section 5.2, Tables 8 and 9); uplift: the largest
+# of the three arms.
 PAPER = {
     305: {"mean_N": 144.5, "std_N": 38.5, "max_N": 248.1, "min_N": 87.0,
           "uplift_support_max_mm": 63.1},

@@ -1,6 +1,6 @@
 """The paper's pantograph figures (Jung et al. 2012, section 4.3), in ONE place.
 
-Cleaned up in shared/SPEC.md section 3 (the text extraction drops signs). Used by
+Restated in docs/references/paper.md, section 4.3. Used by
 tests/test_pantograph_identify.py and benchmarks/pantograph_vs_paper.py.
 """
 

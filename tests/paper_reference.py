@@ -1,5 +1,5 @@
 """The reference study's figures, in one place, each with the table it comes from
-(Jung et al. 2012, as checked in shared/SPEC.md). They live in the package, beside the
+(Jung et al. 2012, restated in docs/references/paper.md). They live in the package, beside the
 tolerances `pcsim validate` uses, and the tests read them from there."""
 
 from orchestrator.workflows.validation.ranges import (PRESAG_DESIGN_M, PRESAG_FE_M,

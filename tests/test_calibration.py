@@ -411,7 +411,7 @@ def test_calibrate_statistics_only_reports_what_cannot_be_separated(tmp_path, ca
 
     d = tmp_path / "t8"
     d.mkdir()
-    (d / "runs.toml").write_text(  # SPEC section 4, Table 8, test column
+    (d / "runs.toml").write_text(  # docs/references/paper.md, Table 8, test column
         '[[run]]\nspeed_kmh = 305.0\nlowpass_hz = 20.0\n'
         'statistics = {mean_N = 145.8, std_N = 39.5, max_N = 262.3, min_N = 31.5}\n')
     out = tmp_path / "o"

@@ -247,8 +247,8 @@ def test_bad_pantograph_parameter_is_an_input_error(paper_scenario, tmp_path):
 
 @pytest.mark.slow
 def test_paper_305_kmh_targets(paper_scenario, tmp_path):
-    """SPEC Table 8 at the paper's resolution: mean within 3 %, std within 10 %, maximum
-    support uplift within 15 % (issue 5's targets)."""
+    """Table 8 (docs/references/paper.md) at the paper's resolution: mean within 3 %, std
+    within 10 %, maximum support uplift within 15 % (issue 5's targets)."""
     r = execute_run(replace(paper_scenario, output=replace(paper_scenario.output,
                                                            plots=False)),
                     out_parent=tmp_path, show_progress=False)
@@ -277,9 +277,9 @@ def static_support_uplift_mm(sc, x_support_m: float) -> float:
 
 @pytest.mark.slow
 def test_paper_370_kmh_targets(paper_scenario, tmp_path):
-    """SPEC Table 9: mean within 3 %, std within 20 % (the default step is not converged
-    where contact is lost, issue 10), and the paper's verdict on EN 50119's minimum:
-    mean - 3 sigma < 0, with contact really lost. The uplift is NOT the paper's: ours is
+    """Table 9 (docs/references/paper.md): mean within 3 %, std within 20 % (the default step
+    is not converged where contact is lost, issue 10), and the paper's verdict on EN 50119's
+    minimum: mean - 3 sigma < 0, with contact really lost. The uplift is NOT the paper's: ours is
     82 mm against Table 9's 132 mm (so UIC 799 passes here and fails there; reported in
     issue 10). It is checked against physics instead: the largest dynamic uplift of the
     window's supports exceeds the static uplift of one support under the static force (the

@@ -1,4 +1,4 @@
-"""Dropper design formulas (SPEC section 1)."""
+"""Dropper design formulas (docs/references/paper.md, section 2)."""
 
 import json
 

@@ -59,8 +59,8 @@ class RawFmu:
 
 def reference_3dof(p: dict[str, float]):
     """(A, B, x0, w) of the absolute 3-DOF system x' = A x + B w, w = [Fc_N, Fs_N, y_ground];
-    x0 = static equilibrium with the head at z0 (SPEC section 3, y up, Fc pushes the head
-    down)."""
+    x0 = static equilibrium with the head at z0 (docs/references/paper.md, section 4.2: y up,
+    Fc pushes the head down)."""
     m = np.array([p["panto.m1"] + p["panto.m_plate"], p["panto.m2"], p["panto.m3"]])
     k1, k2, k3 = p["panto.k1"], p["panto.k2"], p["panto.k3"]
     c1, c2, c3 = p["panto.c1"], p["panto.c2"], p["panto.c3"]

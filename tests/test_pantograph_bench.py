@@ -19,7 +19,7 @@ def fmu_path(tmp_path_factory):
     return build.build_fmu(tmp_path_factory.mktemp("bench_fmu"))
 
 
-@pytest.mark.parametrize("case", bench.SPEC_CASES, ids=lambda c: c.name)
+@pytest.mark.parametrize("case", bench.PAPER_CASES, ids=lambda c: c.name)
 def test_sine_cases_match_closed_form_steady_state(fmu_path, case):
     res, run = bench.run_sine(fmu_path, P, case, h=H)
     # Steady state of head + contact spring: dF = -k_s U / (1 + k_s R), Y = -R dF.
@@ -31,7 +31,7 @@ def test_sine_cases_match_closed_form_steady_state(fmu_path, case):
     # ~h/2 in the loop: omega*h/2 = 0.03 rad at 10 Hz, worth up to ~1 % here; 2 % bound.
     assert res.force_amplitude_N == pytest.approx(abs(dF), rel=0.02)
     assert res.head_amplitude_m == pytest.approx(abs(Y), rel=0.02)
-    # The preload 175 N keeps the bilateral spring compressive in all four SPEC cases.
+    # The preload 175 N keeps the bilateral spring compressive in all four cases of the paper.
     assert res.force_min_N > 0
     assert run.contact_force_N[0] == pytest.approx(bench.STATIC_FORCE_N)
 
@@ -39,7 +39,7 @@ def test_sine_cases_match_closed_form_steady_state(fmu_path, case):
 def test_slow_case_follows_as_a_rigid_body(fmu_path):
     """At 0.5 Hz (far below 6.5 Hz) the frame moves rigidly: |dF| = |-w^2 m_tot + j w c3| A
     to O((f/f1)^2) ~ 1 %."""
-    case = bench.SPEC_CASES[0]
+    case = bench.PAPER_CASES[0]
     res, _ = bench.run_sine(fmu_path, P, case, h=H)
     w = 2 * np.pi * case.freq_hz
     m_tot = P.m1 + P.m2 + P.m3

@@ -113,9 +113,10 @@ def test_direct_optimum_beats_surface_and_paper_optimum(result):
             assert idf.objective(idf.to_physical(x)) >= d["Y_true"] - 1e-6
 
 
-def test_paper_optimum_peaks_match_spec_recomputation():
-    """SPEC 3: analytic peaks at the paper's optimum are 6.46 / 10.07 Hz (Table 6 gives
-    6.5 / 9.95 from the paper's simulation): to 0.01 Hz, SPEC's two decimals."""
+def test_paper_optimum_peaks_match_the_analytic_recomputation():
+    """Eq. 27's peaks at the paper's optimum are 6.46 / 10.07 Hz (docs/references/paper.md,
+    section 4.3; Table 6 gives 6.5 / 9.95 from the paper's simulation): to 0.01 Hz, the two
+    decimals given there."""
     t5 = PAPER["table5"]
     f1, f2 = idf.peaks([t5[n] for n in idf.VARIABLES])
     assert f1 == pytest.approx(6.46, abs=0.01) and f2 == pytest.approx(10.07, abs=0.01)

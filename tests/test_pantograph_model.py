@@ -12,7 +12,8 @@ from pantograph_fmu.model import (DiscreteStepper, PantographParams, ground_offs
                                   matrices, receptance, receptance_direct, receptance_peaks,
                                   state_space, static_state)
 
-# The paper's identified pantograph (SPEC 3: Table 5 optimum, fixed values of section 4.3).
+# The paper's identified pantograph (docs/references/paper.md, section 4.3: Table 5 optimum
+# and the fixed values).
 PAPER = dict(m1=6.0, m2=12.0, m3=10.0, k1=12340.0, k2=13600.0, k3=0.0, c1=30.0, c2=0.0,
              c3=64.9)
 

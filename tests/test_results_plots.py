@@ -13,7 +13,7 @@ from orchestrator.results.plots import plot_contact_force, plot_force_histogram,
 from orchestrator.results.stats import contact_statistics, lowpass_zero_phase
 
 SPAN_M = 50.0
-DROPPER_SPACING_M = 6.75  # SPEC Table 3 / Fig. 6, the middle droppers
+DROPPER_SPACING_M = 6.75  # docs/references/paper.md, section 2 (Fig. 6): the middle droppers
 WINDOW_M = (100.0, 400.0)
 FS_HZ = 1000.0
 

@@ -16,8 +16,9 @@ FS_HZ = 1000.0  # the paper's 1 ms step
 V_M_S = 305.0 / 3.6
 WINDOW_M = (100.0, 400.0)  # 3rd to 8th span of 50 m spans
 
-# SPEC section 4, Tables 8 and 9 (simulation column): mean, std, max uplift at supports.
-# Statistical max/min are recomputed as mean +- 3 std (SPEC notes the printed 59.1 N is not).
+# docs/references/paper.md, section 5.2, Tables 8 and 9 (simulation column): mean, std, max
+# uplift at supports. Statistical max/min are recomputed as mean +- 3 std (the printed
+# 59.1 N is not; see that page).
 PAPER_RUNS = {
     305.0: {"mean_N": 144.5, "std_N": 38.5, "uplift_mm": 63.1},   # Table 8
     370.0: {"mean_N": 143.2, "std_N": 69.7, "uplift_mm": 132.4},  # Table 9

@@ -2,8 +2,9 @@
 
 The builder (``tests/faults/build.py``) writes this file under a name of its own per fault
 (``pcsim_fault_<kind>.py``) with ``FAULT``, ``AFTER_STEPS`` and the class name replaced, so that
-two fault FMUs loaded in one process never share a slave module (FMI_NOTES: a module of the
-same name already imported would silently run instead). The model is the real slave,
+two fault FMUs loaded in one process never share a slave module (a module of the same name
+already imported would silently run instead: docs/references/fmi_notes.md, "Slave module
+names are global"). The model is the real slave,
 bundled next to it, so the run is the project's own physics until the fault strikes.
 
 Faults, each from step ``AFTER_STEPS + 1`` on:
