@@ -4,7 +4,9 @@ Runs the monolithic reference (0.25 m, force sampled at 1 ms) at several time st
 Stepper's active-set rules as built, with the contact made bilateral (it never opens), and
 with the droppers made bilateral too (a linear system: no events at all), and prints the
 filtered std of each. The rules are patched on a copy of ``Stepper._advance_with_sets`` for
-this process only. docs/results.md, section 7, quotes its output.
+this process only, so the Stepper runs its NumPy path here (``kernels.available`` answers
+False in this process), which agrees with the compiled kernels to round-off.
+docs/results.md, "Time-step convergence", quotes its output.
 
     python studies/dt_events.py [--speed 350] [--dt 0.001 0.0005 0.00025 0.000125]
 """
@@ -21,7 +23,10 @@ from orchestrator.run import summarize
 from orchestrator.scenario import apply_overrides, load_scenario
 
 _BUILT = dyn.Stepper._advance_with_sets
-RULES = {"contact": ("new_contact = has_row and F > 0.0", "new_contact = has_row"),
+# the active-set rules of _advance_with_sets and their bilateral replacements: every contact
+# stays closed (it pulls as well as pushes), every dropper keeps its state (all taut at rest)
+RULES = {"contact": ("new_closed = [F[0] > 0.0] if one else [f > 0.0 for f in F]",
+                     "new_closed = [True] * nc"),
          "droppers": ("new_slack = self._E_minus_l + u_d <= 0.0", "new_slack = slack")}
 
 
@@ -51,6 +56,7 @@ def main() -> None:
     ap.add_argument("--speed", type=float, default=350.0)
     ap.add_argument("--dt", type=float, nargs="+", default=[1e-3, 5e-4, 2.5e-4, 1.25e-4])
     a = ap.parse_args()
+    dyn.kernels.available = lambda: False  # the patched rules live in the NumPy path only
     built = _BUILT
     for label, bil in (("as built", ()), ("contact bilateral", ("contact",)),
                        ("contact and droppers bilateral", ("contact", "droppers"))):
