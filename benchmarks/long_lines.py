@@ -1,4 +1,4 @@
-"""Memory and speed of the FE catenary stepper on long lines (issue 11).
+"""Memory and speed of the FE catenary stepper on long lines (docs/benchmarks.md).
 
 For 10, 40 and 100 spans of the paper's catenary (0.25 m elements by default), each case in
 a fresh subprocess so that one case's peak cannot mask another's, prints: DOF, droppers,

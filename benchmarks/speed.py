@@ -1,4 +1,4 @@
-"""Speed of the whole ``pcsim run`` co-simulation loop against the floor (issue 11, "Speed").
+"""Speed of the whole ``pcsim run`` co-simulation loop against the floor (docs/benchmarks.md).
 
 For each element length (default 0.25 and 0.05 m), runs ``python3 -m orchestrator.cli.app run
 --element-length H --speed 305 --json`` (paper scenario, built-in pythonfmu FMU, default
@@ -8,7 +8,7 @@ microseconds per catenary sub-step (all included), and, measured in this process
 same line: the floor (the time to read the banded factor twice, best of many passes, what
 any forward plus backward substitution must stream), the stepper's compiled solve alone,
 LAPACK ``dpbtrs`` for comparison, and the per-step ratio to the floor. It then prints the
-budget per sub-step that the issue's targets (RTF 6 at 0.25 m, 2 at 0.05 m) leave.
+budget per sub-step that the target real-time factors (6 at 0.25 m, 2 at 0.05 m) leave.
 
 The kernels' compile time is measured in two fresh subprocesses with an empty numba cache
 (``NUMBA_CACHE_DIR``): the first compiles and writes the cache, the second loads it (what
@@ -34,7 +34,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT), str(ROOT / "benchmarks")]  # this checkout's packages
 
-TARGET_RTF = {0.25: 6.0, 0.05: 2.0}  # issue 11
+TARGET_RTF = {0.25: 6.0, 0.05: 2.0}  # the real-time factors docs/benchmarks.md weighs
 
 
 def _best_us(fn, repeats: int = 300) -> float:

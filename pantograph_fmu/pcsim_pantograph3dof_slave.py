@@ -75,14 +75,14 @@ class Pantograph3DOF(Fmi2Slave):
             variability=Fmi2Variability.continuous,
             description="contact force on the head, compressive positive (pushes the head "
                         "down) [N]"))
-        # Optional second input (issue 9's frame_friction effect): an extra upward force on
+        # Optional second input (the frame_friction effect's port): an extra upward force on
         # the lower frame, where the static force acts, so it simply adds to it.
         self.frame_force = 0.0
         self.register_variable(Real(
             "frame_force", causality=Fmi2Causality.input,
             variability=Fmi2Variability.continuous,
             description="extra force on the lower frame, upward positive (0 = none) [N]"))
-        # Optional third input (issue 9's head_stiffness_nonlinear): an upward force on the
+        # Optional third input (the head_stiffness_nonlinear effect's): an upward force on the
         # upper frame, the reaction of an extra head-suspension force applied on the head.
         self.upper_frame_force = 0.0
         self.register_variable(Real(
