@@ -3,8 +3,9 @@
 Thin by design: it registers the variables and forwards to the NumPy model, which the build
 bundles next to this script as ``pcsim_pantograph3dof_model`` (a copy of
 ``pantograph_fmu/model.py``). Both module names are unique on purpose: a host that already
-imported a module of the same name would silently run its own copy (FMI_NOTES), and the host
-need not be pcsim at all.
+imported a module of the same name would silently run its own copy
+(docs/references/fmi_notes.md, "Slave module names are global"), and the host need not be
+pcsim at all.
 
 Sign convention: ``contact_force`` is compressive positive (the wire pushes the head down);
 all displacements and velocities are upward positive.
@@ -53,7 +54,8 @@ OUTPUTS = {
 
 
 class Pantograph3DOF(Fmi2Slave):
-    """Three masses in a chain (SPEC section 3), stepped exactly for a held contact force."""
+    """Three masses in a chain (docs/references/paper.md, section 4.2), stepped exactly for a
+    held contact force."""
 
     author = "pcsim"
     description = ("3-DOF lumped pantograph (Jung et al. 2012, section 4): exact zero-order-hold "
@@ -73,14 +75,14 @@ class Pantograph3DOF(Fmi2Slave):
             variability=Fmi2Variability.continuous,
             description="contact force on the head, compressive positive (pushes the head "
                         "down) [N]"))
-        # Optional second input (issue 9's frame_friction effect): an extra upward force on
+        # Optional second input (the frame_friction effect's port): an extra upward force on
         # the lower frame, where the static force acts, so it simply adds to it.
         self.frame_force = 0.0
         self.register_variable(Real(
             "frame_force", causality=Fmi2Causality.input,
             variability=Fmi2Variability.continuous,
             description="extra force on the lower frame, upward positive (0 = none) [N]"))
-        # Optional third input (issue 9's head_stiffness_nonlinear): an upward force on the
+        # Optional third input (the head_stiffness_nonlinear effect's): an upward force on the
         # upper frame, the reaction of an extra head-suspension force applied on the head.
         self.upper_frame_force = 0.0
         self.register_variable(Real(
