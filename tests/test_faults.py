@@ -25,6 +25,7 @@ import pytest
 from faults.build import build_c_fault_fmu, build_py_fault_fmu
 from fmu_factory import model_exchange_only, with_fmi_version
 
+from catenary_fe.errors import InputError
 from orchestrator.results.store import read_timeseries
 from pantograph_fmu.vendor import MAPPING
 
@@ -226,9 +227,9 @@ def archives(c3dof_fmu, tmp_path_factory):
 @pytest.mark.parametrize("case,process", ARCHIVE_CASES)
 def test_bad_archive_refused_before_anything_runs(case, process, archives, run_cli, tmp_path,
                                                   private_tmp, monkeypatch):
-    import orchestrator.fmi.checked as fmu_mod
+    import orchestrator.fmi.archive as archive
 
-    monkeypatch.setattr(fmu_mod, "MAX_EXTRACT_BYTES", 2 << 20)  # 2 MiB: a small bomb will do
+    monkeypatch.setattr(archive, "MAX_EXTRACT_BYTES", 2 << 20)  # 2 MiB: a small bomb will do
     d, cases = archives
     path, expect = cases[case]
     out = tmp_path / "out"
@@ -246,6 +247,26 @@ def test_bad_archive_refused_before_anything_runs(case, process, archives, run_c
     assert not (d / "escaped_abs.txt").exists()
     assert not list(d.parent.glob("escaped_dotdot.txt")) and not \
         (d.parent.parent / "escaped_dotdot.txt").exists()
+
+
+@pytest.mark.parametrize("case", sorted({c for c, _ in ARCHIVE_CASES}))
+def test_an_fmu_system_refuses_the_same_archives(case, archives, private_tmp, monkeypatch):
+    """An FMU of an FMU system (``pcsim run FILE.ssp``) goes through the same archive and
+    model-description checks before anything of it is extracted or run."""
+    import orchestrator.fmi.archive as archive
+    from orchestrator.fmi.system import SystemFMU
+
+    monkeypatch.setattr(archive, "MAX_EXTRACT_BYTES", 2 << 20)
+    d, cases = archives
+    path, expect = cases[case]
+    with pytest.raises(InputError) as e:
+        SystemFMU.open("pantograph", path)
+    text = " ".join(e.value.problems)
+    assert all(str(path) in q for q in e.value.problems), text
+    for piece in expect:
+        assert piece in text, (piece, text)
+    assert list(private_tmp.iterdir()) == []  # nothing extracted
+    assert not (d / "escaped_abs.txt").exists()
 
 
 # ----------------------------------------------------------------------------- the protocol
@@ -322,8 +343,8 @@ def test_auto_runs_builtin_fmus_in_process_and_others_in_a_child(c3dof_fmu):
 def test_nonfinite_output_error_carries_its_fields(process, fault_fmu, vendor_mapping):
     """What the master needs to add the position: time_s, variable and role, also when the
     error crossed the pipe from a child process."""
-    from orchestrator.fmi.checked import FmuError
     from orchestrator.fmi.child import open_fmu
+    from orchestrator.fmi.errors import FmuError
 
     f = open_fmu(fault_fmu("c", "nan"), vendor_mapping, {}, process=process)
     try:

@@ -154,7 +154,7 @@ def test_fmu_validates_and_ships_source(kind, c3dof_fmu, c2mass_fmu):
 def test_mapping_matches_the_fmu_and_the_shipped_scenario(c3dof_fmu):
     """vendor.MAPPING (what the tests and benchmarks map) names variables the FMU has, with
     scales that turn its kN into N, and is what scenarios/vendor_c3dof.toml writes."""
-    from orchestrator.fmi.checked import check_fmu
+    from orchestrator.fmi.checks import check_fmu
     from orchestrator.scenario import FmuMapping, load_scenario
 
     mapping = FmuMapping(**vendor.MAPPING)

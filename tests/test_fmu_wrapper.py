@@ -12,7 +12,8 @@ import pytest
 from fmpy.fmi2 import FMU2Slave
 
 from catenary_fe.errors import InputError, PcsimError
-from orchestrator.fmi.checked import CoSimFMU, FmuError
+from orchestrator.fmi.checked import CoSimFMU
+from orchestrator.fmi.errors import FmuError
 from pantograph_fmu import vendor
 
 

@@ -74,9 +74,9 @@ def test_catenary_fmu_driven_by_our_master_equals_the_builtin_stepper(
     from orchestrator.fmi.system import Connection, SystemFMU, run_system
 
     setup, pan_path, r = builtin_run
-    fmus = {"pantograph": SystemFMU("pantograph", pan_path,
-                                    _pantograph_start(short_scenario, setup)),
-            "catenary": SystemFMU("catenary", catenary_fmu)}
+    fmus = {"pantograph": SystemFMU.open("pantograph", pan_path,
+                                         _pantograph_start(short_scenario, setup)),
+            "catenary": SystemFMU.open("catenary", catenary_fmu)}
     try:
         for f in fmus.values():
             f.setup(0.0)
@@ -101,20 +101,20 @@ def test_catenary_fmu_state_get_set_and_serialise(short_scenario, catenary_fmu):
 
     from orchestrator.fmi.system import SystemFMU
 
-    f = SystemFMU("catenary", catenary_fmu)
+    f = SystemFMU.open("catenary", catenary_fmu)
     try:
         f.setup(0.0)
-        vz, vF = f.vr("head_displacement"), f.vr("contact_force_end")
+        vz, vF = f.value_reference("head_displacement"), f.value_reference("contact_force_end")
         H = short_scenario.simulation.time_step_s
-        z0 = f.get([f.vr("wire_displacement")])[0] + \
+        z0 = f.get_real([f.value_reference("wire_displacement")])[0] + \
             short_scenario.pantograph.static_force_N / short_scenario.contact.stiffness_N_m
 
         def run(k0, n):
             out = []
             for k in range(k0, k0 + n):  # a head that rises 2 mm, then holds
-                f.set([vz], [z0 + 0.002 * min(1.0, k / 100)])
+                f.set_real([vz], [z0 + 0.002 * min(1.0, k / 100)])
                 f.do_step(k * H, H)
-                out.append(f.get([vF])[0])
+                out.append(f.get_real([vF])[0])
             return np.array(out)
 
         run(0, 50)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from catenary_fe.errors import InputError
-from orchestrator.fmi.checked import check_fmu
+from orchestrator.fmi.checks import check_fmu
 from orchestrator.scenario import FmuMapping, apply_overrides, close_matches, load_scenario
 
 # --------------------------------------------------------------------------- item 5

@@ -53,7 +53,8 @@ class FmuPool:
     def acquire(self, path: Path, mapping, parameters: dict[str, float], *,
                 need_state: bool = False):
         """An FMU for ``path`` with ``parameters`` to be set by the next ``setup()``."""
-        from orchestrator.fmi.checked import CoSimFMU, check_fmu
+        from orchestrator.fmi.checked import CoSimFMU
+        from orchestrator.fmi.checks import check_fmu
 
         key = self._key(path, mapping, need_state)
         names = frozenset(parameters)

@@ -1,26 +1,25 @@
 """A system of FMI 2.0 co-simulation FMUs with fixed-step coupling: the master behind
 ``pcsim run FILE.ssp`` and the check that the catenary FMU reproduces the built-in stepper.
 
-Each FMU is a :class:`SystemFMU` (fmpy's low-level ``FMU2Slave``, variables by name); the
-connections copy an output onto an input between steps. ``gauss-seidel`` steps the FMUs one
-after another in the given order, each reading its inputs from what the ones before it just
-produced (pcsim's default: catenary first, then the pantograph with the force the catenary
-produced); ``jacobi`` steps them all from the same instant (what libcosim's fixed-step
-algorithm does).
+Each FMU is a :class:`SystemFMU` (the checked in-process FMU, variables by value
+reference); the connections copy an output onto an input between steps. ``gauss-seidel``
+steps the FMUs one after another in the given order, each reading its inputs from what the
+ones before it just produced (pcsim's default: catenary first, then the pantograph with the
+force the catenary produced); ``jacobi`` steps them all from the same instant (what
+libcosim's fixed-step algorithm does).
 """
 
 from __future__ import annotations
 
 import math
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
-from orchestrator.interrupts import fmu_call
+from orchestrator.fmi.checked import CoSimFMU
+from orchestrator.fmi.checks import check_description
 
 
 @dataclass(frozen=True)
@@ -33,72 +32,46 @@ class Connection:
     dst_var: str
 
 
-class SystemFMU:
-    """One FMU instance in a system, with Real variables read and set by name."""
+class SystemFMU(CoSimFMU):
+    """One FMU instance in a system, its Real variables set and read by value reference
+    (:meth:`value_reference` finds one by name).
 
-    def __init__(self, name: str, path: Path, parameters: dict[str, float] | None = None):
-        import fmpy
-        from fmpy.fmi2 import FMU2Slave
+    The in-process FMU of :class:`~orchestrator.fmi.checked.CoSimFMU` without a pantograph
+    mapping: the same archive and model-description checks before any of its code runs
+    (:func:`~orchestrator.fmi.checks.check_description`, plus the start values' names),
+    the same extraction, log capture and FMI error reports."""
 
-        self.name, self.path = name, Path(path)
-        md = fmpy.read_model_description(str(self.path))
-        if md.coSimulation is None:
-            raise InputError(f"{self.path}: not a co-simulation FMU")
-        self._vars = {v.name: v for v in md.modelVariables}
-        self._unzip = tempfile.mkdtemp(prefix="pcsim_sys_")
-        fmpy.extract(str(self.path), self._unzip)
-        self._fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip,
-                              modelIdentifier=md.coSimulation.modelIdentifier,
-                              instanceName=name)
-        self._params = dict(parameters or {})
-        bad = [k for k in self._params if k not in self._vars]
-        if bad:
-            self.close()
-            raise InputError([f"{self.path}: parameter '{k}': no such variable" for k in bad])
+    @classmethod
+    def open(cls, name: str, path: Path,
+             parameters: dict[str, float] | None = None) -> "SystemFMU":
+        """Check the FMU and load its library as component ``name`` (its FMI instance
+        name); ``parameters`` (variable name -> value, FMU units) are set by :meth:`setup`
+        before initialisation, as an Integer where the variable is one.
 
-    def vr(self, var: str) -> int:
-        v = self._vars.get(var)
-        if v is None:
-            raise InputError(f"{self.path}: no variable '{var}' (have: "
-                             f"{', '.join(self._vars)})")
-        return v.valueReference
+        Raises
+        ------
+        InputError
+            With every problem found in the file, the archive and the parameter names.
+        """
+        path = Path(path)
+        params = dict(parameters or {})
+        md, problems = check_description(path)
+        if md is not None:
+            types = {v.name: v.type for v in md.modelVariables}
+            problems += [f"{path}: parameter '{k}': no such variable" for k in params
+                         if k not in types]
+        if problems:
+            raise InputError(problems)
+        self = cls.load(path, md, instance_name=name)
+        self.name = name
+        self._reals = {k: float(v) for k, v in params.items() if types[k] != "Integer"}
+        self._integers = {k: int(v) for k, v in params.items() if types[k] == "Integer"}
+        return self
 
     def setup(self, t0: float) -> None:
-        self._fmu.instantiate()
-        self._fmu.setupExperiment(startTime=t0)
-        for k, val in self._params.items():
-            v = self._vars[k]
-            if v.type == "Integer":
-                self._fmu.setInteger([v.valueReference], [int(val)])
-            else:
-                self._fmu.setReal([v.valueReference], [float(val)])
-        self._fmu.enterInitializationMode()
-        self._fmu.exitInitializationMode()
-
-    def get(self, vrs: list[int]) -> list[float]:
-        with fmu_call:  # a signal inside the FMU's code is raised after it (interrupts)
-            return self._fmu.getReal(vrs)
-
-    def set(self, vrs: list[int], values: list[float]) -> None:
-        with fmu_call:
-            self._fmu.setReal(vrs, values)
-
-    def do_step(self, t: float, h: float) -> None:
-        with fmu_call:
-            self._fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-
-    def close(self) -> None:
-        fmu, self._fmu = getattr(self, "_fmu", None), None
-        try:
-            if fmu is not None:
-                try:
-                    fmu.terminate()
-                    fmu.freeInstance()
-                except Exception:
-                    pass
-                fmu.freeLibrary()
-        finally:
-            shutil.rmtree(self._unzip, ignore_errors=True)
+        """Instantiate and initialise at ``t0`` (s) with the parameters given to
+        :meth:`open`."""
+        self.initialise(t0, self._reals, self._integers)
 
 
 def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, step_s: float,
@@ -113,21 +86,21 @@ def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, ste
     wires = {name: ([], [], []) for name in fmus}  # dst -> (src fmu, src vr, dst vr)
     for c in connections:
         wires[c.dst][0].append(c.src)
-        wires[c.dst][1].append(fmus[c.src].vr(c.src_var))
-        wires[c.dst][2].append(fmus[c.dst].vr(c.dst_var))
-    rec = [(f, fmus[f].vr(v)) for f, v in record]
+        wires[c.dst][1].append(fmus[c.src].value_reference(c.src_var))
+        wires[c.dst][2].append(fmus[c.dst].value_reference(c.dst_var))
+    rec = [(f, fmus[f].value_reference(v)) for f, v in record]
     out = np.full((n + 1, 1 + len(rec)), np.nan)
 
     def snapshot(row):
         row[0] = t
         for i, (f, vr) in enumerate(rec):
-            row[1 + i] = fmus[f].get([vr])[0]
+            row[1 + i] = fmus[f].get_real([vr])[0]
 
     def feed(name):
         srcs, svrs, dvrs = wires[name]
         if dvrs:
-            vals = [fmus[s].get([vr])[0] for s, vr in zip(srcs, svrs)]
-            fmus[name].set(dvrs, vals)
+            vals = [fmus[s].get_real([vr])[0] for s, vr in zip(srcs, svrs)]
+            fmus[name].set_real(dvrs, vals)
 
     t = 0.0
     snapshot(out[0])
@@ -135,18 +108,18 @@ def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, ste
         t = k * step_s
         try:
             if scheme == "jacobi":
-                feeds = {name: [fmus[s].get([vr])[0] for s, vr in zip(*wires[name][:2])]
+                feeds = {name: [fmus[s].get_real([vr])[0] for s, vr in zip(*wires[name][:2])]
                          for name in order}
                 for name in order:
                     if feeds[name]:
-                        fmus[name].set(wires[name][2], feeds[name])
+                        fmus[name].set_real(wires[name][2], feeds[name])
                 for name in order:
                     fmus[name].do_step(t, step_s)
             else:
                 for name in order:
                     feed(name)
                     fmus[name].do_step(t, step_s)
-        except Exception as exc:  # fmpy raises FMICallException for Error/Fatal
+        except Exception as exc:  # FmuError for an Error/Fatal status, and any other failure
             raise PcsimError(f"FMU system: step at t = {t:.6g} s failed: {exc}") from None
         t = (k + 1) * step_s
         snapshot(out[k + 1])

@@ -2,6 +2,6 @@
 
 - :mod:`.catenary_fmu` builds the FE catenary (with its contact) as an FMI 2.0 co-simulation
   FMU from a scenario;
-- :mod:`.fmu_system` runs a system of FMUs (pantograph + catenary) with a fixed-step
-  Gauss-Seidel or Jacobi master, the master ``pcsim run FILE.ssp`` uses.
+- :mod:`.ssp` writes the coupled system as an SSP package and runs one
+  (``pcsim run FILE.ssp``) with the fixed-step master of :mod:`orchestrator.fmi.system`.
 """

@@ -8,7 +8,7 @@ as the default experiment, and pcsim's own settings (step, scheme, order of the 
 scheme, evaluation window) in an ``org.pcsim.run`` annotation that other tools ignore.
 
 :func:`read_ssp` reads such a package back into a :class:`SspSystem`, which
-``pcsim run FILE.ssp`` (:func:`run_ssp`) steps with :mod:`.fmu_system`.
+``pcsim run FILE.ssp`` (:func:`run_ssp`) steps with :mod:`orchestrator.fmi.system`.
 
 Connected variables must carry the same units on both sides: libcosim applies no unit
 conversion on connections (FMI_NOTES), so a pantograph FMU whose mapped variables are not SI
@@ -212,8 +212,9 @@ def read_ssp(path: Path, workdir: Path) -> SspSystem:
 
 
 def run_ssp(path: Path, *, scheme: str | None = None, step_s: float | None = None) -> dict:
-    """``pcsim run FILE.ssp``: step the package's FMUs with :func:`fmu_system.run_system` and
-    return the contact-force statistics over the evaluation window the package records."""
+    """``pcsim run FILE.ssp``: step the package's FMUs with
+    :func:`~orchestrator.fmi.system.run_system` and return the contact-force statistics over
+    the evaluation window the package records."""
     import time
 
     from orchestrator.fmi.system import Connection, SystemFMU, run_system
@@ -233,7 +234,7 @@ def run_ssp(path: Path, *, scheme: str | None = None, step_s: float | None = Non
         fmus = {}
         try:
             for c in sysd.components:
-                fmus[c.name] = SystemFMU(c.name, c.fmu, c.parameters)
+                fmus[c.name] = SystemFMU.open(c.name, c.fmu, c.parameters)
             for f in fmus.values():
                 f.setup(0.0)
             rec = {k: tuple(v.split(".", 1)) for k, v in st["record"].items()}

@@ -1,7 +1,7 @@
 """The FMU child process: ``python -m orchestrator.fmi.child.child REQ_FD REP_FD [ERR_FD]``.
 
-Loads the FMU through :class:`orchestrator.fmi.checked.CoSimFMU` (so checks, units, log capture and
-error texts are exactly those of an in-process run) and serves the requests of
+Loads the FMU through :class:`orchestrator.fmi.checked.CoSimFMU` (so checks, units, log
+capture and error texts are exactly those of an in-process run) and serves the requests of
 :mod:`orchestrator.fmi.child.protocol` until CLOSE or until the parent goes away. Exceptions
 are sent back as data and re-raised by the parent; a crash or a hang is seen by the parent
 as a closed pipe or a timeout.
@@ -27,7 +27,7 @@ def _die_with_parent() -> None:
 
 def _error_record(exc: BaseException) -> dict:
     from catenary_fe.errors import InputError, PcsimError
-    from orchestrator.fmi.checked import FmuError
+    from orchestrator.fmi.errors import FmuError
 
     if isinstance(exc, FmuError):
         return {"kind": "fmu", "function": exc.function, "status": exc.status,

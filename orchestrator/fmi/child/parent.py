@@ -1,11 +1,12 @@
 """The master's side of an FMU in a child process: :class:`ChildFMU`.
 
-Same interface as :class:`orchestrator.fmi.checked.CoSimFMU` (``setup``, the PantographPort calls,
-``close``, ``path``, ``sha256``), so the co-simulation loop cannot tell them apart. What it
-adds: a crash of the FMU (abort, segfault, ``exit``) is an :class:`~orchestrator.fmi.checked.FmuError`
-saying which signal killed the process, at which simulated time, in which call; a call that
-does not return within ``call_timeout_s`` kills the process and is an error too. The
-extraction folder belongs to this process, so it is removed however the child ended.
+Same interface as :class:`orchestrator.fmi.checked.CoSimFMU` (``setup``, the PantographPort
+calls, ``close``, ``path``, ``sha256``), so the co-simulation loop cannot tell them apart. What
+it adds: a crash of the FMU (abort, segfault, ``exit``) is an
+:class:`~orchestrator.fmi.errors.FmuError` saying which signal killed the process, at which
+simulated time, in which call; a call that does not return within ``call_timeout_s`` kills
+the process and is an error too. The extraction folder belongs to this process, so it is
+removed however the child ended.
 """
 
 from __future__ import annotations
@@ -23,8 +24,10 @@ from pathlib import Path
 from typing import Any
 
 from catenary_fe.errors import InputError, PcsimError
-from orchestrator.fmi.checked import CheckedFMU, FmuError, extract_fmu
+from orchestrator.fmi.archive import extract_fmu
+from orchestrator.fmi.checks import CheckedFile, check_fmu
 from orchestrator.fmi.child import protocol as P
+from orchestrator.fmi.errors import FmuError
 from orchestrator.scenario import FmuMapping
 
 #: Longest wait for the child to start (import NumPy, fmpy, pcsim) on a loaded machine, and
@@ -45,7 +48,7 @@ def _signal_name(returncode: int | None) -> str:
     return f"exit code {returncode}"
 
 
-class ChildFMU(CheckedFMU):
+class ChildFMU(CheckedFile):
     """One FMU instance served by a child process (see :mod:`orchestrator.fmi.child`)."""
 
     @classmethod
@@ -57,10 +60,13 @@ class ChildFMU(CheckedFMU):
         Raises
         ------
         InputError
-            Every problem :func:`orchestrator.fmi.checked.check_fmu` finds, or an unsafe archive.
+            Every problem :func:`orchestrator.fmi.checks.check_fmu` finds, or an unsafe archive.
         """
-        self, md = cls._checked(path, mapping, parameters, need_state)
-        path = self.path
+        path = Path(path)
+        md, problems = check_fmu(path, mapping, parameters, need_state=need_state)
+        if problems:
+            raise InputError(problems)
+        self = cls.identified(path, md)
         # absolute: the child runs in its own folder
         self._cfg = {"path": str(path.resolve()), "mapping": dataclasses.asdict(mapping),
                      "parameters": dict(parameters), "need_state": need_state,
