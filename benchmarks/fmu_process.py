@@ -79,7 +79,7 @@ def main() -> None:
     ap.add_argument("--no-run", action="store_true", help="skip the co-simulation runs")
     args = ap.parse_args()
 
-    from orchestrator.run import ensure_builtin
+    from orchestrator.fmi.builtin import ensure_builtin
 
     fmus = [("builtin:Pantograph3DOF", ensure_builtin("Pantograph3DOF"), FmuMapping()),
             ("builtin:Panto3DOF_C", ensure_builtin("Panto3DOF_C"), VENDOR_MAPPING)]

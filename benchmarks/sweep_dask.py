@@ -32,8 +32,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 def fmu_loading(sc, n: int = 5) -> tuple[float, float]:
     """(fresh open + setup, pooled reset + setup) in seconds, median of ``n``."""
     from orchestrator.distributed import FmuPool
+    from orchestrator.fmi.builtin import resolve_fmu
     from orchestrator.fmi.checked import CoSimFMU
-    from orchestrator.run import resolve_fmu
 
     path, pan = resolve_fmu(sc), sc.pantograph
     fresh, pooled = [], []

@@ -18,63 +18,9 @@ import numpy as np
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.coupling import (RunResult, RunSetup, columns_for, prepare, run_cosim,
                                    run_monolithic)
+from orchestrator.fmi.builtin import is_our_pythonfmu, resolve_fmu
 from orchestrator.interrupts import signal_name, sigterm_as_interrupt
-from orchestrator.scenario import Scenario, pantograph_sections, resolve_relative, scenario_text
-
-BUILTIN_PREFIX = "builtin:"
-# name -> C FMU kind (None: the pythonfmu one). Built on first use into
-# pantograph_fmu.build.builtin_fmu_dir() (the user cache unless run inside a checkout).
-BUILTIN_FMUS = {"Pantograph3DOF": None, "Panto3DOF_C": "c3dof", "Panto2Mass_C": "c2mass"}
-
-
-def ensure_builtin(name: str) -> Path:
-    """Path of a built-in FMU, built when missing or older than its sources."""
-    from pantograph_fmu.build import builtin_fmu_dir, ensure_builtin_fmu
-
-    kind = BUILTIN_FMUS[name]
-    if kind is None:
-        return ensure_builtin_fmu()
-    from pantograph_fmu import vendor
-
-    path = builtin_fmu_dir() / vendor.fmu_filename(kind)
-    sources = [Path(vendor.__file__), *Path(vendor.__file__).parent.joinpath("c").glob("*")]
-    if not path.is_file() or path.stat().st_mtime < max(p.stat().st_mtime for p in sources):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        vendor.build_c_fmu(kind, path.parent)
-    return path
-
-
-def resolve_fmu(sc: Scenario, override: str | Path | None = None, *, pantograph=None,
-                key: str = "pantograph") -> Path:
-    """The FMU file of a scenario (``--fmu`` wins); the built-in one is built on first use.
-    ``pantograph`` (a ``[[pantographs]]`` entry) and ``key`` (its name in messages) resolve
-    another pantograph's FMU than ``[pantograph]``'s."""
-    pan = sc.pantograph if pantograph is None else pantograph
-    ref = str(override) if override is not None else pan.fmu
-    if ref.startswith(BUILTIN_PREFIX):
-        name = ref[len(BUILTIN_PREFIX):]
-        if name not in BUILTIN_FMUS:
-            where = "--fmu" if override is not None else f"{sc.source}: {key}.fmu"
-            raise InputError(f"{where}: unknown built-in FMU '{name}'; built-in ones: "
-                             + ", ".join(f"builtin:{n}" for n in BUILTIN_FMUS))
-        return ensure_builtin(name)
-    p = Path(ref) if override is not None else resolve_relative(sc, ref)
-    if not p.is_file():
-        where = "--fmu" if override is not None else f"{sc.source}: {key}.fmu"
-        raise InputError(f"{where}: no FMU file at {p}")
-    return p
-
-
-def _is_our_pythonfmu(path: Path) -> bool:
-    """Our pythonfmu pantograph, by its model description (a renamed copy counts)."""
-    try:
-        from fmpy import read_model_description
-
-        md = read_model_description(str(path))
-    except Exception:  # unreadable: CoSimFMU.open reports it properly
-        return False
-    return md.modelName == "Pantograph3DOF" and "pythonfmu" in (md.generationTool or "").lower()
-
+from orchestrator.scenario import Scenario, pantograph_sections, scenario_text
 
 def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup, fmu_pool=None, *,
                     index: int = 0, key: str = "pantograph"):
@@ -95,7 +41,7 @@ def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup, fmu_pool=None
     name, _, pan = pantograph_sections(sc)[index]
     runs = getattr(setup, "pantographs", None)
     z_head0 = runs[index].z_head0_m if runs else setup.z_head0_m
-    if _is_our_pythonfmu(fmu_path):
+    if is_our_pythonfmu(fmu_path):
         # Our pythonfmu FMU would reject bad values itself, but pythonfmu 0.7's error path
         # leaves the host process to crash later (docs/pantograph.md): check them first.
         from pantograph_fmu.fmi_driver import prevalidate_parameters
@@ -609,5 +555,4 @@ def _progress(total: int, enabled: bool, desc: str) -> _Bar:
     return _Bar(total, enabled and sys.stderr.isatty(), desc)
 
 
-__all__ = ["execute_run", "check_run_inputs", "resolve_fmu", "ensure_builtin",
-           "open_pantograph", "summarize", "run_warnings"]
+__all__ = ["execute_run", "check_run_inputs", "open_pantograph", "summarize", "run_warnings"]

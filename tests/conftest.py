@@ -13,7 +13,8 @@ def cosim(sc, speed_kmh=None, fmu_path=None, **sim):
     from dataclasses import replace
 
     from orchestrator.coupling import prepare, run_cosim
-    from orchestrator.run import open_pantograph, resolve_fmu
+    from orchestrator.fmi.builtin import resolve_fmu
+    from orchestrator.run import open_pantograph
 
     sc = replace(sc, simulation=replace(sc.simulation, **sim))
     setup = prepare(sc, speed_kmh)

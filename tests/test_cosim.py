@@ -11,8 +11,9 @@ from paper_reference import TABLE8_305, TABLE9_370
 
 from catenary_fe.errors import InputError
 from orchestrator.coupling import Kinematics, lateral_position, prepare, run_monolithic
+from orchestrator.fmi.builtin import resolve_fmu
 from orchestrator.results.store import read_timeseries
-from orchestrator.run import execute_run, resolve_fmu
+from orchestrator.run import execute_run
 from orchestrator.scenario import load_scenario
 
 

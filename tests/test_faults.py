@@ -330,8 +330,8 @@ def test_iterative_run_through_child_process_matches(c3dof_fmu, run_cli, tmp_pat
 
 
 def test_auto_runs_builtin_fmus_in_process_and_others_in_a_child(c3dof_fmu):
+    from orchestrator.fmi.builtin import ensure_builtin
     from orchestrator.fmi.child import resolve_process
-    from orchestrator.run import ensure_builtin
 
     assert resolve_process("auto", ensure_builtin("Panto3DOF_C")) == "in"
     assert resolve_process("auto", c3dof_fmu) == "child"  # the same FMU, not ours by path

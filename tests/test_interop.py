@@ -43,7 +43,7 @@ def builtin_run(short_scenario):
     """The built-in co-simulation (Stepper inside the master) of the short scenario."""
     from conftest import cosim
 
-    from orchestrator.run import resolve_fmu
+    from orchestrator.fmi.builtin import resolve_fmu
 
     path = resolve_fmu(short_scenario)
     setup, r = cosim(short_scenario, fmu_path=path)

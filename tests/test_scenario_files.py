@@ -259,7 +259,7 @@ def test_resolved_text_round_trips():
 # --------------------------------------------------------------------------- item 7
 
 def test_builtin_fmus_go_to_the_user_cache_unless_inside_the_checkout(tmp_path, monkeypatch):
-    from orchestrator.run import ensure_builtin
+    from orchestrator.fmi.builtin import ensure_builtin
     from pantograph_fmu import build
 
     monkeypatch.delenv(build.FMU_DIR_ENV, raising=False)

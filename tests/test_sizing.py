@@ -90,7 +90,7 @@ def test_estimate_bounds_the_peak_of_a_run(n_spans, h, tmp_path):
             "--out", str(tmp_path)]
     # the built-in FMU is built here first: a build inside the measured process (its
     # pythonfmu subprocess counts in ru_maxrss) put 450 MiB on a fresh clone's first run
-    from orchestrator.run import ensure_builtin
+    from orchestrator.fmi.builtin import ensure_builtin
 
     fmu = ensure_builtin("Pantograph3DOF")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PCSIM_FMU_DIR=str(fmu.parent))

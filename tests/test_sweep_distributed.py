@@ -41,7 +41,7 @@ def test_pooled_fmu_after_reset_runs_exactly_as_a_fresh_one(which, request, vend
     from orchestrator.scenario import FmuMapping
 
     if which == "pythonfmu":
-        from orchestrator.run import ensure_builtin
+        from orchestrator.fmi.builtin import ensure_builtin
 
         path, mapping = ensure_builtin("Pantograph3DOF"), FmuMapping()
         p1, p2 = {"m1": 7.0}, {"m1": 5.0, "c1": 40.0}

@@ -36,7 +36,7 @@ def register(sub) -> None:
 def cmd_calibrate(args) -> dict:
     from catenary_fe.errors import InputError
     from orchestrator.cli.common import scenario_from_args
-    from orchestrator.run import resolve_fmu
+    from orchestrator.fmi.builtin import resolve_fmu
     from orchestrator.workflows.calibration.calibrate import calibrate
     from orchestrator.workflows.calibration.measured import load_measured, read_index
 

@@ -13,6 +13,8 @@
   ``set_real``/``get_real``, state save/restore, reuse after ``reset``;
 - :mod:`.system`: :class:`SystemFMU` (a :class:`CoSimFMU` without a pantograph mapping) and
   :func:`run_system`, the fixed-step master of an FMU system (``pcsim run FILE.ssp``);
+- :mod:`.builtin`: the built-in pantograph FMUs (:data:`BUILTIN_FMUS`, built on first use by
+  :func:`ensure_builtin`) and :func:`resolve_fmu`, the FMU file a scenario names;
 - :mod:`.child`: :class:`ChildFMU`, the same interface with the FMU in a child process, and
   :func:`open_fmu`, which picks the process.
 
@@ -32,6 +34,8 @@ _EXPORTS = {
     "check_fmu": "checks", "describe_variable": "checks",
     "CoSimFMU": "checked",
     "Connection": "system", "SystemFMU": "system", "run_system": "system",
+    "BUILTIN_PREFIX": "builtin", "BUILTIN_FMUS": "builtin", "ensure_builtin": "builtin",
+    "resolve_fmu": "builtin", "is_our_pythonfmu": "builtin",
     "ChildFMU": "child", "PROCESS_MODES": "child", "open_fmu": "child",
     "resolve_process": "child",
 }

@@ -78,7 +78,7 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
 
     from orchestrator.coupling import prepare
     from orchestrator.interop.catenary_fmu import build_catenary_fmu, setup_data
-    from orchestrator.run import resolve_fmu
+    from orchestrator.fmi.builtin import resolve_fmu
 
     out_path = Path(out_path)
     if out_path.suffix != ".ssp":

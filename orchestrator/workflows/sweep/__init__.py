@@ -380,8 +380,8 @@ def _resolve_fmus(points: list[Point], fmu_override: str | None,
     against each point's mapping and parameter names here, once: workers never build at the
     same time, and a misspelt parameter stops the sweep before it starts instead of failing
     every point."""
+    from orchestrator.fmi.builtin import resolve_fmu
     from orchestrator.fmi.checks import check_fmu
-    from orchestrator.run import resolve_fmu
 
     if reference:
         return {}

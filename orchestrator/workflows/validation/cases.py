@@ -61,7 +61,7 @@ def _setup_text(runs: list[dict]) -> str:
 
 
 def en50318_case(ctx: dict) -> dict:
-    from orchestrator.run import resolve_fmu
+    from orchestrator.fmi.builtin import resolve_fmu
 
     scen = scenario_path(EN50318_FILE)
     sc = _load(scen, ctx["overrides"])
@@ -91,7 +91,7 @@ def _load(scen: str, overrides: dict):
 def paper_case(ctx: dict) -> dict:
     from catenary_fe.design import design_droppers
     from orchestrator.coupling import reference_pantograph
-    from orchestrator.run import resolve_fmu
+    from orchestrator.fmi.builtin import resolve_fmu
     from pantograph_fmu.model import receptance_peaks
 
     scen = scenario_path(PAPER_FILE)

@@ -75,7 +75,7 @@ def _brickwall_stats(run: dict, window_m: tuple[float, float], cut_hz: float) ->
 
 def run_study(out_dir: Path, workers: int | None = None, variants: list[str] | None = None
               ) -> dict:
-    from orchestrator.run import resolve_fmu
+    from orchestrator.fmi.builtin import resolve_fmu
     from orchestrator.workflows.validation.tasks import load
 
     scen = scenario_path(EN50318_FILE)
