@@ -27,8 +27,8 @@ import numpy as np
 from catenary_fe.dynamic import Stepper
 from catenary_fe.kinematics import extrapolate as _extrapolate
 from orchestrator.coupling import prepare, run_cosim, run_monolithic
+from orchestrator.coupling.pantographs import open_pantograph
 from orchestrator.fmi.builtin import resolve_fmu
-from orchestrator.run import open_pantograph
 from orchestrator.scenario import load_scenario
 
 FMUS = {"builtin:Pantograph3DOF": "scenarios/paper.toml",

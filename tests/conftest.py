@@ -13,8 +13,8 @@ def cosim(sc, speed_kmh=None, fmu_path=None, **sim):
     from dataclasses import replace
 
     from orchestrator.coupling import prepare, run_cosim
+    from orchestrator.coupling.pantographs import open_pantograph
     from orchestrator.fmi.builtin import resolve_fmu
-    from orchestrator.run import open_pantograph
 
     sc = replace(sc, simulation=replace(sc.simulation, **sim))
     setup = prepare(sc, speed_kmh)

@@ -19,8 +19,8 @@ from orchestrator.coupling.sizing import check_fits
 from orchestrator.results.stats import (MIN_WINDOW_SAMPLES, criteria, criteria_passed,
                                         result_warnings)
 from orchestrator.results.store import read_timeseries
+from orchestrator.coupling.pantographs import open_pantograph
 from orchestrator.fmi.builtin import resolve_fmu
-from orchestrator.run import open_pantograph
 
 
 def quick(sc, last_span=4, **sim):

@@ -151,7 +151,7 @@ def _scenario(fmu: Path, parameters: dict, mapping: dict):
 
 def _run(fmu: Path, parameters: dict, mapping: dict):
     from orchestrator.coupling import prepare, run_cosim
-    from orchestrator.run import open_pantograph
+    from orchestrator.coupling.pantographs import open_pantograph
 
     sc = _scenario(fmu, parameters, mapping)
     setup = prepare(sc)
@@ -196,7 +196,7 @@ def test_offset_that_misplaces_the_head_is_reported(flipped_fmu, caplog):
     position, but an offset 2 mm off its datum: the head starts 2 mm off, and the user is
     told so."""
     from orchestrator.coupling import prepare
-    from orchestrator.run import open_pantograph
+    from orchestrator.coupling.pantographs import open_pantograph
 
     mapping = dict(VENDOR, initial_position="", head_displacement_offset_m=5.302)
     setup = prepare(_scenario(flipped_fmu, {"flipped": 1.0}, mapping))

@@ -15,9 +15,9 @@ import numpy as np
 
 from orchestrator.coupling import prepare, run_cosim, run_monolithic
 from orchestrator.coupling.guards import NonFiniteValue, RunDiverged
+from orchestrator.coupling.pantographs import open_pantograph
 from orchestrator.fmi.builtin import resolve_fmu
 from orchestrator.results.stats import contact_statistics
-from orchestrator.run import open_pantograph
 from orchestrator.scenario import Scenario
 
 DEFAULT_SCHEMES = [("gauss-seidel", 0), ("gauss-seidel", 1), ("gauss-seidel", 2),

@@ -54,7 +54,7 @@ class Simulator:
 
     def _probe_frame_force(self) -> str:
         """'' when frame_friction can act on this FMU, else why not."""
-        from orchestrator.run import open_pantograph
+        from orchestrator.coupling.pantographs import open_pantograph
 
         fmu, _ = open_pantograph(self.sc, self.fmu_path, self.setup)
         try:
@@ -77,7 +77,7 @@ class Simulator:
         hit = self._cache.get(key)
         if hit is not None:
             return hit
-        from orchestrator.run import open_pantograph
+        from orchestrator.coupling.pantographs import open_pantograph
 
         base = self.setup
         sim = self.sc.simulation
