@@ -433,23 +433,19 @@ def test_calibrate_statistics_only_reports_what_cannot_be_separated(tmp_path, ca
     assert fx.active_effects(sc.effects) == {}
 
 
-class FakeRaw:
-    def __init__(self):
-        self.values = {1: 0.0, 2: 0.02, 3: 0.0}  # frame_force, lower frame v, frame z
-
-    def setReal(self, vr, values):
-        self.values[vr[0]] = values[0]
-
-    def getReal(self, vr):
-        return [self.values[vr[0]]]
-
-
 class FakeFmu(FakePort):
-    """A port that also describes its variables, as CoSimFMU does."""
+    """A port that also describes its variables and sets and reads them by value reference,
+    as CoSimFMU does."""
 
     def __init__(self, **kw):
         super().__init__(**kw)
-        self._fmu = FakeRaw()
+        self.values = {1: 0.0, 2: 0.02, 3: 0.0}  # frame_force, lower frame v, frame z
+
+    def set_real(self, refs, values):
+        self.values.update(zip(refs, values))
+
+    def get_real(self, refs):
+        return [self.values[r] for r in refs]
 
     def describe_variables(self):
         return [{"name": "frame_force", "value_reference": 1, "causality": "input",
@@ -469,8 +465,8 @@ def test_frame_friction_and_stroke_use_the_fmus_frame_outputs_when_mapped():
                    ctx(), FmuMapping(frame_force_scale=1000.0))  # an FMU taking kN
     port.set_contact_force(145.0)
     port.do_step(0.0, 1e-3)
-    assert fmu._fmu.values[1] == pytest.approx(-8.0 * math.tanh(0.02 / 0.005) / 1000.0)
-    fmu._fmu.values[3] = -0.01  # the frame drops 1 cm under a still head: 1 cm stroke
+    assert fmu.values[1] == pytest.approx(-8.0 * math.tanh(0.02 / 0.005) / 1000.0)
+    fmu.values[3] = -0.01  # the frame drops 1 cm under a still head: 1 cm stroke
     port.do_step(1e-3, 1e-3)
     assert fmu.F[-1] == pytest.approx(145.0 + 1e5 * 0.01 * 0.01)
 
@@ -480,7 +476,7 @@ class FakeFmuUpper(FakeFmu):
 
     def __init__(self, **kw):
         super().__init__(**kw)
-        self._fmu.values[4] = 0.0
+        self.values[4] = 0.0
 
     def describe_variables(self):
         return super().describe_variables() + [
@@ -497,9 +493,45 @@ def test_nonlinear_head_spring_puts_its_reaction_on_the_upper_frame():
         port = fx.wrap(fmu, {"head_stiffness_nonlinear": {"coefficient_N_m2": 1e5}}, ctx(),
                        FmuMapping(upper_frame_force_scale=1000.0))
         port.set_contact_force(145.0)
-        fmu._fmu.values[3] = -0.01  # the frame drops 1 cm under a still head
+        fmu.values[3] = -0.01  # the frame drops 1 cm under a still head
         port.do_step(0.0, 1e-3)
         f = 1e5 * 0.01 * 0.01  # 1 cm of extension: the spring pulls the head down
         assert fmu.F[-1] == pytest.approx(145.0 + f)
         if reaction:
-            assert fmu._fmu.values[4] == pytest.approx(f / 1000.0)  # and the frame up (kN)
+            assert fmu.values[4] == pytest.approx(f / 1000.0)  # and the frame up (kN)
+
+
+def test_frame_effects_act_alike_on_an_fmu_in_this_process_and_in_a_child(paper_scenario):
+    """The frame effects set the FMU's frame-force inputs and read its frame outputs through
+    the port's public set_real/get_real: with the FMU in a child process they change the run
+    exactly as in this process (the same bits), and a run without them differs."""
+    from orchestrator.fmi.builtin import resolve_fmu
+    from orchestrator.fmi.child import open_fmu
+
+    pan = paper_scenario.pantograph
+    path, mapping = resolve_fmu(paper_scenario), pan.mapping
+    effects = {"frame_friction": {"force_N": 20.0, "smoothing_velocity_m_s": 0.005},
+               "head_stiffness_nonlinear": {"coefficient_N_m2": 1e6}}
+
+    def drive(process: str, active: dict) -> list[tuple]:
+        fmu = open_fmu(path, mapping, pan.parameters, process=process)
+        try:
+            fmu.setup(0.0, pan.static_force_N, 0.0)
+            frame_inputs = [v["value_reference"] for v in fmu.describe_variables()
+                            if v["name"] in (mapping.frame_force, mapping.upper_frame_force)]
+            port = fx.wrap(fmu, active, ctx(), mapping)
+            out = []
+            for k in range(40):
+                port.set_contact_force(pan.static_force_N + 40.0 * math.sin(0.3 * k))
+                port.do_step(k * 1e-3, 1e-3)
+                out.append((*port.head(), *fmu.get_real(frame_inputs)))
+            return out
+        finally:
+            fmu.close()
+
+    here = drive("in", effects)
+    assert drive("child", effects) == here
+    plain = drive("in", {})
+    assert all(row[2:] == (0.0, 0.0) for row in plain)
+    assert here[-1][2] != 0.0 and here[-1][3] != 0.0  # both frame inputs set
+    assert [row[:2] for row in here] != [row[:2] for row in plain]

@@ -30,7 +30,6 @@ import numpy as np
 from scipy.linalg import expm
 
 from catenary_fe.errors import InputError
-from orchestrator.interrupts import fmu_call
 from orchestrator.scenario import effects as P
 
 # ---------------------------------------------------------------------------- context
@@ -373,14 +372,13 @@ def frame_force_setter(fmu, mapping, key: str = "frame_force",
     if var is None or var["causality"] != "input" or var["type"] != "Real":
         return None, (f"the FMU has no Real input '{name}' (pantograph.mapping.{key}); "
                       f"{needed_by} needs a force input on the frame")
-    raw = getattr(fmu, "_fmu", None)  # fmpy's FMU2Slave behind CoSimFMU
-    if raw is None or not hasattr(raw, "setReal"):
+    set_real = getattr(fmu, "set_real", None)  # CoSimFMU's and ChildFMU's
+    if set_real is None:
         return None, "this pantograph port cannot set extra FMU inputs"
     vr, scale = [var["value_reference"]], 1.0 / getattr(mapping, f"{key}_scale")
 
     def setter(F_N: float) -> None:
-        with fmu_call:  # a signal inside the FMU's code is raised after it (interrupts)
-            raw.setReal(vr, [F_N * scale])
+        set_real(vr, [F_N * scale])
 
     return setter, ""
 
@@ -388,8 +386,8 @@ def frame_force_setter(fmu, mapping, key: str = "frame_force",
 def output_getter(fmu, name: str, scale: float) -> Callable[[], float] | None:
     """A function reading an optional Real output of the FMU in SI, or None without it."""
     describe = getattr(fmu, "describe_variables", None)
-    raw = getattr(fmu, "_fmu", None)
-    if not name or describe is None or raw is None or not hasattr(raw, "getReal"):
+    get_real = getattr(fmu, "get_real", None)  # CoSimFMU's and ChildFMU's
+    if not name or describe is None or get_real is None:
         return None
     var = next((v for v in describe() if v["name"] == name), None)
     if var is None or var["causality"] != "output" or var["type"] != "Real":
@@ -397,8 +395,7 @@ def output_getter(fmu, name: str, scale: float) -> Callable[[], float] | None:
     vr = [var["value_reference"]]
 
     def getter() -> float:
-        with fmu_call:
-            return raw.getReal(vr)[0] * scale
+        return get_real(vr)[0] * scale
     return getter
 
 

@@ -4,9 +4,10 @@ An FMU is foreign native code: in pcsim's own process, an ``abort()``, a segfaul
 endless loop in it ends or freezes the whole run, and pythonfmu 0.7 corrupts its host
 interpreter after an exception (docs/pantograph.md). :class:`ChildFMU` runs the FMU in a
 child process behind the same interface as :class:`~orchestrator.fmi.checked.CoSimFMU` (the
-master's ``PantographPort``), in the manner of OSP's proxy-fmu: the master's side only
-forwards calls over two pipes as fixed-size binary records (:mod:`.protocol`), and turns
-a dead or silent child into an :class:`~orchestrator.fmi.checked.FmuError`.
+master's ``PantographPort``, and the ``set_real``/``get_real`` the effects use), in the
+manner of OSP's proxy-fmu: the master's side only forwards calls over two pipes as
+fixed-size binary records (:mod:`.protocol`), and turns a dead or silent child into an
+:class:`~orchestrator.fmi.errors.FmuError`.
 
 ``pantograph.process`` chooses: ``"in"``, ``"child"``, or ``"auto"``: in-process for the
 built-in FMUs (our own code, checked by the test suite), a child process for any other FMU.
@@ -45,8 +46,8 @@ def open_fmu(path: Path, mapping: FmuMapping, parameters: dict[str, float], *,
              instance_name: str = "pantograph"):
     """Open a pantograph FMU in this process or in a child process (see the module doc).
 
-    Returns a :class:`~orchestrator.fmi.checked.CoSimFMU` or a :class:`ChildFMU`; both are set up
-    with ``setup(t0_s, static_force_N, initial_position_m)`` and closed with ``close()``.
+    Returns a :class:`~orchestrator.fmi.checked.CoSimFMU` or a :class:`ChildFMU`; both are set
+    up with ``setup(t0_s, static_force_N, initial_position_m)`` and closed with ``close()``.
 
     Raises
     ------

@@ -89,6 +89,14 @@ def serve(rfd: int, wfd: int) -> int:
                     reply(*fmu.head())
                 elif op == P.HEAD:
                     reply(*fmu.head())
+                elif op == P.FORCE:
+                    fmu.set_contact_force(a)
+                    reply()
+                elif op == P.SET_REAL:
+                    fmu.set_real([int(a)], [b])
+                    reply()
+                elif op == P.GET_REAL:
+                    reply(fmu.get_real([int(a)])[0])
                 elif op == P.GET_STATE:
                     states[next_id] = fmu.get_state()
                     reply(float(next_id))

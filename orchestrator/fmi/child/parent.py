@@ -1,12 +1,12 @@
 """The master's side of an FMU in a child process: :class:`ChildFMU`.
 
 Same interface as :class:`orchestrator.fmi.checked.CoSimFMU` (``setup``, the PantographPort
-calls, ``close``, ``path``, ``sha256``), so the co-simulation loop cannot tell them apart. What
-it adds: a crash of the FMU (abort, segfault, ``exit``) is an
-:class:`~orchestrator.fmi.errors.FmuError` saying which signal killed the process, at which
-simulated time, in which call; a call that does not return within ``call_timeout_s`` kills
-the process and is an error too. The extraction folder belongs to this process, so it is
-removed however the child ended.
+calls, ``set_real``/``get_real``, ``describe_variables``, ``close``, ``path``, ``sha256``), so
+the co-simulation loop and the effects cannot tell them apart. What it adds: a crash of the
+FMU (abort, segfault, ``exit``) is an :class:`~orchestrator.fmi.errors.FmuError` saying
+which signal killed the process, at which simulated time, in which call; a call that
+does not return within ``call_timeout_s`` kills the process and is an error too. The
+extraction folder belongs to this process, so it is removed however the child ended.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from typing import Any
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.fmi.archive import extract_fmu
-from orchestrator.fmi.checks import CheckedFile, check_fmu
+from orchestrator.fmi.checks import CheckedFile, check_fmu, describe_variable
 from orchestrator.fmi.child import protocol as P
 from orchestrator.fmi.errors import FmuError
 from orchestrator.scenario import FmuMapping
@@ -67,6 +67,7 @@ class ChildFMU(CheckedFile):
         if problems:
             raise InputError(problems)
         self = cls.identified(path, md)
+        self._variables = [describe_variable(v) for v in md.modelVariables]
         # absolute: the child runs in its own folder
         self._cfg = {"path": str(path.resolve()), "mapping": dataclasses.asdict(mapping),
                      "parameters": dict(parameters), "need_state": need_state,
@@ -240,12 +241,36 @@ class ChildFMU(CheckedFile):
 
     def head(self) -> tuple[float, float]:
         if self._head is None:
-            if self._F is not None:  # a force set but no step yet: the FMU must see it
-                raise PcsimError(f"{self.path.name}: head() between set_contact_force() and "
-                                 f"do_step() is not supported out of process")
+            self._send_force()
             z, v, _ = self._request(P.HEAD)
             self._head = (z, v)
         return self._head
+
+    def _send_force(self) -> None:
+        """A force set but no step yet: the FMU must see it before another call, in the
+        order the calls were made in this process."""
+        if self._F is not None:
+            self._request(P.FORCE, self._F)
+            self._F = None
+
+    # ---------------------------------------------------------------- any Real variable
+    def set_real(self, refs, values) -> None:
+        """Set Real variables by value reference, in the FMU's own units (see
+        CoSimFMU.set_real); one round trip each."""
+        self._send_force()
+        for vr, value in zip(refs, values):
+            self._request(P.SET_REAL, float(vr), float(value))
+        self._head = None  # an output may feed through from the input
+
+    def get_real(self, refs) -> list[float]:
+        """The values of Real variables by value reference, in the FMU's own units (see
+        CoSimFMU.get_real); one round trip each."""
+        self._send_force()
+        return [self._request(P.GET_REAL, float(vr))[0] for vr in refs]
+
+    def describe_variables(self) -> list[dict]:
+        """Every FMU variable, as CoSimFMU.describe_variables gives them."""
+        return [dict(v) for v in self._variables]
 
     def get_state(self) -> object:
         sid, _, _ = self._request(P.GET_STATE)

@@ -9,13 +9,17 @@ binary record; JSON is used only for the one set-up message and for errors:
   ``ERR`` is followed by a uint32 length and that many bytes of UTF-8 JSON describing the
   exception.
 
-Operations (arguments in SI units; the child's :class:`~orchestrator.fmi.checked.CoSimFMU` converts):
+Operations (arguments in SI units, except ``SET_REAL`` and ``GET_REAL``, which are in the
+FMU's own; the child's :class:`~orchestrator.fmi.checked.CoSimFMU` converts):
 
 ========== ======================================= ==========================
 op         request a, b, c                         reply values
 ========== ======================================= ==========================
 STEP       F (N) if ``STEP_F``, t (s), h (s)       head z (m), v (m/s)
+FORCE      F (N)                                   -
 HEAD       -                                       head z (m), v (m/s)
+SET_REAL   value reference, value                  -
+GET_REAL   value reference                         value
 GET_STATE  -                                       state id
 SET_STATE  state id                                -
 FREE_STATE state id                                -
@@ -24,7 +28,8 @@ CLOSE      -                                       -
 
 ``STEP_F`` sets the contact force and steps in one round trip; the master always sets the
 force right before a step, so a macro step costs one round trip (the head values come back
-with it).
+with it). ``FORCE`` sets the contact force alone, for a call that must see it before the
+step (an effect reading an output or setting an input in between).
 """
 
 from __future__ import annotations
@@ -38,11 +43,13 @@ REP = struct.Struct("<B7xddd")
 LEN = struct.Struct("<I")
 
 # requests
-STEP, STEP_F, HEAD, GET_STATE, SET_STATE, FREE_STATE, CLOSE, SETUP = range(1, 9)
+(STEP, STEP_F, HEAD, GET_STATE, SET_STATE, FREE_STATE, CLOSE, SETUP, FORCE, SET_REAL,
+ GET_REAL) = range(1, 12)
 OP_NAMES = {STEP: "fmi2DoStep", STEP_F: "fmi2DoStep", HEAD: "fmi2GetReal",
             GET_STATE: "fmi2GetFMUstate", SET_STATE: "fmi2SetFMUstate",
             FREE_STATE: "fmi2FreeFMUstate", CLOSE: "fmi2Terminate",
-            SETUP: "fmi2Instantiate/initialisation"}
+            SETUP: "fmi2Instantiate/initialisation", FORCE: "fmi2SetReal",
+            SET_REAL: "fmi2SetReal", GET_REAL: "fmi2GetReal"}
 # replies
 OK, ERR, READY = 0, 1, 2
 
