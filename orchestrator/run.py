@@ -14,139 +14,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 from catenary_fe.errors import InputError, PcsimError
-from orchestrator.coupling import RunSetup, columns_for, prepare, run_cosim, run_monolithic
+from orchestrator.coupling import (RunSetup, columns_for, prepare, run_cosim,
+                                   run_monolithic)
+from orchestrator.coupling.pantographs import open_pantograph, with_effects
+from orchestrator.fmi.builtin import resolve_fmu
 from orchestrator.interrupts import signal_name, sigterm_as_interrupt
-from orchestrator.scenario import (
-    BUILTIN_PREFIX,
-    Scenario,
-    pantograph_sections,
-    resolve_relative,
-    scenario_text,
-)
-
-# name -> C FMU kind (None: the pythonfmu one). Built on first use into
-# pantograph_fmu.build.builtin_fmu_dir() (the user cache unless run inside a checkout).
-BUILTIN_FMUS = {"Pantograph3DOF": None, "Panto3DOF_C": "c3dof", "Panto2Mass_C": "c2mass"}
-
-
-def ensure_builtin(name: str) -> Path:
-    """Path of a built-in FMU, built when missing or older than its sources."""
-    from pantograph_fmu.build import builtin_fmu_dir, ensure_builtin_fmu
-
-    kind = BUILTIN_FMUS[name]
-    if kind is None:
-        return ensure_builtin_fmu()
-    from pantograph_fmu import vendor
-
-    path = builtin_fmu_dir() / vendor.fmu_filename(kind)
-    sources = [Path(vendor.__file__), *Path(vendor.__file__).parent.joinpath("c").glob("*")]
-    if not path.is_file() or path.stat().st_mtime < max(p.stat().st_mtime for p in sources):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        vendor.build_c_fmu(kind, path.parent)
-    return path
-
-
-def resolve_fmu(sc: Scenario, override: str | Path | None = None, *, pantograph=None,
-                key: str = "pantograph") -> Path:
-    """The FMU file of a scenario (``--fmu`` wins); the built-in one is built on first use.
-    ``pantograph`` (a ``[[pantographs]]`` entry) and ``key`` (its name in messages) resolve
-    another pantograph's FMU than ``[pantograph]``'s."""
-    pan = sc.pantograph if pantograph is None else pantograph
-    ref = str(override) if override is not None else pan.fmu
-    if ref.startswith(BUILTIN_PREFIX):
-        name = ref[len(BUILTIN_PREFIX):]
-        if name not in BUILTIN_FMUS:
-            where = "--fmu" if override is not None else f"{sc.source}: {key}.fmu"
-            raise InputError(f"{where}: unknown built-in FMU '{name}'; built-in ones: "
-                             + ", ".join(f"{BUILTIN_PREFIX}{n}" for n in BUILTIN_FMUS))
-        return ensure_builtin(name)
-    p = Path(ref) if override is not None else resolve_relative(sc, ref)
-    if not p.is_file():
-        where = "--fmu" if override is not None else f"{sc.source}: {key}.fmu"
-        raise InputError(f"{where}: no FMU file at {p}")
-    return p
-
-
-def _is_our_pythonfmu(path: Path) -> bool:
-    """Our pythonfmu pantograph, by its model description (a renamed copy counts)."""
-    try:
-        from fmpy import read_model_description
-
-        md = read_model_description(str(path))
-    except Exception:  # unreadable: CoSimFMU.open reports it properly
-        return False
-    return md.modelName == "Pantograph3DOF" and "pythonfmu" in (md.generationTool or "").lower()
-
-
-def open_pantograph(sc: Scenario, fmu_path: Path, setup: RunSetup, fmu_pool=None, *,
-                    index: int = 0, key: str = "pantograph"):
-    """Open, check and initialise the FMU at the raised static state; returns the FMU and
-    the offset from its head frame to the wire's: ``pantograph.mapping.
-    head_displacement_offset_m`` when given, else read at t0 (0 when the FMU honoured the
-    initial position).
-
-    ``fmu_pool`` (e.g. :class:`orchestrator.distributed.FmuPool`) hands out an FMU already
-    loaded in this process, reset, instead of opening a new one (its ``acquire`` takes
-    :meth:`CoSimFMU.open`'s arguments; a pool's FMUs run in its worker's process).
-
-    ``index`` picks the run's pantograph (leading first, see
-    :func:`~orchestrator.scenario.pantograph_sections`): its section's mapping, parameters
-    and process mode, its static force and start position; ``key`` names it in messages."""
-    from orchestrator.fmi.child import open_fmu
-
-    name, _, pan = pantograph_sections(sc)[index]
-    runs = getattr(setup, "pantographs", None)
-    z_head0 = runs[index].z_head0_m if runs else setup.z_head0_m
-    if _is_our_pythonfmu(fmu_path):
-        # Our pythonfmu FMU would reject bad values itself, but pythonfmu 0.7's error path
-        # leaves the host process to crash later (docs/pantograph.md): check them first.
-        from pantograph_fmu.fmi_driver import prevalidate_parameters
-
-        try:
-            prevalidate_parameters(fmu_path, pan.parameters)
-        except InputError as exc:
-            raise InputError([f"{sc.source}: {key}.parameters."
-                              + q.split(": parameter ", 1)[-1] for q in exc.problems]) from None
-    need_state = sc.simulation.scheme == "iterative"
-    if fmu_pool is not None:
-        fmu = fmu_pool.acquire(fmu_path, pan.mapping, pan.parameters, need_state=need_state)
-    else:
-        fmu = open_fmu(fmu_path, pan.mapping, pan.parameters, need_state=need_state,
-                       process=pan.process, call_timeout_s=pan.call_timeout_s,
-                       instance_name="pantograph" if not sc.pantographs else name)
-    offset = pan.mapping.head_displacement_offset_m
-    try:
-        # the initial position goes to the FMU in its own frame (the mapping's offset off)
-        fmu.setup(0.0, pan.static_force_N, z_head0 - (offset or 0.0))
-        z0, _ = fmu.head()
-    except BaseException:
-        fmu.close()
-        raise
-    if offset is None:
-        return fmu, z_head0 - z0
-    gap = offset + z0 - z_head0
-    if abs(gap) > 1e-6:  # 1 um: far above rounding, far below a pantograph's motion
-        import logging
-
-        logging.getLogger("pcsim.run").warning(
-            "%s: with pantograph.mapping.head_displacement_offset_m = %g m the head starts "
-            "at %.6g m, %.3g mm %s the static position %.6g m (the FMU did not start where "
-            "the master put it); the settling time has to absorb that",
-            sc.source if not sc.pantographs else f"{sc.source}: {key}", offset,
-            offset + z0, abs(gap) * 1e3, "above" if gap > 0 else "below", z_head0)
-    return fmu, offset
-
-
-def _with_effects(sc: Scenario, fmu, setup: RunSetup):
-    """The FMU's port with the scenario's ``[effects]`` attached (issue 9); checked before
-    the run folder is made. Several pantographs (a list of FMUs) take no effects
-    (:func:`_no_effects_on_several` refuses them first)."""
-    from orchestrator.coupling.effects import attach_effects
-
-    if isinstance(fmu, list):
-        return fmu
-    return attach_effects(sc, fmu, setup)
-
+from orchestrator.scenario import Scenario, pantograph_sections, scenario_text
 
 def check_run_inputs(sc: Scenario, *, speed_kmh: float | None = None,
                      fmu_override: str | None = None, reference: bool = False,
@@ -291,7 +164,7 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
                                                         reference=reference,
                                                         fmu_pool=fmu_pool)
         try:
-            port = None if reference else _with_effects(sc, fmu, setup)
+            port = None if reference else with_effects(sc, fmu, setup)
             parent = Path(out_parent) if out_parent is not None else Path(sc.output.directory)
             try:
                 run_dir = make_run_dir(parent, sc.name, setup.kin.speed_m_s * 3.6)
@@ -380,5 +253,4 @@ def _write_end_summary(run_dir: Path, base: dict, writer, exc: BaseException) ->
         pass
 
 
-__all__ = ["execute_run", "check_run_inputs", "resolve_fmu", "ensure_builtin",
-           "open_pantograph"]
+__all__ = ["execute_run", "check_run_inputs"]
