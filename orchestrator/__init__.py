@@ -24,9 +24,9 @@ The public API, by stage (each name is importable from ``orchestrator`` itself):
                 run_ssp(path)                 an SSP package run by pcsim's master
 
 The stages, bottom to top (a module imports only from the stages below it):
-``catenary_fe`` and ``pantograph_fmu`` (the models), ``scenario``, ``fmi`` and ``results``,
-``coupling`` and ``distributed``, ``run``, ``workflows`` and ``interop``, and at the edge
-``cli`` (the ``pcsim`` command line), which nothing else imports.
+``catenary_fe`` and ``pantograph_fmu`` (the models), ``scenario``, ``fmi``, ``coupling`` and
+``distributed``, ``results`` (it summarises a coupling's result), ``run``, ``workflows`` and
+``interop``, and at the edge ``cli`` (the ``pcsim`` command line), which nothing imports.
 
 The names load on first use, so ``import orchestrator`` (and the command line) stays quick.
 """

@@ -18,15 +18,16 @@ PACKAGES = ("catenary_fe", "pantograph_fmu", "orchestrator")
 
 # The pipeline, bottom to top: a stage may import from stages of a lower rank (and from itself).
 RANK = {
-    "catenary_fe": 0, "orchestrator.interrupts": 0,
+    "catenary_fe": 0, "orchestrator.interrupts": 0, "orchestrator.progress": 0,
     "pantograph_fmu": 1,
     "orchestrator.scenario": 2,
-    "orchestrator.fmi": 3, "orchestrator.results": 3,
+    "orchestrator.fmi": 3,
     "orchestrator.coupling": 4, "orchestrator.distributed": 4,
-    "orchestrator.run": 5,
-    "orchestrator.interop": 6, "orchestrator.workflows": 6,
-    "orchestrator.cli": 7,
-    "orchestrator": 8,  # the public API re-exports the stages; nothing imports it back
+    "orchestrator.results": 5,  # the summary and plots read a coupling's RunResult
+    "orchestrator.run": 6,
+    "orchestrator.interop": 7, "orchestrator.workflows": 7,
+    "orchestrator.cli": 8,
+    "orchestrator": 9,  # the public API re-exports the stages; nothing imports it back
 }
 
 
