@@ -42,12 +42,16 @@ def _modules() -> dict[str, Path]:
     return mods
 
 
-def _imports(path: Path) -> set[str]:
+def _imports(path: Path, modules) -> set[str]:
+    """The modules ``path`` names in its imports: ``from pkg import sub`` depends on the
+    submodule ``pkg.sub`` (the package's ``__init__`` runs for any submodule import, so it is
+    not counted as a dependency of its own), ``from pkg import name`` on ``pkg``."""
     out = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            out.add(node.module)
-            out.update(f"{node.module}.{a.name}" for a in node.names)
+            for a in node.names:
+                sub = f"{node.module}.{a.name}"
+                out.add(sub if sub in modules else node.module)
         elif isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
     return out
@@ -70,7 +74,8 @@ def _rank(stage: str) -> int:
 
 
 MODULES = _modules()
-GRAPH = {m: {i for i in _imports(f) if i in MODULES and i != m} for m, f in MODULES.items()}
+GRAPH = {m: {i for i in _imports(f, MODULES) if i in MODULES and i != m}
+         for m, f in MODULES.items()}
 
 
 def test_every_module_imports_only_from_the_stages_below():
