@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 import numpy as np  # noqa: E402
-from pantograph_paper_reference import PAPER  # noqa: E402
+from support.pantograph_paper_reference import PAPER  # noqa: E402
 
 from pantograph_fmu import identify as idf  # noqa: E402
 

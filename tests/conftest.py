@@ -1,28 +1,7 @@
-import sys
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def cosim(sc, speed_kmh=None, fmu_path=None, **sim):
-    """(setup, result) of the co-simulation of scenario ``sc`` at ``speed_kmh`` (default: its
-    own) with its FMU (or ``fmu_path``), ``sim`` overriding [simulation] keys; no run
-    folder. The FMU is closed whatever happens."""
-    from dataclasses import replace
-
-    from orchestrator.coupling import prepare, run_cosim
-    from orchestrator.run import open_pantograph, resolve_fmu
-
-    sc = replace(sc, simulation=replace(sc.simulation, **sim))
-    setup = prepare(sc, speed_kmh)
-    fmu, z_off = open_pantograph(sc, fmu_path or resolve_fmu(sc), setup)
-    try:
-        return setup, run_cosim(setup, fmu, z_offset_m=z_off)
-    finally:
-        fmu.close()
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # for paper_reference
+from support.paths import ROOT
 
 
 @pytest.fixture(scope="session")

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, cosim
-from paper_reference import TABLE8_305, TABLE9_370
+from support.cosim import cosim
+from support.paper_reference import TABLE8_305, TABLE9_370
+from support.paths import ROOT
 
 from catenary_fe.errors import InputError
 from orchestrator.coupling import Kinematics, lateral_position, prepare, run_monolithic

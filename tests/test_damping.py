@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from newmark_reference import assert_stepper_matches_reference
+from support.newmark_reference import assert_stepper_matches_reference
 
 from catenary_fe.dynamic import Stepper
 from catenary_fe.model import build_model

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from paper_reference import SPEC1_DROPPER_LOAD_N, TABLE3_DROPPER_LENGTH_M
+from support.paper_reference import SPEC1_DROPPER_LOAD_N, TABLE3_DROPPER_LENGTH_M
 
 from catenary_fe.design import contact_wire_presag, design_droppers, dropper_loads, messenger_sag
 

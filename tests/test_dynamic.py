@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 import scipy.sparse.linalg as spla
-from newmark_reference import assert_stepper_matches_reference
+from support.newmark_reference import assert_stepper_matches_reference
 
-from catenary_fe.dynamic import Stepper, frequency_error
+from catenary_fe.dynamic import Stepper, frequency_error, row_dofs
 from catenary_fe.mesh import W_C
 from catenary_fe.model import assemble_tensioned_beam, build_model
 from catenary_fe.params import ContactParams
@@ -51,7 +51,7 @@ def test_contact_row_reads_and_loads_consistently(small_cat):
     x = 80.37
     first, vals = s.contact_row(x)
     f = np.zeros(model.n_dof)
-    f[s._idx(first)] = 2.5 * vals
+    f[row_dofs(first)] = 2.5 * vals
     assert f @ st.u == pytest.approx(2.5 * s.wire_at(x)[0], rel=1e-14)
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from faults.build import build_c_fault_fmu, build_py_fault_fmu
-from fmu_factory import model_exchange_only, with_fmi_version
+from support.fmu_factory import model_exchange_only, with_fmi_version
 
 from orchestrator.results.store import read_timeseries
 from pantograph_fmu.vendor import MAPPING

@@ -6,9 +6,9 @@ import hashlib
 import zipfile
 from dataclasses import replace
 
-import fmu_factory as ff
 import numpy as np
 import pytest
+import support.fmu_factory as ff
 from fmpy.fmi2 import FMU2Slave
 
 from catenary_fe.errors import InputError, PcsimError

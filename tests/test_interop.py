@@ -41,7 +41,7 @@ def short_scenario():
 @pytest.fixture(scope="module")
 def builtin_run(short_scenario):
     """The built-in co-simulation (Stepper inside the master) of the short scenario."""
-    from conftest import cosim
+    from support.cosim import cosim
 
     from orchestrator.run import resolve_fmu
 
@@ -214,7 +214,7 @@ def test_ssp_run_options_are_checked(ssp_file, run_cli):
 
 
 def test_export_refuses_non_si_mapping(tmp_path):
-    from conftest import ROOT
+    from support.paths import ROOT
 
     from orchestrator.interop.ssp import export_ssp
     from orchestrator.scenario import load_scenario

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pantograph_paper_reference import PAPER
+from support.pantograph_paper_reference import PAPER
 
 from pantograph_fmu import identify as idf
 

@@ -9,7 +9,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import ROOT, cosim
+from support.cosim import cosim
+from support.paths import ROOT
 
 from catenary_fe.errors import InputError, ModelError
 from orchestrator.coupling import prepare, run_cosim

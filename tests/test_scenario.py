@@ -4,7 +4,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from support.paths import ROOT
 
 from catenary_fe.errors import InputError
 from orchestrator.scenario import load_scenario, parse_scenario, schema_markdown

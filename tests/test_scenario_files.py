@@ -9,7 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from support.paths import ROOT
 
 from catenary_fe.errors import InputError
 from orchestrator.scenario import (FmuMapping, apply_overrides, load_scenario, parse_scenario,

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from support.paths import ROOT
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.scenario import apply_overrides, load_scenario, scenario_table

@@ -6,7 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
-from paper_reference import PRESAG_DESIGN_M, PRESAG_FE_M
+from support.paper_reference import PRESAG_DESIGN_M, PRESAG_FE_M
 
 from catenary_fe.design import design_droppers
 from catenary_fe.model import assemble_tensioned_beam, build_model

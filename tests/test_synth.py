@@ -300,7 +300,7 @@ def test_folder_is_in_the_issue_format(noise_only_folder, paper_scenario):
 def test_noise_only_record_differs_from_the_model_by_the_noise(noise_only_folder):
     """The truth without effects is the model up to the mesh (0.125 m against 0.25 m): the
     record minus the model, in the band, is the 2 N noise within 10 %."""
-    from conftest import cosim
+    from support.cosim import cosim
 
     from orchestrator.results.stats import lowpass_zero_phase
     from orchestrator.scenario import load_scenario

@@ -7,3 +7,7 @@ from orchestrator.workflows.validation.ranges import (PRESAG_DESIGN_M, PRESAG_FE
                                                       TABLE8_305, TABLE9_370, TABLE9_430,
                                                       WAVE_PEAK_TIMES_S, WAVE_PROBES_M,
                                                       WAVE_SPEED_FE_KMH, WAVE_SPEED_UIC_KMH)
+
+__all__ = ["PRESAG_DESIGN_M", "PRESAG_FE_M", "SPEC1_DROPPER_LOAD_N", "TABLE3_DROPPER_LENGTH_M",
+           "TABLE8_305", "TABLE9_370", "TABLE9_430", "WAVE_PEAK_TIMES_S", "WAVE_PROBES_M",
+           "WAVE_SPEED_FE_KMH", "WAVE_SPEED_UIC_KMH"]

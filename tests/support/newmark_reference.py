@@ -9,6 +9,7 @@ import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from catenary_fe.dynamic import row_dofs
 from catenary_fe.static import stiffness_with
 
 
@@ -56,7 +57,7 @@ def assert_stepper_matches_reference(s, C, n_steps: int = 40, head_moves: bool =
         vh = 0.03 * 0.2 / dt * math.cos(0.2 * i) if head_moves else 0.0
         F = s.step(x_m=x, z_head=zh, v_head=vh)
         first, nv = s.contact_row(x)
-        u, v, a, Fr = reference_step(model, C, dt, u, v, a, (s._idx(first), nv), zh,
+        u, v, a, Fr = reference_step(model, C, dt, u, v, a, (row_dofs(first), nv), zh,
                                      s.contact.stiffness_N_m, s.contact.damping_N_s_m, vh)
         assert F == pytest.approx(Fr, abs=1e-8)
         np.testing.assert_allclose(s.u, u, atol=1e-12)
