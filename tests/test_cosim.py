@@ -9,6 +9,7 @@ import pytest
 from support.cosim import cosim
 from support.paper_reference import TABLE8_305, TABLE9_370
 from support.paths import ROOT
+from support.pinned import PAPER_305, PAPER_370, QUICK_MONOLITHIC, QUICK_TWO_MASS, assert_run_pinned
 
 from catenary_fe.errors import InputError
 from orchestrator.coupling import Kinematics, lateral_position, prepare, run_monolithic
@@ -75,9 +76,12 @@ def test_starts_in_equilibrium(quick_paper, reference):
 
 def test_monolithic_mean_is_static_force(quick_paper, reference):
     """k3 = 0: over whole spans the mean contact force equals the static force (the
-    pantograph cannot carry a mean force anywhere else) to a fraction of a percent."""
+    pantograph cannot carry a mean force anywhere else) to a fraction of a percent; and
+    every statistic is today's (support/pinned.py)."""
     setup, ref = reference
-    assert stats_of(ref, setup)["mean_N"] == pytest.approx(145.0, rel=0.005)
+    s = stats_of(ref, setup)
+    assert s["mean_N"] == pytest.approx(145.0, rel=0.005)
+    assert_run_pinned(s, QUICK_MONOLITHIC, "quick monolithic reference")
 
 
 @pytest.mark.slow
@@ -173,8 +177,8 @@ def test_two_mass_fmu_through_the_same_mapping():
     sc = quick(load_scenario(ROOT / "scenarios" / "two_mass.toml"))
     setup, r = cosim(sc)
     s = stats_of(r, setup)
-    assert s["mean_N"] == pytest.approx(145.0, rel=0.01)
-    assert 10 < s["std_N"] < 100
+    assert s["mean_N"] == pytest.approx(145.0, rel=0.01)  # no spring to ground: static force
+    assert_run_pinned(s, QUICK_TWO_MASS, "two-mass FMU, quick line")
 
 
 def test_pcsim_run_json_and_run_folder(run_cli, tmp_path):
@@ -249,7 +253,8 @@ def test_bad_pantograph_parameter_is_an_input_error(paper_scenario, tmp_path):
 @pytest.mark.slow
 def test_paper_305_kmh_targets(paper_scenario, tmp_path):
     """SPEC Table 8 at the paper's resolution: mean within 3 %, std within 10 %, maximum
-    support uplift within 15 % (issue 5's targets)."""
+    support uplift within 15 % (issue 5's targets); and every figure is today's
+    (support/pinned.py), which agree far closer than those targets."""
     r = execute_run(replace(paper_scenario, output=replace(paper_scenario.output,
                                                            plots=False)),
                     out_parent=tmp_path, show_progress=False)
@@ -258,6 +263,7 @@ def test_paper_305_kmh_targets(paper_scenario, tmp_path):
     assert r["uplift_support_max_mm"] == pytest.approx(max(TABLE8_305["uplift_mm"]),
                                                        rel=0.15)
     assert r["passed"]
+    assert_run_pinned(r, PAPER_305, "paper scenario, 305 km/h")
 
 
 def static_support_uplift_mm(sc, x_support_m: float) -> float:
@@ -285,7 +291,8 @@ def test_paper_370_kmh_targets(paper_scenario, tmp_path):
     issue 10). It is checked against physics instead: the largest dynamic uplift of the
     window's supports exceeds the static uplift of one support under the static force (the
     contact force averages the static force, so the uplift averages about the static one and
-    its maximum lies above), and stays below the encumbrance."""
+    its maximum lies above), and stays below the encumbrance. Every figure is also today's
+    (support/pinned.py)."""
     sc = replace(paper_scenario, output=replace(paper_scenario.output, plots=False))
     r = execute_run(sc, speed_kmh=370, out_parent=tmp_path, show_progress=False)
     assert r["mean_N"] == pytest.approx(TABLE9_370["mean_N"], rel=0.03)
@@ -293,6 +300,7 @@ def test_paper_370_kmh_targets(paper_scenario, tmp_path):
     assert r["stat_min_N"] < 0 < r["loss_of_contact_pct"]
     static_mm = static_support_uplift_mm(sc, 5 * sc.catenary.span_m)  # mid-line support
     assert static_mm < r["uplift_support_max_mm"] < 1e3 * sc.catenary.encumbrance_m
+    assert_run_pinned(r, PAPER_370, "paper scenario, 370 km/h")
 
 
 def test_failed_run_leaves_rows_and_a_failed_summary(quick_paper, tmp_path, monkeypatch):

@@ -1,0 +1,96 @@
+"""Today's figures, pinned as regression checks, in one place.
+
+Measured on 2026-12-22 at commit fa68b3c (orchestrator/ by stage) on a 2-core x86_64 Linux
+machine (AMD EPYC; Python 3.11.7, numpy 2.4.6, scipy 1.17.1, numba 0.68.1, fmpy 0.3.32,
+pythonfmu 0.7.0, libcosimpy 0.0.6), each by the computation of the test that checks it. A
+pin that fails means pcsim now computes something else: a bug, or a deliberate change whose
+new figures are measured and written here, with the date and commit, in the same commit.
+
+Two kinds of figure:
+
+- A run's figures (contact-force statistics in N, support uplift in mm, loss of contact in
+  %) are deterministic. Their scatter under a different order of the same arithmetic was
+  measured by running each of these runs once more on the SciPy path of the stepper
+  (``catenary_fe.kernels.available()`` false: LAPACK's banded solve and SciPy's sparse
+  products instead of the compiled kernels with fused multiply-adds): at most 8.7e-9 N on
+  the forces (6e-11 of the 145 N static force) and 4.2e-9 mm on the uplift (6.5e-11 of it).
+  :func:`assert_run_pinned` allows :data:`RUN_REL` = 1e-9 of those scales, about 15 times
+  the worst of it, so the pins hold on another BLAS or compiler and still catch any change
+  of the physics, the coupling or the statistics.
+- The interop tests compare two implementations of the same arithmetic (our master against
+  the catenary FMU, our SSP run, libcosim, a replay), which differ by round-off only:
+  :data:`ROUND_OFF` holds the largest difference seen, and the tests allow
+  :data:`ROUND_OFF_FACTOR` = 10 times it.
+"""
+
+from __future__ import annotations
+
+#: tolerance of a run's pinned figures, relative to the figure's scale (see the module doc)
+RUN_REL = 1e-9
+#: the scale of the force figures (N): the paper's static force, which the mean equals
+FORCE_SCALE_N = 145.0
+
+# ---------------------------------------------------------------- runs (tests/test_cosim.py)
+
+#: the paper scenario as shipped (0.05 m elements), 305 km/h: `pcsim run --json` (21.8 s)
+PAPER_305 = {
+    "mean_N": 144.85451119636275, "std_N": 36.946158093647696,
+    "stat_max_N": 255.69298547730585, "stat_min_N": 34.01603691541966,
+    "max_N": 236.95094713785653, "min_N": 52.28720090080977,
+    "loss_of_contact_pct": 0.0, "uplift_support_max_mm": 65.08445471897748,
+}
+#: the same at 370 km/h, where contact is lost (6.9 s)
+PAPER_370 = {
+    "mean_N": 144.90242756658114, "std_N": 69.11330512593749,
+    "stat_max_N": 352.2423429443936, "stat_min_N": -62.437487811231335,
+    "max_N": 312.13674384542514, "min_N": 0.10415615332655756,
+    "loss_of_contact_pct": 10.208975676601575, "uplift_support_max_mm": 82.10475961584098,
+}
+#: test_cosim's quick paper line (0.25 m elements, spans 3-4), the monolithic reference
+QUICK_MONOLITHIC = {
+    "mean_N": 145.38337031780412, "std_N": 37.09511624704881,
+    "stat_max_N": 256.66871905895056, "stat_min_N": 34.0980215766577,
+    "max_N": 237.35877787555228, "min_N": 59.23161463871244,
+}
+#: the same line with the two-mass FMU of scenarios/two_mass.toml, default coupling
+QUICK_TWO_MASS = {
+    "mean_N": 145.76861260510532, "std_N": 39.81226037824891,
+    "stat_max_N": 265.20539373985207, "stat_min_N": 26.331831470358594,
+    "max_N": 254.1937669281544, "min_N": 54.22043648107886,
+}
+
+# ---------------------------------------------------------- round-off (tests/test_interop.py)
+
+ROUND_OFF_FACTOR = 10.0
+#: the largest differences seen between two implementations of the same arithmetic
+ROUND_OFF = {
+    # the catenary FMU under our master against the built-in Stepper, the short scenario
+    "catenary_fmu_force_N": 8.46e-9,
+    "catenary_fmu_position_m": 5.7e-14,  # one ulp of the 250 m positions
+    "catenary_fmu_head_m": 3.23e-13,
+    # `pcsim run` of the exported SSP against the built-in run: the statistics
+    "ssp_statistics_N": 1.13e-9,
+    # libcosim against our Jacobi master on the same SSP: forces and statistics
+    "libcosim_force_N": 1.07e-8,
+    "libcosim_statistics_N": 2.88e-10,
+    # the pantograph FMU alone, driven by the recorded forces (fmpy and libcosim)
+    "replay_head_m": 1.16e-14,
+}
+
+
+def round_off_bound(key: str) -> float:
+    """What a round-off comparison allows: :data:`ROUND_OFF_FACTOR` times the difference
+    seen."""
+    return ROUND_OFF_FACTOR * ROUND_OFF[key]
+
+
+def assert_run_pinned(got: dict, pinned: dict, what: str) -> None:
+    """Every figure of ``pinned`` in ``got`` to :data:`RUN_REL` of its scale: the static
+    force for the forces (``*_N``), the figure itself for the uplift and the loss of
+    contact."""
+    bad = []
+    for key, want in pinned.items():
+        scale = FORCE_SCALE_N if key.endswith("_N") else abs(want)
+        if not abs(got[key] - want) <= RUN_REL * scale:
+            bad.append(f"{key} = {got[key]!r}, pinned {want!r}")
+    assert not bad, f"{what}: " + "; ".join(bad)
