@@ -1,16 +1,17 @@
 """Issue 14: the catenary as an FMU, the coupled system as SSP, other FMI masters.
 
 Every comparison here is between runs of the same arithmetic (the same Stepper, the same
-extrapolation, the same FMUs, the same step), so the bounds are round-off bounds: 1e-6 N on
-forces of ~150 N and 1e-12 m on head positions of ~0.1 m, far below any modelling error and
-far above the ~1e-9 N / ~3e-14 m seen. Only libcosim's first step differs by construction
-(it initialises its slaves there), so its record starts at t = H.
+extrapolation, the same FMUs, the same step), so the bounds are round-off bounds: ten times
+the largest difference seen (support/pinned.py: ~1e-8 N on forces of ~150 N, ~3e-13 m on
+head positions of ~0.1 m), far below any modelling error. Only libcosim's first step
+differs by construction (it initialises its slaves there), so its record starts at t = H.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from support.pinned import round_off_bound
 
 from catenary_fe.errors import InputError
 
@@ -89,9 +90,12 @@ def test_catenary_fmu_driven_by_our_master_equals_the_builtin_stepper(
         for f in fmus.values():
             f.close()
     assert len(res["t_s"]) == len(r.data)
-    assert np.max(np.abs(res["catenary.contact_force_end"] - r.col("contact_force_N"))) < 1e-6
-    assert np.max(np.abs(res["catenary.position"] - r.col("x_m"))) < 1e-9
-    assert np.max(np.abs(res["pantograph.head_displacement"] - r.col("head_z_m"))) < 1e-12
+    dF = np.max(np.abs(res["catenary.contact_force_end"] - r.col("contact_force_N")))
+    assert dF <= round_off_bound("catenary_fmu_force_N"), dF
+    dx = np.max(np.abs(res["catenary.position"] - r.col("x_m")))
+    assert dx <= round_off_bound("catenary_fmu_position_m"), dx
+    dz = np.max(np.abs(res["pantograph.head_displacement"] - r.col("head_z_m")))
+    assert dz <= round_off_bound("catenary_fmu_head_m"), dz
     # a run that loses no contact still moves: the comparison is not between two constants
     assert np.ptp(r.col("contact_force_N")) > 50.0
 
@@ -155,7 +159,7 @@ def test_ssp_run_with_our_master_equals_the_builtin_run(builtin_run, ssp_file, r
     assert code == 0, err
     got = json.loads(out)
     for k in ("mean_N", "std_N", "max_N", "min_N"):
-        assert abs(got[k] - ref[k]) < 1e-6, k
+        assert abs(got[k] - ref[k]) <= round_off_bound("ssp_statistics_N"), (k, got[k], ref[k])
 
 
 def test_ssp_package_structure(ssp_file):
@@ -182,10 +186,12 @@ def test_libcosim_runs_the_ssp_like_our_jacobi_master(ssp_file):
     ours = run_ssp(ssp_file, scheme="jacobi")
     theirs = run_ssp_libcosim(ssp_file)
     a, b = ours["time_series"], theirs["time_series"]
-    assert np.max(np.abs(a["contact_force_N"][1:] - b["contact_force_N"])) < 1e-6
+    dF = np.max(np.abs(a["contact_force_N"][1:] - b["contact_force_N"]))
+    assert dF <= round_off_bound("libcosim_force_N"), dF
+    # the issue asked for 1 % agreement; the two masters agree to round-off
     for k in ("mean_N", "std_N", "max_N", "min_N"):
-        assert abs(theirs[k] - ours[k]) <= 0.01 * abs(ours[k]), k  # the issue's 1 %
-        assert abs(theirs[k] - ours[k]) < 1e-6, k  # and, here, round-off
+        assert abs(theirs[k] - ours[k]) <= round_off_bound("libcosim_statistics_N"), \
+            (k, theirs[k], ours[k])
 
 
 @pytest.mark.parametrize("master", ["fmpy", "libcosim"])
@@ -200,7 +206,8 @@ def test_pantograph_fmu_alone_replays_the_cosimulation(short_scenario, builtin_r
            r.col("force_to_pantograph_N"))
     ok = np.isfinite(z)
     assert ok[1:].all()
-    assert np.max(np.abs(z[ok] - r.col("head_z_m")[ok])) < 1e-12
+    dz = np.max(np.abs(z[ok] - r.col("head_z_m")[ok]))
+    assert dz <= round_off_bound("replay_head_m"), dz
     assert np.ptp(r.col("head_z_m")) > 0.01  # the head really moves
 
 
