@@ -13,8 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from orchestrator.workflows.synth.effects import (TruthPort, aero_force_N, friction_force_N,
-                                                  head_spring_extra_N, parse_effect, parse_effects,
+from orchestrator.workflows.synth.effects import (TruthPort, parse_effect, parse_effects,
                                                   wire_error_m)
 from orchestrator.workflows.synth.pantograph import ModelPantograph
 from orchestrator.workflows.synth.sensor import SensorModel, measure
@@ -90,33 +89,103 @@ def test_model_pantograph_steps_as_the_fmu_model():
     assert np.allclose(mp.state(), x, rtol=1e-10, atol=1e-13)
 
 
-def test_effect_forces_reach_head_and_frame_inputs():
-    """Aero split head/frame with its linear term, friction on the lower frame against its
-    velocity, the nonlinear head spring's extra force on head (up) and frame (down)."""
-    aero = {"coefficient_N_s2_m2": 0.004, "linear_N_s_m": 0.02, "frame_share": 0.4}
-    fric = {"force_N": 8.0, "smoothing_m_s": 0.005}
-    nonlin = {"coefficient_N_m2": 5e5, "smoothing_m": 0.0005}
-    c = 0.003  # head spring compressed 3 mm beyond static
-    y = [0.0, P.static_force / P.k1 + c, 0.0, 0.0, 0.0, -0.02]  # lower frame moving down
+def _handed_on(effects, y=None, V=305 / 3.6, F=150.0):
+    """(head force, upper-frame force, lower-frame force) that a TruthPort with ``effects``
+    hands its inner port in one macro step under the contact force ``F``, the inner port in
+    state ``y``."""
     inner = RecordingPantograph(y)
-    V = 305 / 3.6
-    port = TruthPort(inner, ConstantSpeed(0.0, V),
-                     {"aero_uplift": aero, "frame_friction": fric,
-                      "head_stiffness_nonlinear": nonlin}, P.static_force, n_sub=1)
-    port.set_contact_force(150.0)
+    port = TruthPort(inner, ConstantSpeed(0.0, V), effects, P.static_force, n_sub=1)
+    port.set_contact_force(F)
     port.do_step(0.0, 1e-3)
-    F_aero = 0.004 * V**2 + 0.02 * V
-    extra = 5e5 * c * math.sqrt(c * c + 0.0005**2)
-    fric_up = -8.0 * math.tanh(-0.02 / 0.005)
     (_, (F_head,)), (_, (up, low)), _ = inner.calls
-    assert F_head == pytest.approx(150.0 - 0.6 * F_aero - extra, rel=1e-12)
-    assert up == pytest.approx(0.4 * F_aero - extra, rel=1e-12)
-    assert low == pytest.approx(fric_up, rel=1e-12) and low > 7.9  # against the motion
-    assert aero_force_N(aero, V)[0] + aero_force_N(aero, V)[1] == pytest.approx(F_aero)
-    assert friction_force_N(fric, 1.0) == pytest.approx(-8.0)
-    assert head_spring_extra_N(nonlin, -c) == pytest.approx(-extra)  # hardens both ways
-    k_loc = (head_spring_extra_N(nonlin, c + 1e-7) - head_spring_extra_N(nonlin, c - 1e-7)) / 2e-7
-    assert k_loc == pytest.approx(2 * 5e5 * c, rel=0.02)  # stiffness rise ~ 2*a*|c|
+    return F_head, up, low
+
+
+def _state(compression_m=0.0, v_lower_m_s=0.0):
+    """An inner state with the head spring ``compression_m`` beyond its static compression
+    and the lower frame moving at ``v_lower_m_s``."""
+    return [0.0, P.static_force / P.k1 + compression_m, 0.0, 0.0, 0.0, v_lower_m_s]
+
+
+def test_aero_uplift_is_shared_and_grows_with_speed():
+    """The aerodynamic force lifts the head (the force handed on to the head is lighter by
+    its share) and the upper frame, in the ratio of frame_share, and nothing else; its
+    quadratic part grows fourfold with twice the speed, its linear part twofold, and the
+    two add."""
+    F = 150.0
+
+    def lift(c, b, V):
+        aero = {"coefficient_N_s2_m2": c, "linear_N_s_m": b, "frame_share": 0.4}
+        F_head, up, low = _handed_on({"aero_uplift": aero}, V=V, F=F)
+        assert low == 0.0
+        assert up == pytest.approx(0.4 / 0.6 * (F - F_head), rel=1e-12)
+        return (F - F_head) + up
+
+    V = 305 / 3.6
+    quad, lin = lift(0.004, 0.0, V), lift(0.0, 0.02, V)
+    assert quad > 0 and lin > 0  # upward
+    assert lift(0.004, 0.0, 2 * V) == pytest.approx(4 * quad, rel=1e-12)
+    assert lift(0.0, 0.02, 2 * V) == pytest.approx(2 * lin, rel=1e-12)
+    assert lift(0.004, 0.02, V) == pytest.approx(quad + lin, rel=1e-12)
+
+
+def test_frame_friction_opposes_the_lower_frame_and_saturates():
+    """Friction acts on the lower frame alone, against its velocity, the same either way,
+    growing with the speed up to force_N and reaching it far beyond the smoothing speed."""
+    fric = {"frame_friction": {"force_N": 8.0, "smoothing_m_s": 0.005}}
+
+    def friction(v):
+        F_head, up, low = _handed_on(fric, _state(v_lower_m_s=v), F=150.0)
+        assert F_head == 150.0 and up == 0.0
+        return low
+
+    assert friction(0.0) == 0.0
+    speeds = (1e-4, 2e-3, 0.02, 1.0)
+    for v in speeds:
+        assert friction(-v) > 0 > friction(v)  # against the motion
+        assert friction(-v) == pytest.approx(-friction(v), rel=1e-15)
+        assert friction(-v) <= 8.0
+    assert np.all(np.diff([friction(-v) for v in speeds]) > 0)
+    assert friction(-1.0) == pytest.approx(8.0, rel=1e-12)  # 200 smoothing speeds
+
+
+def test_nonlinear_head_spring_is_internal_odd_and_hardening():
+    """The hardening head spring pushes head and upper frame apart with equal and opposite
+    forces (none on the lower frame): zero at the static compression, odd in the compression
+    beyond it, more than linear in it, its local stiffness rising by 2*a*|c| once |c| is
+    far above the smoothing c_s."""
+    a = 5e5
+    nonlin = {"head_stiffness_nonlinear": {"coefficient_N_m2": a, "smoothing_m": 0.0005}}
+    F = 150.0
+
+    def on_head(c):
+        F_head, up, low = _handed_on(nonlin, _state(c), F=F)
+        assert low == 0.0
+        assert up == pytest.approx(-(F - F_head), rel=1e-12, abs=1e-15)
+        return F - F_head
+
+    c = 0.003
+    assert on_head(0.0) == 0.0
+    assert on_head(c) > 0  # compressed beyond static: the head pushed up, the frame down
+    assert on_head(-c) == pytest.approx(-on_head(c), rel=1e-9)
+    assert on_head(2 * c) > 2 * on_head(c)
+    k_loc = (on_head(c + 1e-7) - on_head(c - 1e-7)) / 2e-7
+    assert k_loc == pytest.approx(2 * a * c, rel=0.02)
+
+
+def test_effects_on_the_pantograph_superpose():
+    """Aero uplift, friction and the nonlinear spring at once hand on the sum of what each
+    hands on alone."""
+    effects = {"aero_uplift": {"coefficient_N_s2_m2": 0.004, "linear_N_s_m": 0.02,
+                               "frame_share": 0.4},
+               "frame_friction": {"force_N": 8.0, "smoothing_m_s": 0.005},
+               "head_stiffness_nonlinear": {"coefficient_N_m2": 5e5, "smoothing_m": 0.0005}}
+    y, F = _state(0.003, -0.02), 150.0
+    together = np.array(_handed_on(effects, y, F=F)) - [F, 0.0, 0.0]
+    alone = sum(np.array(_handed_on({k: v}, y, F=F)) - [F, 0.0, 0.0]
+                for k, v in effects.items())
+    np.testing.assert_allclose(together, alone, rtol=1e-12)
+    assert np.all(together != 0.0)
 
 
 def test_aero_uplift_raises_the_steady_contact_force_by_the_whole_force():
@@ -138,26 +207,42 @@ def test_aero_uplift_raises_the_steady_contact_force_by_the_whole_force():
 
 
 def test_wire_irregularity_shifts_the_gap_by_minus_the_wire_error():
+    """The port's head height is the head's less the wire error at the pantograph, and its
+    velocity that height's time derivative. Past the first wavelength the error's Fourier
+    components are the fundamental (amplitude_m, phase_rad at x = 0) and the second
+    harmonic (harmonic2_ratio of it, phase 2*phase_rad + harmonic2_phase_rad), nothing
+    else; over the first wavelength it fades in, between nothing and the full error."""
     w = {"amplitude_m": 0.005, "wavelength_m": 50.0, "phase_rad": 0.3,
          "harmonic2_ratio": 0.3, "harmonic2_phase_rad": 0.7}
-    kin = ConstantSpeed(0.0, 80.0)
+    V, H, n = 80.0, 1e-3, 2500  # to x = 200 m; 625 samples a wavelength
+    kin = ConstantSpeed(0.0, V)
     port = TruthPort(RecordingPantograph(), kin, {"wire_irregularity": w}, P.static_force)
-    H = 1e-3
-    for n in range(1500):  # to x = 120 m, past the fade-in over the first wavelength
-        port.do_step(n * H, H)
-    x = kin.position(1500 * H)
-    z, v = port.head()
-    th = 2 * math.pi * x / 50.0 + 0.3
-    e = 0.005 * (math.cos(th) + 0.3 * math.cos(2 * th + 0.7))
-    assert z == pytest.approx(-e, rel=1e-12)
-    de = (wire_error_m(w, x + 1e-4, 0.0)[0] - wire_error_m(w, x - 1e-4, 0.0)[0]) / 2e-4
-    assert v == pytest.approx(-de * 80.0, rel=1e-6)
-    # not a pure sinusoid: the second harmonic is there
-    xs = np.linspace(100.0, 150.0, 201)
-    dev = [wire_error_m(w, xi, 0.0)[0] - 0.005 * math.cos(2 * math.pi * xi / 50.0 + 0.3)
-           for xi in xs]
-    assert np.max(np.abs(dev)) == pytest.approx(0.3 * 0.005, rel=1e-3)
-    assert wire_error_m(w, 0.0, 0.0) == (0.0, 0.0)  # faded in from the start position
+    z, v = np.zeros(n), np.zeros(n)
+    for i in range(n):
+        port.do_step(i * H, H)
+        z[i], v[i] = port.head()
+    x = kin.position(np.arange(n) * H + H)
+    for i in range(0, n, 97):  # the inner head stays at 0: the height is -e
+        assert z[i] == pytest.approx(-wire_error_m(w, x[i], 0.0)[0], abs=1e-15)
+    dzdt = (z[2:] - z[:-2]) / (2 * H)
+    assert np.max(np.abs(v[1:-1] - dzdt)) < 1e-3 * np.max(np.abs(v))
+    one = (x > 100.0 - 1e-9) & (x < 150.0 - 1e-9)  # one whole wavelength, past the fade-in
+    assert one.sum() == 625
+    k = 2 * np.pi / 50.0
+    coef = [2 * np.mean(-z[one] * np.exp(-1j * m * k * x[one])) for m in range(5)]
+    assert abs(coef[0]) < 1e-15  # no mean
+    assert abs(coef[1]) == pytest.approx(0.005, rel=1e-12)
+    assert np.angle(coef[1]) == pytest.approx(0.3, rel=1e-12)
+    assert abs(coef[2]) == pytest.approx(0.3 * 0.005, rel=1e-12)
+    assert np.angle(coef[2]) == pytest.approx(2 * 0.3 + 0.7, rel=1e-12)
+    assert max(abs(coef[3]), abs(coef[4])) < 1e-15
+    # the fade-in: from nothing at the start, a growing share of the full error
+    assert wire_error_m(w, 0.0, 0.0) == (0.0, 0.0)
+    xs = np.linspace(1.0, 49.0, 97)
+    full = np.array([wire_error_m(w, xi, xi - 50.0)[0] for xi in xs])
+    share = np.array([wire_error_m(w, xi, 0.0)[0] for xi in xs]) / full
+    big = np.abs(full) > 1e-3
+    assert np.all((share[big] > 0) & (share[big] < 1)) and np.all(np.diff(share[big]) > 0)
 
 
 def test_head_mode_strip_rings_at_its_own_frequency():
