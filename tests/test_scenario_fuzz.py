@@ -1,5 +1,6 @@
 """Property-based tests (issue 10): random bytes, mangled TOML and random values at random
-keys give a clean InputError or a valid scenario, never another exception; a scenario that
+keys give a clean InputError or a valid scenario, never another exception, and a scenario
+that loads comes back unchanged from its table (what a run folder writes); a scenario that
 loads can be prepared (static states on a small line) or is refused with a PcsimError.
 
 Derandomized so the suite is reproducible; explore with more examples by raising
@@ -10,16 +11,16 @@ from __future__ import annotations
 import math
 import os
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from support.paths import ROOT
 
 from catenary_fe.errors import InputError, PcsimError
-from orchestrator.scenario import apply_overrides, load_scenario, scenario_table
+from orchestrator.scenario import apply_overrides, load_scenario, parse_scenario, scenario_table
 
 PAPER_TEXT = (ROOT / "scenarios" / "paper.toml").read_text()
 N = int(os.environ.get("PCSIM_FUZZ_EXAMPLES", "0"))
@@ -51,6 +52,12 @@ toml_values = st.recursive(
     max_leaves=6)
 
 
+def _round_trips(sc) -> bool:
+    """The scenario's table, parsed again, gives the scenario back (but its origin)."""
+    back = parse_scenario(scenario_table(sc))
+    return replace(back, source=sc.source, extends_chain=sc.extends_chain) == sc
+
+
 def _load_bytes(raw: bytes):
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "s.toml"
@@ -77,7 +84,7 @@ def test_mangled_paper_text_gives_a_clean_error_or_a_scenario(edits):
     for pos, cut, insert in edits:  # delete `cut` characters at `pos`, insert some text
         text = text[:pos] + insert + text[pos + cut:]
     sc = _load_bytes(text.encode("utf-8", "surrogatepass"))
-    assert sc is None or sc.catenary.span_m > 0
+    assert sc is None or _round_trips(sc)
 
 
 @fuzz(100)
@@ -88,7 +95,7 @@ def test_random_values_at_random_keys_give_a_clean_error_or_a_scenario(overrides
     except InputError as exc:
         assert exc.problems and all("Traceback" not in p for p in exc.problems)
         return
-    assert sc.simulation.macro_step_s > 0 and math.isfinite(sc.catenary.span_m)
+    assert _round_trips(sc)
 
 
 @fuzz(60)
@@ -127,8 +134,9 @@ NUMERIC = [k for k in _leaf_keys(scenario_table(SMALL))
                                  st.sampled_from([0.0, -1.0])), min_size=1, max_size=3))
 def test_random_physical_values_prepare_or_fail_cleanly(factors):
     """Each chosen value is multiplied by a factor from 1e-3 to 1e3 (or set to 0 / made
-    negative): the scenario is refused, or its static states come out finite, or the
-    model says why it cannot be built. Never a traceback, never a silent NaN."""
+    negative): the scenario is refused, or it comes back unchanged from its table and its
+    static states come out finite, or the model says why it cannot be built. Never a
+    traceback, never a silent NaN."""
     from orchestrator.coupling import prepare
 
     table = scenario_table(SMALL)
@@ -137,6 +145,7 @@ def test_random_physical_values_prepare_or_fail_cleanly(factors):
         sc = apply_overrides(SMALL, new)
     except InputError:
         return
+    assert _round_trips(sc)
     try:
         setup = prepare(sc)
     except PcsimError:
@@ -148,4 +157,13 @@ def test_random_physical_values_prepare_or_fail_cleanly(factors):
 def test_fuzz_keys_cover_the_schema():
     assert "catenary.messenger.tension_N" in KEYS and 'pantograph.parameters.m1' in KEYS
     assert "catenary.span_m" in NUMERIC and "simulation.time_step_s" in NUMERIC
-    assert pytest.approx(0.25) == SMALL.catenary.element_length_m
+
+
+def test_the_small_line_prepares():
+    """The base of the expensive property is sound: unchanged, the small line prepares, so
+    a refusal there comes from the values the property changed."""
+    from orchestrator.coupling import prepare
+
+    setup = prepare(SMALL)
+    assert np.all(np.isfinite(setup.u_lift)) and math.isfinite(setup.z_head0_m)
+    assert setup.t_end_s > 0
