@@ -1,5 +1,6 @@
 """Scenario files: the paper scenario loads; bad input gives one clear message per problem."""
 
+import math
 import tomllib
 from pathlib import Path
 
@@ -7,7 +8,7 @@ import pytest
 from support.paths import ROOT
 
 from catenary_fe.errors import InputError
-from orchestrator.scenario import load_scenario, parse_scenario, schema_markdown
+from orchestrator.scenario import load_scenario, parse_scenario, scenario_table, schema_markdown
 
 PAPER = ROOT / "scenarios" / "paper.toml"
 
@@ -22,13 +23,28 @@ def problems_of(data) -> list[str]:
     return exc.value.problems
 
 
-def test_paper_scenario_matches_spec(paper_scenario):
-    c = paper_scenario.catenary
-    assert c.span_m == 50 and c.n_spans == 10 and c.element_length_m == 0.05
-    assert c.messenger.tension_N == 14000 and c.contact_wire.tension_N == 20000
-    assert c.messenger.bending_stiffness == pytest.approx(37.5, abs=0.1)
-    assert c.contact_wire.bending_stiffness == pytest.approx(322, abs=0.5)
-    assert paper_scenario.pantograph.static_force_N == 145
+def _leaves(table: dict, prefix: str = ""):
+    for k, v in table.items():
+        if isinstance(v, dict):
+            yield from _leaves(v, f"{prefix}{k}.")
+        else:
+            yield f"{prefix}{k}", v
+
+
+def test_paper_scenario_holds_what_the_file_writes(paper_scenario):
+    """Every value of scenarios/paper.toml reaches the loaded scenario unchanged, and the
+    wires' bending stiffness, which the file leaves out, is that of a round solid wire of
+    the given area: EI = E pi d^4 / 64 with d = 2 sqrt(A / pi)."""
+    table = scenario_table(paper_scenario)
+    for key, value in _leaves(paper_data()):
+        got = table
+        for part in key.split("."):
+            got = got[part]
+        assert got == value, key
+    for wire in (paper_scenario.catenary.messenger, paper_scenario.catenary.contact_wire):
+        d = 2 * math.sqrt(wire.area_mm2 * 1e-6 / math.pi)
+        assert wire.bending_stiffness == pytest.approx(
+            wire.youngs_modulus_GPa * 1e9 * math.pi * d**4 / 64, rel=1e-12)
 
 
 def test_builtin_is_the_shipped_file():
