@@ -19,6 +19,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
+from support.paths import ROOT
 
 from catenary_fe.errors import PcsimError
 from pantograph_fmu import vendor
@@ -153,17 +154,34 @@ def test_fmu_validates_and_ships_source(kind, c3dof_fmu, c2mass_fmu):
 
 def test_mapping_matches_the_fmu_and_the_shipped_scenario(c3dof_fmu):
     """vendor.MAPPING (what the tests and benchmarks map) names variables the FMU has, with
-    scales that turn its kN into N, and is what scenarios/vendor_c3dof.toml writes."""
+    scales that turn newtons into what the FMU reads, and is what scenarios/vendor_c3dof.toml
+    writes. The scales are checked by their effect: a static force of Fs newtons sent
+    through them holds the grounded pantograph still with its springs compressed by Fs/k1
+    and Fs/k2 (k in N/m), and dF newtons more on the contact settle the head
+    dF (1/k1 + 1/k2 + 1/k3) lower."""
     from orchestrator.fmi.checked import check_fmu
     from orchestrator.scenario import FmuMapping, load_scenario
 
     mapping = FmuMapping(**vendor.MAPPING)
-    root = Path(__file__).resolve().parents[1]
-    assert load_scenario(root / "scenarios" / "vendor_c3dof.toml").pantograph.mapping == mapping
+    assert load_scenario(ROOT / "scenarios" / "vendor_c3dof.toml").pantograph.mapping == mapping
     units = {v.name: v.unit for v in read_model_description(str(c3dof_fmu)).modelVariables}
     for key in ("contact_force", "static_force"):
-        assert units[vendor.MAPPING[key]] == "kN" and vendor.MAPPING[f"{key}_scale"] == 1000.0
+        assert units[vendor.MAPPING[key]] == "kN"
     assert check_fmu(c3dof_fmu, mapping, {})[1] == []
+    Fs, dF = 175.0, 50.0  # N
+    p = dict(_P3_GROUNDED, **{"panto.F_static": Fs / mapping.static_force_scale})
+    k1, k2, k3, z0 = p["panto.k1"], p["panto.k2"], p["panto.k3"], p["panto.z0"]
+    fmu = RawFmu(c3dof_fmu, p)
+    try:
+        start = fmu.outputs()
+        held = fmu.step(0.0, 1.0, Fs / mapping.contact_force_scale)
+        for k in range(1, 200):  # 1 s steps (exact), the transient long gone
+            settled = fmu.step(float(k), 1.0, (Fs + dF) / mapping.contact_force_scale)
+    finally:
+        fmu.close()
+    assert start[2] == pytest.approx(z0 + Fs / k1 + Fs / k2, rel=1e-12)  # the lower frame
+    assert np.allclose(held, start, rtol=0, atol=1e-12)
+    assert settled[0] == pytest.approx(z0 - dF * (1 / k1 + 1 / k2 + 1 / k3), rel=1e-9)
 
 
 # non-default values so that every parameter matters: k3 > 0 and c2 > 0 in one set
