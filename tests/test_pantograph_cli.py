@@ -56,13 +56,15 @@ def test_build_fmu_out_dir_and_c_kind(capsys, tmp_path):
     assert {v.name for v in md.modelVariables} >= {"panto.Fc_in", "panto.z_head"}
 
 
-def test_build_fmu_without_the_c_builder_is_one_clear_line(capsys, tmp_path, monkeypatch):
-    import sys
-
-    monkeypatch.setitem(sys.modules, "pantograph_fmu.vendor", None)  # import now fails
+def test_build_fmu_without_a_c_compiler_is_one_clear_line(capsys, tmp_path, monkeypatch):
+    """A machine without the C compiler that CC names: build-fmu --kind c3dof says which
+    compiler is missing and how to get one, in one line, and writes nothing."""
+    monkeypatch.setenv("CC", "no-such-compiler-pcsim")
     rc, out, err = run(capsys, "build-fmu", "--kind", "c3dof", "--out", str(tmp_path))
-    assert rc == 2 and "--kind c3dof" in err and "not available" in err
-    assert "Traceback" not in err and not list(tmp_path.iterdir())
+    assert rc == 1 and out == ""
+    (line,) = err.strip().splitlines()
+    assert line.startswith("pcsim: error: C compiler 'no-such-compiler-pcsim' not found")
+    assert "set CC" in line and not list(tmp_path.iterdir())
 
 
 def test_identify_json(capsys):

@@ -14,9 +14,10 @@ from pathlib import Path
 
 import pytest
 
+from catenary_fe.errors import InputError
 from orchestrator.scenario import apply_overrides
 from orchestrator.workflows.sweep import (SPEED_KEY, STAT_KEYS, parse_speeds, parse_sweep_sets,
-                                          run_sweep)
+                                          run_sweep, sweep_identity)
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_SET = {"catenary.element_length_m": 0.25, "simulation.settle_s": 0.2,
@@ -92,7 +93,7 @@ def test_workers_and_scheduler_exclude_each_other(run_cli):
 
 def test_another_sweep_in_the_same_folder_is_refused(tiny, tmp_path):
     (tmp_path / "sweep.json").write_text(json.dumps({"identity": "0123", "points": []}))
-    with pytest.raises(Exception, match="another scenario"):
+    with pytest.raises(InputError, match="another scenario"):
         run_sweep(tiny, [(SPEED_KEY, [300.0])], out_dir=tmp_path, workers=0)
 
 
@@ -249,11 +250,15 @@ def test_unreachable_scheduler_is_an_input_error(run_cli, tmp_path, monkeypatch)
     assert code == 2 and "--scheduler tcp://127.0.0.1:9: cannot connect" in err, err
 
 
-def test_check_convergence_needs_the_convergence_module(run_cli, tmp_path, monkeypatch):
-    monkeypatch.setitem(sys.modules, "orchestrator.results.convergence", None)  # import fails
-    code, _, err = run_cli("sweep", *TINY, "--speeds", "300", "--check-convergence",
-                           "--out", tmp_path / "s")
-    assert code == 2 and "--check-convergence: needs orchestrator.results.convergence" in err
+def test_a_sweep_without_the_convergence_check_is_not_resumed_with_it(tiny, tmp_path):
+    """The halved-step check adds to every row, so it is part of a sweep's identity: a
+    folder swept without it is refused to the same sweep with it, before anything runs."""
+    plain = sweep_identity(tiny, reference=False, fmu_override=None, check_convergence=False)
+    (tmp_path / "sweep.json").write_text(json.dumps({"identity": plain, "points": []}))
+    with pytest.raises(InputError, match="holds a sweep of another scenario or other options"):
+        run_sweep(tiny, [(SPEED_KEY, [300.0])], out_dir=tmp_path, workers=0,
+                  check_convergence=True)
+    assert [p.name for p in tmp_path.iterdir()] == ["sweep.json"]
 
 
 @pytest.mark.slow
