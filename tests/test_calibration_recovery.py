@@ -13,8 +13,7 @@ magnitude of docs/calibration_data.md:
 
 A noise-only set adds nothing; the paper's two effects at once (aero uplift and the channel
 offset) are both found, from three speeds. The line is short (5 spans, 0.25 m elements, two
-speeds but in the three-speed test); it is skipped while `pcsim calibrate` is not on the
-branch.
+speeds but in the three-speed test).
 
 Cost: one calibration is 26-107 re-simulations (calibrate's choice); the whole module took
 14 min in the full suite at the 0.25 ms default step (on a loaded machine), more than the
@@ -34,21 +33,13 @@ import os
 import pytest
 
 
-def _has_calibrate() -> bool:
-    from orchestrator.cli.app import build_parser
-
-    parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command")
-    return "calibrate" in sub.choices
-
-
 MODE = os.environ.get("PCSIM_RECOVERY", "quick")
 QUICK = {"aero_uplift", "time_offset", "noise_only"}
 
-pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(not _has_calibrate(),
-                                 reason="pcsim calibrate (branch calib) is not on this branch"),
-              pytest.mark.skipif(MODE == "0", reason="PCSIM_RECOVERY=0")]
+
+def recovery(test):
+    """A recovery test: slow, and not run with PCSIM_RECOVERY=0."""
+    return pytest.mark.slow(pytest.mark.skipif(MODE == "0", reason="PCSIM_RECOVERY=0")(test))
 
 
 def _gate(name: str) -> None:
@@ -130,6 +121,18 @@ def _check_found(cal: dict, truth: dict, name: str) -> None:
     assert got == pytest.approx(want, rel=0.15), f"{name}.{key}: fitted {got:g}, truth {want:g}"
 
 
+def test_every_truth_effect_has_a_recovery_test():
+    """Each effect synth-measurement can put into the truth is recovered here, at a
+    magnitude it accepts, with the parameter compared named: a new effect cannot go
+    untested."""
+    from orchestrator.workflows.synth.effects import EFFECTS as TRUTH
+    from orchestrator.workflows.synth.effects import parse_effects
+
+    assert set(EFFECTS) == set(TRUTH) == set(COMPARED)
+    assert set(parse_effects(list(EFFECTS.values()))) == set(TRUTH)
+
+
+@recovery
 @pytest.mark.parametrize("name", list(EFFECTS))
 def test_each_effect_is_named_recovered_and_halves_the_held_out_error(tmp_path, name):
     _gate(name)
@@ -141,6 +144,7 @@ def test_each_effect_is_named_recovered_and_halves_the_held_out_error(tmp_path, 
     assert cal["error_after"]["rms_N"] < cal["error_before"]["rms_N"]
 
 
+@recovery
 def test_noise_only_set_adds_nothing(tmp_path):
     _gate("noise_only")
     truth, cal = _dataset(tmp_path, "noise_only", [], seed=12)
@@ -149,6 +153,7 @@ def test_noise_only_set_adds_nothing(tmp_path):
     assert cal["error_before"]["rms_N"] == pytest.approx(2.0, rel=0.2)
 
 
+@recovery
 def test_the_papers_two_effects_at_once_are_both_found(tmp_path):
     """Aero uplift and the force channel's lag, the two effects the paper names for its KTX
     run, in one data set: both named, both parameters within 15 %."""
