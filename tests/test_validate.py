@@ -1,9 +1,10 @@
-"""`pcsim validate`: the table's structure, the EN 50318:2002 quantities reported in range,
-and the verdict arithmetic."""
+"""`pcsim validate`: the table's structure, the EN 50318:2002 quantities reported in range
+and today's figures (support/pinned.py), and the verdict arithmetic."""
 
 import json
 
 import pytest
+from support.pinned import EN50318_2002, assert_run_pinned
 
 from orchestrator.workflows.validation import ranges as R
 from orchestrator.workflows.validation.table import make_row, markdown, verdict
@@ -42,14 +43,12 @@ def test_validate_en50318_json(run_cli, tmp_path):
     assert len(rows) == 16  # 8 quantities x 2 speeds
     assert {(row["key"], row["speed_kmh"]) for row in rows} == {
         (k, v) for v in (250.0, 300.0) for k in R.QUANTITIES}
-    for row in rows:
-        lo, hi = R.EN50318_2002[row["speed_kmh"]][row["key"]]
-        assert (row["low"], row["high"]) == (lo, hi)
-        assert row["result"] is not None
-        assert row["in_range"] == (lo <= row["result"] <= hi)
-        if not row["in_range"]:
-            assert row["outside_by"] == pytest.approx(
-                row["result"] - (hi if row["result"] > hi else lo))
+    runs = {run["speed_kmh"]: run for run in case["runs"]}
+    for row in rows:  # each row: its speed's run, against the standard's range at that speed
+        assert row["result"] == runs[row["speed_kmh"]][row["key"]]
+        assert (row["low"], row["high"]) == R.EN50318_2002[row["speed_kmh"]][row["key"]]
+    for v, pinned in EN50318_2002.items():
+        assert_run_pinned(runs[v], pinned, f"EN 50318:2002 reference model, {v:g} km/h")
     got = {(row["key"], row["speed_kmh"]): row for row in rows}
     for v, keys in IN_RANGE.items():
         for k in keys:

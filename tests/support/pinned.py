@@ -13,7 +13,7 @@ Two kinds of figure:
   measured by running each of these runs once more on the SciPy path of the stepper
   (``catenary_fe.kernels.available()`` false: LAPACK's banded solve and SciPy's sparse
   products instead of the compiled kernels with fused multiply-adds): at most 8.7e-9 N on
-  the forces (6e-11 of the 145 N static force) and 4.2e-9 mm on the uplift (6.5e-11 of it).
+  the forces (6e-11 of the 145 N static force) and 4.2e-9 mm on the uplift (6.6e-11 of it).
   :func:`assert_run_pinned` allows :data:`RUN_REL` = 1e-9 of those scales, about 15 times
   the worst of it, so the pins hold on another BLAS or compiler and still catch any change
   of the physics, the coupling or the statistics.
@@ -27,7 +27,8 @@ from __future__ import annotations
 
 #: tolerance of a run's pinned figures, relative to the figure's scale (see the module doc)
 RUN_REL = 1e-9
-#: the scale of the force figures (N): the paper's static force, which the mean equals
+#: the scale of the force figures (N): the paper's static force, about the mean force of
+#: every run pinned here
 FORCE_SCALE_N = 145.0
 
 # ---------------------------------------------------------------- runs (tests/test_cosim.py)
@@ -57,6 +58,21 @@ QUICK_TWO_MASS = {
     "mean_N": 145.76861260510532, "std_N": 39.81226037824891,
     "stat_max_N": 265.20539373985207, "stat_min_N": 26.331831470358594,
     "max_N": 254.1937669281544, "min_N": 54.22043648107886,
+}
+
+# ------------------------------------------------------------ runs (tests/test_validate.py)
+
+#: `pcsim validate --case en50318-2002`: the standard's reference model, 0.1 m elements,
+#: per speed (km/h) (7.8 s for both)
+EN50318_2002 = {
+    250.0: {"mean_N": 118.06953402660481, "std_N": 33.78743143963238,
+            "stat_max_N": 219.43182834550197, "stat_min_N": 16.70723970770767,
+            "max_N": 198.76003876071422, "min_N": 37.30317622141005,
+            "uplift_support_max_mm": 51.631942426946644, "loss_of_contact_pct": 0.0},
+    300.0: {"mean_N": 117.35362542268966, "std_N": 36.564620111356234,
+            "stat_max_N": 227.04748575675836, "stat_min_N": 7.659765088620958,
+            "max_N": 208.36425703797624, "min_N": 42.735831436415985,
+            "uplift_support_max_mm": 62.27490423185366, "loss_of_contact_pct": 0.0},
 }
 
 # ---------------------------------------------------------- round-off (tests/test_interop.py)
