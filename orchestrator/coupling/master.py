@@ -16,7 +16,8 @@ pantograph exchange contact force and pan-head motion every macro step ``H``:
 The force handed to the FMU is the step's *mean* contact force, the trapezoidal average of
 the catenary's sub-step forces: the FMU holds its input constant over the step, so the mean
 is the held force whose impulse equals the impulse the catenary received; the end value
-would bias the exchanged momentum by half a step's force change.
+would bias the exchanged momentum by half a step's force change. The catenary's side of a
+macro step is :class:`catenary_fe.macro.MacroStep`, the one the catenary FMU runs too.
 
 Time is ``t = k*H`` from an integer counter. The monolithic reference (:func:`run_monolithic`)
 solves the same 3-DOF pantographs inside the catenary's own Newmark step (no FMI), and is the
@@ -35,8 +36,8 @@ from typing import Callable, Protocol, Sequence
 
 from catenary_fe.dynamic import Stepper
 from catenary_fe.errors import InputError, PcsimError
-from catenary_fe.kinematics import Kinematics
-from catenary_fe.kinematics import extrapolate as _extrapolate
+from catenary_fe.kinematics import extrapolate
+from catenary_fe.macro import MacroStep
 from orchestrator.coupling.guards import locate
 from orchestrator.coupling.setup import RunResult, RunSetup, _guards, _Observer, _start
 
@@ -145,7 +146,10 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
     completed = False
     k = 0
     who = None  # the pantograph whose FMU is being called (names its faults)
-    macro = _CatenaryMacro(stepper, kin, offs, dt, m)
+    macro = MacroStep(stepper, kin, offs, order)
+    # the macro step's results, overwritten by each call (F_end keeps the last step's end)
+    F_mean, z_cat = macro.F_mean, macro.z_head_m
+    F_prev = [0.0] * P  # the iterative scheme's previous iterate of F_mean
     try:
         obs.row(0, H, [x0 - o for o in offs], F_end, F_in, zs, vs)
         for k in range(n_macro):
@@ -153,15 +157,15 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
             if scheme == "jacobi":
                 for i in rp:
                     Fi = Fh[i]
-                    F_in[i] = _extrapolate(Fi[0], Fi[1], Fi[2], n_hist, order, 1.0)
+                    F_in[i] = extrapolate(Fi[0], Fi[1], Fi[2], n_hist, order, 1.0)
                     who = i
                     fmus[i].set_contact_force(F_in[i])
                     fmus[i].do_step(t_k, H)
                 who = None
-                F_mean, F_end, x1, zp1 = macro(t_k, F_end, zh, vh, n_hist, order, None)
+                macro.advance(t_k, 0, m, F_end, zh, vh, n_hist)
                 iters = 1
             elif scheme == "gauss-seidel":
-                F_mean, F_end, x1, zp1 = macro(t_k, F_end, zh, vh, n_hist, order, None)
+                macro.advance(t_k, 0, m, F_end, zh, vh, n_hist)
                 for i in rp:
                     F_in[i] = F_mean[i]
                     who = i
@@ -173,7 +177,7 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
                 snap = stepper.save()
                 fsnaps = []
                 end = [None] * P
-                F_prev = None
+                have_prev = False
                 try:
                     for i in rp:
                         who = i
@@ -184,8 +188,8 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
                             for i in rp:
                                 who = i
                                 fmus[i].set_state(fsnaps[i])
-                        F_mean, F_new, x1, zp1 = macro(t_k, F_end, zh, vh, n_hist, order,
-                                                       end if iters > 1 else None)
+                        macro.advance(t_k, 0, m, F_end, zh, vh, n_hist,
+                                      end if iters > 1 else None)
                         for i in rp:
                             who = i
                             fmus[i].set_contact_force(F_mean[i])
@@ -193,17 +197,17 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
                             zn, vn = fmus[i].head()
                             end[i] = (zn + z_offs[i], vn)
                         who = None
-                        if F_prev is not None and all(abs(F_mean[i] - F_prev[i]) < tol
-                                                      for i in rp):
+                        if have_prev and all(abs(F_mean[i] - F_prev[i]) < tol for i in rp):
                             break
-                        F_prev = F_mean
+                        F_prev[:] = F_mean
+                        have_prev = True
                     else:
                         not_conv += 1
                 finally:
                     for i, fs in enumerate(fsnaps):
                         fmus[i].free_state(fs)
-                F_end = F_new
-                F_in = list(F_mean)
+                F_in[:] = F_mean
+            F_end[:] = macro.F_end
             iters_total += iters
             dE = 0.0
             for i in rp:
@@ -216,15 +220,15 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
                 # energy the coupling created this step: work the catenary received through
                 # the head path it was given, minus the work the pantograph gave along its
                 # own path (summed over the pantographs)
-                dE += F_mean[i] * (zp1[i] - zhi[0]) - F_in[i] * (z - zhi[0])
+                dE += F_mean[i] * (z_cat[i] - zhi[0]) - F_in[i] * (z - zhi[0])
                 zhi[2], zhi[1], zhi[0] = zhi[1], zhi[0], z
                 vhi[2], vhi[1], vhi[0] = vhi[1], vhi[0], v
                 Fhi[2], Fhi[1], Fhi[0] = Fhi[1], Fhi[0], F_in[i] if scheme != "jacobi" \
                     else F_mean[i]
             guard.coupling_energy(dE)
             n_hist = min(n_hist + 1, 3)
-            # x1: where the last sub-step put the heads, so the row reads the wire there
-            obs.row(k + 1, H, x1, F_end, F_in, zs, vs)
+            # macro.x_m: where the last sub-step put the heads, so the row reads the wire there
+            obs.row(k + 1, H, macro.x_m, F_end, F_in, zs, vs)
         guard.check_state(stepper.u)  # the last partial interval too
         completed = True
     except PcsimError as exc:
@@ -243,51 +247,3 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
                            "coupling_energy_J": guard.energy_J,
                            "coupling_energy_window_max_J": guard.window_max_J},
                      pantograph_names=tuple(names))
-
-
-class _CatenaryMacro:
-    """The catenary over one macro step, for P pantographs (preallocated per-step lists).
-
-    Called as ``(t_k, F_start, zh, vh, n_hist, order, end)``; returns, one item per
-    pantograph, the trapezoidal mean force, the end force, the head's end position and the
-    head displacement given to the catenary at the end. The head motion at each sub-step is
-    extrapolated from the FMU's history, or, when ``end[i] = (z, v)`` is known
-    (iterations), interpolated linearly towards it."""
-
-    def __init__(self, stepper: Stepper, kin: Kinematics, offs: list[float], dt: float,
-                 m: int):
-        self.stepper, self.kin, self.offs, self.dt, self.m = stepper, kin, offs, dt, m
-        self.P = len(offs)
-        self._xs, self._zp, self._vp = [0.0] * self.P, [0.0] * self.P, [0.0] * self.P
-
-    def __call__(self, t_k, F_start, zh, vh, n_hist, order, end):
-        stepper, kin, offs, dt, m, P = self.stepper, self.kin, self.offs, self.dt, self.m, \
-            self.P
-        xs, zp, vp = self._xs, self._zp, self._vp
-        rp = range(P)
-        acc = [0.5 * f for f in F_start]
-        F = list(F_start)
-        for i in rp:
-            zp[i] = zh[i][0]
-        for j in range(1, m + 1):
-            s = j / m
-            for i in rp:
-                zhi, vhi = zh[i], vh[i]
-                if end is None:
-                    zp[i] = _extrapolate(zhi[0], zhi[1], zhi[2], n_hist, order, s)
-                    vp[i] = _extrapolate(vhi[0], vhi[1], vhi[2], n_hist, order, s)
-                else:
-                    zp[i] = zhi[0] + s * (end[i][0] - zhi[0])
-                    vp[i] = vhi[0] + s * (end[i][1] - vhi[0])
-            x = kin.position(t_k + j * dt)
-            if P == 1:
-                xs[0] = x
-                F[0] = stepper.step(x_m=x, z_head=zp[0], v_head=vp[0])
-            else:
-                for i in rp:
-                    xs[i] = x - offs[i]
-                F = stepper.step_contacts(xs, zp, vp).tolist()
-            w = 1.0 if j < m else 0.5
-            for i in rp:
-                acc[i] += w * F[i]
-        return [a / m for a in acc], F, list(xs), list(zp)

@@ -4,8 +4,9 @@ Thin by design: the build (``orchestrator/interop/catenary_fmu.py``) bundles a c
 ``catenary_fe`` package under the unique name ``pcsim_catenary_fe`` and the scenario's
 catenary as ``resources/catenary_setup.json`` + ``catenary_state.npz`` (parameters, dropper
 lengths, the raised static state). This slave rebuilds the model, factorises it once at the
-end of initialisation and forwards each step to ``Stepper.step``: the FMU needs NumPy and
-SciPy from the loading Python, not pcsim.
+end of initialisation and runs each step as the catenary's macro step
+(``catenary_fe.macro.MacroStep``, the one pcsim's master runs): the FMU needs NumPy and SciPy
+from the loading Python, not pcsim.
 
 Interface (all SI, upward positive, contact force compressive positive):
 - inputs ``head_displacement`` (m, in the wire's frame: the pantograph FMU's
@@ -32,7 +33,7 @@ import numpy as np
 # The bundled copy of catenary_fe (unique name: a host's own catenary_fe must not shadow it).
 from pcsim_catenary_fe.dynamic import Stepper, StepperState
 from pcsim_catenary_fe.kinematics import Kinematics
-from pcsim_catenary_fe.kinematics import extrapolate as _extrapolate
+from pcsim_catenary_fe.macro import MacroStep
 from pcsim_catenary_fe.model import build_model
 from pcsim_catenary_fe.params import CatenaryParams, ContactParams, WireParams
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -110,7 +111,10 @@ class PcsimCatenary(Fmi2Slave):
                                         description=f"{meaning} [{unit}]",
                                         getter=lambda n=name: self._out[n]))
         self._stepper = None
+        self._macro = None
         self._hist = None  # newest first: (z, v) inputs at the last three step starts
+        self._heads = None  # ([zh], [vh]): that history as MacroStep takes it
+        self._F_start = [0.0]  # the step's start force, as MacroStep takes it
         self._n_hist = 0
 
     # ------------------------------------------------------------------ set-up
@@ -130,12 +134,18 @@ class PcsimCatenary(Fmi2Slave):
         model = build_model(cat, np.asarray(s["dropper_lengths_m"], dtype=float))
         self._stepper = Stepper(model, float(s["time_step_s"]), self._u_lift,
                                 contact=ContactParams(**s["contact"]), f0=self._f_lift)
-        self._kin = Kinematics(float(s["x0_m"]), float(self.speed_kmh) / 3.6,
-                               float(s["settle_s"]), float(s["ramp_s"]))
+        kin = Kinematics(float(s["x0_m"]), float(self.speed_kmh) / 3.6,
+                         float(s["settle_s"]), float(s["ramp_s"]))
+        self._macro = MacroStep(self._stepper, kin, [0.0], int(self.head_extrapolation_order))
         self._dt = float(s["time_step_s"])
         z, v = float(self.head_displacement), float(self.head_velocity)
-        self._hist = [[z, z, z], [v, v, v]]
+        self._set_hist([[z, z, z], [v, v, v]])
         self._n_hist = 0
+
+    def _set_hist(self, hist):
+        """Keep the input history ``[zh, vh]`` and its one-pantograph view for MacroStep."""
+        self._hist = hist
+        self._heads = hist and ([hist[0]], [hist[1]])
 
     # ------------------------------------------------------------------ stepping
     def do_step(self, current_time: float, step_size: float) -> bool:
@@ -154,23 +164,17 @@ class PcsimCatenary(Fmi2Slave):
         zh[2], zh[1], zh[0] = zh[1], zh[0], z_in
         vh[2], vh[1], vh[0] = vh[1], vh[0], v_in
         self._n_hist = min(self._n_hist + 1, 3)
-        order = int(self.head_extrapolation_order)
         k0 = int(round(current_time / self._dt))  # t = k*dt from an integer counter
-        F_start = self._out["contact_force_end"]
-        acc = 0.5 * F_start
-        F, x = F_start, self._out["position"]
-        for j in range(1, m + 1):
-            s = j / m
-            zp = _extrapolate(zh[0], zh[1], zh[2], self._n_hist, order, s)
-            vp = _extrapolate(vh[0], vh[1], vh[2], self._n_hist, order, s)
-            x = self._kin.position((k0 + j) * self._dt)
-            F = st.step(x_m=x, z_head=zp, v_head=vp)
-            acc += F if j < m else 0.5 * F
+        macro = self._macro
+        self._F_start[0] = self._out["contact_force_end"]
+        heads_z, heads_v = self._heads
+        macro.advance(0.0, k0, m, self._F_start, heads_z, heads_v, self._n_hist)
+        F, x = macro.F_end[0], macro.x_m[0]
         if not math.isfinite(F):
             self.log(f"PcsimCatenary: non-finite contact force at t = {current_time} s",
                      Fmi2Status.error)
             return False
-        self._out.update(contact_force=acc / m, contact_force_end=F, position=x,
+        self._out.update(contact_force=macro.F_mean[0], contact_force_end=F, position=x,
                          wire_displacement=st.wire_z(x))
         return True
 
@@ -189,7 +193,7 @@ class PcsimCatenary(Fmi2Slave):
     def _set_fmu_state(self, state):
         super()._set_fmu_state(state["vars"])
         self._out = dict(state["out"])
-        self._hist = state["hist"] and [list(state["hist"][0]), list(state["hist"][1])]
+        self._set_hist(state["hist"] and [list(state["hist"][0]), list(state["hist"][1])])
         self._n_hist = state["n_hist"]
         s = state["stepper"]
         if s is not None and self._stepper is not None:
