@@ -38,6 +38,7 @@ __all__ = [
     "static_state",
     "ground_offset",
     "state_space",
+    "ZeroOrderHold",
     "DiscreteStepper",
     "receptance",
     "receptance_direct",
@@ -210,12 +211,46 @@ def state_space(p: PantographParams) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
-class DiscreteStepper:
-    """Exact zero-order-hold stepping of the linear 6-state system.
+class ZeroOrderHold:
+    """Exact zero-order-hold stepping of a linear system ``x' = A x + B u``.
 
-    Over a step ``h`` the inputs (contact force, static force, ground term) are held, so
-    ``x(t+h) = Phi x(t) + Gamma u`` with ``[[Phi, Gamma], [0, I]] = expm([[A, B], [0, 0]] h)``.
-    This is exact for a held input whatever ``h``; the matrices are cached per ``h``.
+    Over a step ``h`` the input ``u`` is held, so ``x(t+h) = Phi x(t) + Gamma u`` with
+    ``[[Phi, Gamma], [0, I]] = expm([[A, B], [0, 0]] h)``. This is exact for a held input
+    whatever ``h``; the matrices are cached per ``h``. :class:`DiscreteStepper` steps the
+    pantograph's inputs with it; a caller with other inputs (forces on the frame masses)
+    gives its own ``B``.
+    """
+
+    def __init__(self, A: np.ndarray, B: np.ndarray):
+        self.A, self.B = A, B
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+
+    def matrices(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(Phi, Gamma)`` for step ``h`` (s), from the cache or computed once."""
+        h = float(h)
+        hit = self._cache.get(h)
+        if hit is None:
+            n, m = self.B.shape
+            aug = np.zeros((n + m, n + m))
+            aug[:n, :n] = self.A
+            aug[:n, n:] = self.B
+            E = expm(aug * h)
+            hit = (E[:n, :n].copy(), E[:n, n:].copy())
+            if len(self._cache) > 64:  # a variable-step master must not grow it forever
+                self._cache.clear()
+            self._cache[h] = hit
+        return hit
+
+    def step(self, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+        """``x`` advanced by ``h`` (s) with ``u`` held over the step (a new array)."""
+        Phi, Gam = self.matrices(h)
+        return Phi @ x + Gam @ u
+
+
+class DiscreteStepper:
+    """Exact zero-order-hold stepping (:class:`ZeroOrderHold`) of the linear 6-state system,
+    the inputs (contact force, static force, ground term, upper-frame force) held over each
+    step.
 
     Parameters
     ----------
@@ -232,25 +267,12 @@ class DiscreteStepper:
         # force's reaction), stepped with the others but kept out of ``B``'s three columns
         b2 = np.zeros(6)
         b2[4] = 1.0 / p.m2
-        self._B_step = np.column_stack([self.B, b2])
-        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._zoh = ZeroOrderHold(self.A, np.column_stack([self.B, b2]))
 
     def matrices(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """``(Phi, Gamma)`` for step ``h`` (s), from the cache or computed once; Gamma's
         columns: contact force, static force, ground term, upper-frame force."""
-        h = float(h)
-        hit = self._cache.get(h)
-        if hit is None:
-            n, m = self._B_step.shape
-            aug = np.zeros((n + m, n + m))
-            aug[:n, :n] = self.A
-            aug[:n, n:] = self._B_step
-            E = expm(aug * h)
-            hit = (E[:n, :n].copy(), E[:n, n:].copy())
-            if len(self._cache) > 64:  # a variable-step master must not grow it forever
-                self._cache.clear()
-            self._cache[h] = hit
-        return hit
+        return self._zoh.matrices(h)
 
     def step(self, state: np.ndarray, F_c: float, h: float,
              static_force: float | None = None, upper_frame_force: float = 0.0) -> np.ndarray:
@@ -265,11 +287,10 @@ class DiscreteStepper:
         upper_frame_force : float
             Extra upward force on the upper frame m2 held over the step (N).
         """
-        Phi, Gam = self.matrices(h)
         Fs = self.p.static_force if static_force is None else float(static_force)
         u = np.array([float(F_c), Fs, self.p.k3 * self.ground_offset,
                       float(upper_frame_force)])
-        return Phi @ np.asarray(state, dtype=float) + Gam @ u
+        return self._zoh.step(np.asarray(state, dtype=float), u, h)
 
 
 def _as_omega(f_hz) -> np.ndarray:

@@ -10,17 +10,23 @@ frame-force input nor (yet) a way to set one, so the truth runs the same equatio
 - ``set_frame_forces(upper_N, lower_N)``: upward forces on m2 and m3, held over a step;
 - ``state()``: ``[y1, y2, y3, v1, v2, v3]`` (m, m/s, upward).
 
-It steps with the exact zero-order hold for the inputs held over each call (as the FMU), so
-the truth differs from the calibrated model in the effects and in the catenary's mesh and
-time step, not in the pantograph's integrator.
+It steps with the FMU's exact zero-order hold (:class:`pantograph_fmu.model.ZeroOrderHold`)
+for the inputs held over each call, so the truth differs from the calibrated model in the
+effects and in the catenary's mesh and time step, not in the pantograph's integrator.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import expm
 
-from pantograph_fmu.model import PantographParams, ground_offset, matrices, static_state
+from pantograph_fmu.model import (
+    PantographParams,
+    ZeroOrderHold,
+    ground_offset,
+    matrices,
+    state_space,
+    static_state,
+)
 
 
 class ModelPantograph:
@@ -31,29 +37,14 @@ class ModelPantograph:
 
     def __init__(self, p: PantographParams, head_position_m: float):
         self.p = p
-        M, C, K = matrices(p)
-        Minv = np.diag(1.0 / np.diag(M))
-        self._A = np.zeros((6, 6))
-        self._A[:3, 3:] = np.eye(3)
-        self._A[3:, :3] = -Minv @ K
-        self._A[3:, 3:] = -Minv @ C
-        self._B = np.zeros((6, 3))  # generalised forces on m1, m2, m3 (N, upward)
-        self._B[3:, :] = Minv
+        A, _ = state_space(p)
+        B = np.zeros((6, 3))  # generalised forces on m1, m2, m3 (N, upward)
+        B[3:, :] = np.diag(1.0 / np.diag(matrices(p)[0]))
+        self._zoh = ZeroOrderHold(A, B)
         self._g = ground_offset(p, head_position_m, p.static_force)
         self._x = static_state(p, head_position_m, p.static_force)
         self._F = p.static_force
         self._frame = (0.0, 0.0)
-        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
-
-    def _zoh(self, h: float) -> tuple[np.ndarray, np.ndarray]:
-        hit = self._cache.get(h)
-        if hit is None:
-            aug = np.zeros((9, 9))
-            aug[:6, :6] = self._A
-            aug[:6, 6:] = self._B
-            E = expm(aug * h)
-            hit = self._cache[h] = (E[:6, :6].copy(), E[:6, 6:].copy())
-        return hit
 
     # ------------------------------------------------------------- PantographPort
     def set_contact_force(self, F_N: float) -> None:
@@ -65,11 +56,10 @@ class ModelPantograph:
         self._frame = (float(upper_N), float(lower_N))
 
     def do_step(self, t_s: float, h_s: float) -> None:
-        Phi, Gam = self._zoh(float(h_s))
         p = self.p
         u = np.array([-self._F, self._frame[0],
                       p.static_force + p.k3 * self._g + self._frame[1]])
-        self._x = Phi @ self._x + Gam @ u
+        self._x = self._zoh.step(self._x, u, h_s)
 
     def head(self) -> tuple[float, float]:
         return float(self._x[0]), float(self._x[3])
