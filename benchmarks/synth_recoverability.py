@@ -29,10 +29,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from orchestrator.cli.app import main  # noqa: E402
 from orchestrator.coupling import prepare, run_cosim  # noqa: E402
+from orchestrator.results.stats import lowpass_zero_phase  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 from orchestrator.workflows.synth.effects import TruthPort  # noqa: E402
 from orchestrator.workflows.synth.generate import truth_pantograph  # noqa: E402
-from orchestrator.workflows.synth.sensor import zero_phase_lowpass  # noqa: E402
 
 LINE = ["--set", "catenary.n_spans=6", "--set", "simulation.eval_last_span=5",
         "--set", "simulation.settle_s=0.2", "--element-length", "0.25"]
@@ -98,7 +98,7 @@ def model_force(sc, v, effects):
                      sc.pantograph.static_force_N)
     r = run_cosim(setup, port)
     fs = 1 / sc.simulation.macro_step_s
-    return r.col("t_s"), r.col("x_m"), zero_phase_lowpass(r.col("contact_force_N"), fs, 20.0)
+    return r.col("t_s"), r.col("x_m"), lowpass_zero_phase(r.col("contact_force_N"), fs, 20.0)
 
 
 def residual_rms(sc, recs, name, value, shift_s=0.0):

@@ -29,9 +29,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from catenary_fe.errors import InputError
+from orchestrator.results.stats import lowpass_zero_phase
 
 FIRST_SAMPLE_PHASE = 0.37  # of a sampling period, after entering the stretch
 
@@ -70,16 +70,6 @@ class SensorModel:
         return out
 
 
-def zero_phase_lowpass(y: np.ndarray, fs_hz: float, cutoff_hz: float, order: int = 4
-                       ) -> np.ndarray:
-    """The sensor's filter (a copy of ``y`` when ``cutoff_hz`` is 0): the statistics' filter
-    without its short-signal check, which the truth's long rows never need."""
-    if cutoff_hz <= 0 or cutoff_hz >= fs_hz / 2:
-        return np.array(y, dtype=float)
-    sos = signal.butter(order, cutoff_hz, btype="low", output="sos", fs=fs_hz)
-    return signal.sosfiltfilt(sos, y)
-
-
 def measure(t_s: np.ndarray, x_m: np.ndarray, force_N: np.ndarray, sensor: SensorModel,
             rng: np.random.Generator) -> dict[str, np.ndarray]:
     """The record of one run: ``time_s``, ``position_m``, ``contact_force_N`` (and the
@@ -93,7 +83,7 @@ def measure(t_s: np.ndarray, x_m: np.ndarray, force_N: np.ndarray, sensor: Senso
     """
     t_s, x_m, F = (np.asarray(a, dtype=float) for a in (t_s, x_m, force_N))
     fs_truth = (len(t_s) - 1) / (t_s[-1] - t_s[0])
-    Ff = zero_phase_lowpass(F, fs_truth, sensor.lowpass_hz, sensor.filter_order)
+    Ff = lowpass_zero_phase(F, fs_truth, sensor.lowpass_hz, sensor.filter_order)
     a, b = sensor.record_m
     if x_m[-1] < b:
         raise InputError(f"--record {a:g} {b:g}: the truth run ends at {x_m[-1]:.1f} m, "
@@ -117,11 +107,11 @@ def measure(t_s: np.ndarray, x_m: np.ndarray, force_N: np.ndarray, sensor: Senso
     clean = np.interp(t_force, t_s, Ff)
     noise = np.zeros(n)
     if sensor.noise_N > 0:
-        w = zero_phase_lowpass(rng.standard_normal(n), sensor.sample_rate_hz,
+        w = lowpass_zero_phase(rng.standard_normal(n), sensor.sample_rate_hz,
                                sensor.lowpass_hz, sensor.filter_order)
         noise = w * (sensor.noise_N / math.sqrt(np.mean(w * w)))
     return {"time_s": sensor.time_origin_s + tau, "position_m": pos,
             "contact_force_N": clean + noise, "force_clean_N": clean}
 
 
-__all__ = ["SensorModel", "measure", "zero_phase_lowpass"]
+__all__ = ["SensorModel", "measure"]
