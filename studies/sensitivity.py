@@ -31,20 +31,16 @@ sys.path.insert(0, str(ROOT))
 
 from orchestrator.run import execute_run  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
+from orchestrator.workflows.validation.ranges import PAPER_TABLES  # noqa: E402
 
 SCENARIO = ROOT / "scenarios" / "vendor_c3dof.toml"
 OUT_JSON = ROOT / "studies" / "sensitivity.json"
 RUNS_DIR = Path("/tmp/sens_runs")
 
-# Paper figures (SPEC section 4, Tables 8 and 9); uplift: the largest of the three arms.
-PAPER = {
-    305: {"mean_N": 144.5, "std_N": 38.5, "max_N": 248.1, "min_N": 87.0,
-          "uplift_support_max_mm": 63.1},
-    370: {"mean_N": 143.2, "std_N": 69.7, "max_N": 319.5, "min_N": 12.3,
-          "uplift_support_max_mm": 132.4},
-    430: {"mean_N": 142.0, "std_N": 122.1, "max_N": 421.0, "min_N": 16.4,
-          "uplift_support_max_mm": 228.6},
-}
+# Paper figures (Tables 8 and 9); uplift: the largest of the three arms.
+PAPER = {int(v): {"mean_N": t["mean_N"], "std_N": t["std_N"], "max_N": t["max_N"],
+                  "min_N": t["min_N"], "uplift_support_max_mm": max(t["uplift_mm"])}
+         for v, (_, t) in PAPER_TABLES.items()}
 
 # Table 2 'damping' column: messenger 0.05, contact wire 0.01.
 DAMP_M, DAMP_C = 0.05, 0.01

@@ -11,18 +11,11 @@ from catenary_fe.errors import InputError
 from orchestrator.results.stats import (EN50119_STAT_MAX_N, UIC799_UPLIFT_MAX_MM,
                                         contact_statistics, criteria, criteria_passed,
                                         lowpass_zero_phase, support_uplift)
+from orchestrator.workflows.validation.ranges import PAPER_TABLES
 
 FS_HZ = 1000.0  # the paper's 1 ms step
 V_M_S = 305.0 / 3.6
 WINDOW_M = (100.0, 400.0)  # 3rd to 8th span of 50 m spans
-
-# SPEC section 4, Tables 8 and 9 (simulation column): mean, std, max uplift at supports.
-# Statistical max/min are recomputed as mean +- 3 std (SPEC notes the printed 59.1 N is not).
-PAPER_RUNS = {
-    305.0: {"mean_N": 144.5, "std_N": 38.5, "uplift_mm": 63.1},   # Table 8
-    370.0: {"mean_N": 143.2, "std_N": 69.7, "uplift_mm": 132.4},  # Table 9
-    430.0: {"mean_N": 142.0, "std_N": 122.1, "uplift_mm": 228.6},  # Table 9
-}
 
 
 def constant_speed_run(duration_s: float = 6.0, x0_m: float = 0.0):
@@ -229,14 +222,16 @@ def test_support_uplift_without_support_in_window():
 # ----------------------------------------------------------------------------- criteria
 
 def _stats(mean, std):
+    """The statistics of a run from its mean and std: the statistical max/min recomputed as
+    mean +- 3 std (SPEC notes the printed 59.1 N is not)."""
     return {"mean_N": mean, "std_N": std, "stat_max_N": mean + 3 * std,
             "stat_min_N": mean - 3 * std}
 
 
 def test_criteria_on_the_paper_runs():
     verdicts = {}
-    for v, ref in PAPER_RUNS.items():
-        recs = criteria(_stats(ref["mean_N"], ref["std_N"]), ref["uplift_mm"], v)
+    for v, (_, ref) in PAPER_TABLES.items():  # Tables 8 and 9: the largest arm's uplift
+        recs = criteria(_stats(ref["mean_N"], ref["std_N"]), max(ref["uplift_mm"]), v)
         assert [r["standard"] for r in recs] == ["EN 50119"] * 3 + ["UIC 799 OR"]
         assert all(set(r) >= {"name", "standard", "value", "limit", "unit", "passed"}
                    for r in recs)
