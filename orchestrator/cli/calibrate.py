@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from orchestrator.cli.common import add_element_length_arg, add_json_arg, add_set_arg
+
 
 def register(sub) -> None:
     p = sub.add_parser(
@@ -24,12 +26,10 @@ def register(sub) -> None:
                    help="output folder (default: calibration-<MEASURED_DIR name>)")
     p.add_argument("--fmu", default=None, metavar="PATH",
                    help="use this pantograph FMU instead of pantograph.fmu")
-    p.add_argument("--json", action="store_true", help="print calibration.json")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   dest="set_values", help="set any scenario key for the re-simulations, e.g. "
-                   "catenary.element_length_m=0.25 (repeatable)")
-    p.add_argument("--element-length", type=float, default=None, metavar="M",
-                   help="override catenary.element_length_m (m)")
+    add_json_arg(p, help="print calibration.json")
+    add_set_arg(p, help="set any scenario key for the re-simulations, e.g. "
+                "catenary.element_length_m=0.25 (repeatable)")
+    add_element_length_arg(p)
     p.set_defaults(func=cmd_calibrate, table=table_calibrate)
 
 

@@ -1,4 +1,6 @@
-"""Shared pieces of the subcommands: scenario argument, common options, tables."""
+"""Shared pieces of the subcommands: the scenario argument and the options every command
+spells the same (``--json``, ``--set``, ``--element-length``, ``--speed``'s check), and the
+gathering of every input problem at once."""
 
 from __future__ import annotations
 
@@ -6,21 +8,50 @@ import argparse
 
 from orchestrator.scenario import Scenario, load_scenario
 
+SET_HELP = ("set any scenario key (dotted, as in the error messages, e.g. "
+            "simulation.time_step_s=0.0005; a table value such as pantograph.parameters={} "
+            "replaces the whole table); repeatable, checked like the file and recorded in the "
+            "run manifest")
+
+
+def add_json_arg(p: argparse.ArgumentParser, help: str = "print machine-readable JSON"
+                 ) -> None:
+    """--json: print the command's result as JSON instead of its table."""
+    p.add_argument("--json", action="store_true", help=help)
+
+
+def add_set_arg(p: argparse.ArgumentParser, help: str = SET_HELP) -> None:
+    """--set KEY=VALUE, repeatable, into ``args.set_values`` (see :func:`parse_set_args`)."""
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   dest="set_values", help=help)
+
+
+def add_element_length_arg(p: argparse.ArgumentParser,
+                           help: str = "override catenary.element_length_m (m)") -> None:
+    """--element-length M into ``args.element_length`` (checked by
+    :func:`scenario_from_args`)."""
+    p.add_argument("--element-length", type=float, default=None, metavar="M", help=help)
+
 
 def add_scenario_args(p: argparse.ArgumentParser, *, element_length: bool = True) -> None:
-    """SCENARIO positional (optional: the built-in paper scenario) and --json."""
+    """SCENARIO positional (optional: the built-in paper scenario), --json, --set and,
+    unless ``element_length`` is false, --element-length."""
     p.add_argument("scenario", nargs="?", default=None, metavar="SCENARIO",
                    help="scenario TOML file (default: the built-in scenarios/paper.toml)")
-    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   dest="set_values",
-                   help="set any scenario key (dotted, as in the error messages, e.g. "
-                   "simulation.time_step_s=0.0005; a table value such as pantograph.parameters={} "
-                   "replaces the whole table); repeatable, checked like the file and "
-                   "recorded in the run manifest")
+    add_json_arg(p)
+    add_set_arg(p)
     if element_length:
-        p.add_argument("--element-length", type=float, default=None, metavar="M",
-                       help="override catenary.element_length_m (m)")
+        add_element_length_arg(p)
+
+
+def check_speed(speed_kmh: float | None) -> None:
+    """--speed must be a finite positive number of km/h (None: the scenario's)."""
+    import math
+
+    from catenary_fe.errors import InputError
+
+    if speed_kmh is not None and not (math.isfinite(speed_kmh) and speed_kmh > 0):
+        raise InputError(f"--speed: must be a finite speed > 0 km/h, got {speed_kmh:g}")
 
 
 def parse_set_args(items: list[str]) -> dict:
@@ -59,7 +90,6 @@ def scenario_from_args(args) -> Scenario:
             raise InputError([f"--element-length {h:g}: {p.split(': ', 2)[-1]}"
                               for p in exc.problems]) from None
     return sc
-
 
 
 def collect(*checks):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from catenary_fe.errors import InputError, ModelError
-from orchestrator.cli.common import add_scenario_args, scenario_from_args
+from orchestrator.cli.common import add_json_arg, add_scenario_args, add_set_arg, scenario_from_args
 from orchestrator.results.tables import format_table
 
 FMU_KINDS = ("pythonfmu", "c3dof", "c2mass", "catenary")
@@ -23,17 +23,15 @@ def register(sub) -> None:
     p.add_argument("scenario", nargs="?", default=None, metavar="SCENARIO",
                    help="--kind catenary: the scenario whose catenary to build (default: the "
                    "built-in paper scenario)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   dest="set_values",
-                   help="--kind catenary: set a scenario key (dotted, e.g. "
-                   "catenary.element_length_m=0.25); repeatable")
+    add_set_arg(p, help="--kind catenary: set a scenario key (dotted, e.g. "
+                "catenary.element_length_m=0.25); repeatable")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: the built-in FMU folder: $PCSIM_FMU_DIR, "
                    "else <checkout>/fmus when run inside a source checkout, else "
                    "~/.cache/pcsim/fmus)")
     p.add_argument("--kind", choices=FMU_KINDS, default="pythonfmu",
                    help="which FMU to build (default: pythonfmu)")
-    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    add_json_arg(p)
     p.set_defaults(func=cmd_build_fmu, table=table_build_fmu)
 
     p = sub.add_parser("receptance", help="receptance peaks of the scenario's pantograph",
@@ -52,7 +50,7 @@ def register(sub) -> None:
                        description="Central composite design over m1, m2, k2, m3, quadratic "
                        "response surface, ANOVA, SQP optimum checked on the true model, a "
                        "direct optimum and the peaks' sensitivities.")
-    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    add_json_arg(p)
     from orchestrator.distributed import add_cluster_args
 
     add_cluster_args(p, default_help="in this process: the 25 evaluations are analytic")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from catenary_fe.errors import InputError
-from orchestrator.cli.common import add_scenario_args, scenario_from_args
+from orchestrator.cli.common import add_json_arg, add_scenario_args, check_speed, scenario_from_args
 from orchestrator.results.tables import format_table
 
 STAT_KEYS = ("mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N")
@@ -30,7 +30,7 @@ def register(sub) -> None:
         "libcosim (libcosimpy; its fixed-step algorithm is Jacobi with held inputs) and "
         "prints the contact-force statistics of each and their differences.")
     p.add_argument("ssp", metavar="FILE.ssp")
-    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    add_json_arg(p)
     p.set_defaults(func=cmd_ssp_compare, table=table_ssp_compare)
 
 
@@ -43,7 +43,6 @@ def _require_pyssp() -> None:
 
 
 def cmd_export_ssp(args) -> dict:
-    from orchestrator.cli.run import check_speed
     from orchestrator.interop.ssp import export_ssp
 
     _require_pyssp()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from orchestrator.cli.common import collect
+from orchestrator.cli.common import add_element_length_arg, add_json_arg, add_set_arg, collect
 from orchestrator.distributed import add_cluster_args
 
 
@@ -21,18 +21,15 @@ def register(sub) -> None:
         "into --out. See docs/validation.md.")
     p.add_argument("--case", choices=["en50318-2002", "paper", "all"], default="en50318-2002",
                    help="which case (default en50318-2002)")
-    p.add_argument("--json", action="store_true", help="print machine-readable JSON")
+    add_json_arg(p)
     p.add_argument("--out", default=None, metavar="DIR",
                    help="folder for the table files and run folders "
                    "(default: runs/validate-YYYYmmdd-HHMMSS)")
     add_cluster_args(p, default_help="a local cluster, one worker per core (the runs of a "
                      "case go through orchestrator.distributed, as sweeps do)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   dest="set_values",
-                   help="set a scenario key of every case's scenario (dotted, e.g. "
-                   "catenary.element_length_m=0.05); repeatable")
-    p.add_argument("--element-length", type=float, default=None, metavar="M",
-                   help="override catenary.element_length_m (m) of every case")
+    add_set_arg(p, help="set a scenario key of every case's scenario (dotted, e.g. "
+                "catenary.element_length_m=0.05); repeatable")
+    add_element_length_arg(p, help="override catenary.element_length_m (m) of every case")
     p.set_defaults(func=cmd_validate, table=table_validate)
 
 
