@@ -6,7 +6,8 @@ One module per command group, named after its commands:
 ==========================  ==============================================
 module                      commands
 ==========================  ==============================================
-:mod:`.run`                 ``run``, ``coupling-study``
+:mod:`.run`                 ``run``
+:mod:`.coupling_study`      ``coupling-study``
 :mod:`.sweep`               ``sweep``
 :mod:`.validate`            ``validate``
 :mod:`.calibrate`           ``calibrate``

@@ -1,6 +1,7 @@
-"""`pcsim`: the command line. Thin: each subcommand lives in a ``cmd_*`` module that registers
-its parser and returns a result dict; this module prints it (``--json`` or a table) and turns
-project errors into one clear message per problem and a non-zero exit code."""
+"""`pcsim`: the command line. Thin: each command group lives in a module of
+:mod:`orchestrator.cli` that registers its parsers and returns a result dict; this module
+prints it (``--json`` or a table) and turns project errors into one clear message per problem
+and a non-zero exit code."""
 
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ COMMAND_MODULES = [
     "orchestrator.cli.catenary",
     "orchestrator.cli.pantograph",
     "orchestrator.cli.run",
+    "orchestrator.cli.coupling_study",
     "orchestrator.cli.scenario",
     "orchestrator.cli.validate",
     "orchestrator.cli.sweep",

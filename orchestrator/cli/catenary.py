@@ -1,4 +1,4 @@
-"""Catenary subcommands: droppers, static, wave-speed, scenario-doc."""
+"""Catenary subcommands: droppers, static, wave-speed."""
 
 from __future__ import annotations
 
@@ -13,11 +13,6 @@ def register(sub) -> None:
                        "design formulas (paper section 2, SPEC section 1).")
     add_scenario_args(p, element_length=False)
     p.set_defaults(func=cmd_droppers, table=table_droppers)
-
-    p = sub.add_parser("scenario-doc", help="print the scenario file reference (Markdown)",
-                       description="Print the scenario reference generated from the code "
-                       "(this is docs/scenario.md).")
-    p.set_defaults(func=cmd_scenario_doc)
 
     register_static(sub)
     register_wave(sub)
@@ -45,12 +40,6 @@ def table_droppers(r: dict) -> str:
     t = format_table(["dropper", "x m", "length m", "load N", "presag mm", "msg sag mm"], rows)
     return (f"{t}\nencumbrance {r['encumbrance_m']:g} m, design presag "
             f"{r['presag_design_m']:g} m, messenger reaction {r['messenger_reaction_N']:.2f} N")
-
-
-def cmd_scenario_doc(args) -> None:
-    from orchestrator.scenario import schema_markdown
-
-    print(schema_markdown(), end="")
 
 
 def register_static(sub) -> None:

@@ -1,4 +1,5 @@
-"""`pcsim scenario-show`: a scenario as the run sees it, with its extends chain resolved."""
+"""Scenario subcommands: `pcsim scenario-show` (a scenario as the run sees it, with its
+extends chain resolved) and `pcsim scenario-doc` (the scenario file reference)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,11 @@ def register(sub) -> None:
                        "TOML (a file that stands alone) or, with --json, as a table.")
     add_scenario_args(p)
     p.set_defaults(func=cmd_scenario_show, table=table_scenario_show)
+
+    p = sub.add_parser("scenario-doc", help="print the scenario file reference (Markdown)",
+                       description="Print the scenario reference generated from the code "
+                       "(this is docs/scenario.md).")
+    p.set_defaults(func=cmd_scenario_doc)
 
 
 def cmd_scenario_show(args) -> dict:
@@ -27,3 +33,9 @@ def table_scenario_show(r: dict) -> str:
 
     chain = " extends ".join([r["source"], *r["extends"]])
     return f"# {chain}\n{toml_text(r['scenario'])}".rstrip("\n")
+
+
+def cmd_scenario_doc(args) -> None:
+    from orchestrator.scenario import schema_markdown
+
+    print(schema_markdown(), end="")
