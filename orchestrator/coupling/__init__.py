@@ -3,11 +3,11 @@
 - :mod:`.setup`: a run's set-up (:func:`prepare`, :class:`RunSetup`, one
   :class:`PantographRun` per pantograph), its columns and the row recording;
 - :mod:`.master`: the co-simulation master (:func:`run_cosim`) over one or several
-  pantograph ports, and the catenary's macro step;
+  pantograph ports (the catenary's side of a macro step: :mod:`catenary_fe.macro`);
 - :mod:`.monolithic`: the reference, the 3-DOF pantographs solved inside the catenary's
   own time step (:func:`run_monolithic`).
 
-``orchestrator.coupling`` re-exports all of it (the historical import path).
+``orchestrator.coupling`` re-exports what a caller of the three needs.
 """
 
 from orchestrator.coupling.master import PantographPort, run_cosim
@@ -19,6 +19,6 @@ from orchestrator.coupling.setup import (BASE_COLUMNS, PANTOGRAPH_COLUMNS, SINK_
                                          pantograph_column, prepare)
 
 __all__ = ["Kinematics", "RunSetup", "RunResult", "prepare", "run_cosim", "run_monolithic",
-           "reference_pantograph", "reference_pantographs", "new_stepper", "lateral_position", "PantographPort",
-           "columns_for", "SINK_INTERVAL_S", "PantographRun", "PANTOGRAPH_COLUMNS",
-           "pantograph_column", "BASE_COLUMNS"]
+           "reference_pantograph", "reference_pantographs", "new_stepper", "lateral_position",
+           "PantographPort", "columns_for", "SINK_INTERVAL_S", "PantographRun",
+           "PANTOGRAPH_COLUMNS", "pantograph_column", "BASE_COLUMNS"]

@@ -39,7 +39,7 @@ from catenary_fe.errors import InputError, PcsimError
 from catenary_fe.kinematics import extrapolate
 from catenary_fe.macro import MacroStep
 from orchestrator.coupling.guards import locate
-from orchestrator.coupling.setup import RunResult, RunSetup, _guards, _Observer, _start
+from orchestrator.coupling.setup import RunObserver, RunResult, RunSetup, guards_for, start_run
 
 
 class PantographPort(Protocol):
@@ -124,9 +124,9 @@ def run_cosim(setup: RunSetup, fmu: PantographPort | Sequence[PantographPort], *
         raise InputError(f"macro step {H:g} s must be a whole multiple of the time step "
                          f"{dt:g} s")
     n_macro = int(round(setup.t_end_s / H))
-    stepper, rows, cols = _start(setup, H, sink, stepper)
-    guards, guard = _guards(setup, H, sources if P == 1 else labels)
-    obs = _Observer(setup, stepper, rows, guards, guard, progress)
+    stepper, rows, cols = start_run(setup, H, sink, stepper)
+    guards, guard = guards_for(setup, H, sources if P == 1 else labels)
+    obs = RunObserver(setup, stepper, rows, guards, guard, progress)
     kin = setup.kin
     rp = range(P)
     zs, vs = [0.0] * P, [0.0] * P

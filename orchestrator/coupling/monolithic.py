@@ -17,7 +17,7 @@ import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.coupling.guards import locate
-from orchestrator.coupling.setup import RunResult, RunSetup, _guards, _Observer, _start
+from orchestrator.coupling.setup import RunObserver, RunResult, RunSetup, guards_for, start_run
 from orchestrator.scenario import Scenario, pantograph_sections
 
 
@@ -117,10 +117,10 @@ def run_monolithic(setup: RunSetup, progress: Callable[[int], None] | None = Non
     gs = [pn.g for pn in pans]
     names = [run.name for run in setup.pantographs]
     n_macro = int(round(setup.t_end_s / H))
-    stepper, rows, cols = _start(setup, H, sink)
-    guards, guard = _guards(setup, H, ["the monolithic pantograph"] if P == 1 else
+    stepper, rows, cols = start_run(setup, H, sink)
+    guards, guard = guards_for(setup, H, ["the monolithic pantograph"] if P == 1 else
                             [f"the monolithic pantograph {n}" for n in names])
-    obs = _Observer(setup, stepper, rows, guards, guard, progress)
+    obs = RunObserver(setup, stepper, rows, guards, guard, progress)
     kin = setup.kin
     F = [run.static_force_N for run in setup.pantographs]
     xs, zf, vf = [0.0] * P, [0.0] * P, [0.0] * P

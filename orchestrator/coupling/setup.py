@@ -210,9 +210,10 @@ class RunResult:
 SINK_INTERVAL_S = 0.1
 
 
-class _Rows:
+class RowStore:
     """Preallocated rows, handed to an optional sink (the run folder writer) in blocks of
-    ``block`` rows (one per :data:`SINK_INTERVAL_S` of simulated time from :func:`_start`)."""
+    ``block`` rows (one per :data:`SINK_INTERVAL_S` of simulated time from
+    :func:`start_run`)."""
 
     def __init__(self, n_rows: int, n_cols: int, sink: Callable[[np.ndarray], None] | None,
                  block: int = 100):
@@ -262,8 +263,8 @@ def new_stepper(setup: RunSetup) -> Stepper:
                    f0=setup.f_lift)
 
 
-def _start(setup: RunSetup, H: float, sink,
-           stepper: Stepper | None = None) -> tuple[Stepper, _Rows, list[str]]:
+def start_run(setup: RunSetup, H: float, sink,
+              stepper: Stepper | None = None) -> tuple[Stepper, RowStore, list[str]]:
     """The stepper at the raised static state and the row store, for either run path.
     A given ``stepper`` (from :func:`new_stepper`, restored to its first state) is reused,
     so repeated runs on the same set-up skip the factorisation."""
@@ -271,12 +272,12 @@ def _start(setup: RunSetup, H: float, sink,
         stepper = new_stepper(setup)
     cols = columns_for(setup)
     block = max(1, int(SINK_INTERVAL_S / H + 1e-9))
-    return stepper, _Rows(int(round(setup.t_end_s / H)) + 1, len(cols), sink, block), cols
+    return stepper, RowStore(int(round(setup.t_end_s / H)) + 1, len(cols), sink, block), cols
 
 
 
 
-def _guards(setup: RunSetup, H: float, sources) -> tuple[list[RunGuard], RunGuard]:
+def guards_for(setup: RunSetup, H: float, sources) -> tuple[list[RunGuard], RunGuard]:
     """One guard per pantograph (its bounds from its own static force, its messages naming
     it) and the guard of the coupling energy and the catenary state, whose energy bound
     follows from the static forces summed (the same guard when there is one pantograph)."""
@@ -289,12 +290,12 @@ def _guards(setup: RunSetup, H: float, sources) -> tuple[list[RunGuard], RunGuar
     return per, RunGuard(bounds_for(total, enc), setup.z_head0_m, H, "the pantographs")
 
 
-class _Observer:
+class RunObserver:
     """What a run loop hands on after each macro step: the row into the store, each
     pantograph's guard on it, then the periodic state and energy check and the progress
     (the recording is attached to the loop, not written into it)."""
 
-    def __init__(self, setup: RunSetup, stepper: Stepper, rows: "_Rows",
+    def __init__(self, setup: RunSetup, stepper: Stepper, rows: RowStore,
                  guards: list[RunGuard], guard: RunGuard,
                  progress: Callable[[int], None] | None):
         self.setup, self.stepper, self.rows = setup, stepper, rows
