@@ -46,6 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
 from scipy.linalg.blas import daxpy, dscal
 from scipy.linalg.lapack import dgesv, dpbtrs
 
@@ -86,18 +87,28 @@ class StepperState:
     contact_force_N: float | np.ndarray  # the same shape
 
 
-try:  # y += A @ x into a preallocated y (scipy's own kernel behind A @ x)
-    from scipy.sparse._sparsetools import csr_matvec as _csr_matvec
-except ImportError:  # pragma: no cover - private API moved: fall back to the public one
-    _csr_matvec = None
+def _stacked_rhs_operator(n: int, blocks: list) -> sp.csr_matrix:
+    """``[I | B_1 | B_2]`` (n x 3n CSR; a missing block stays empty) for the right-hand side
+    ``f + B_1 x_1 + B_2 x_2 = [I | B_1 | B_2] @ [f, x_1, x_2]`` in one sparse product.
 
-
-def _matvec_add(A, x: np.ndarray, y: np.ndarray) -> None:
-    """y += A @ x for a CSR matrix, without allocating when scipy allows it."""
-    if _csr_matvec is not None:
-        _csr_matvec(A.shape[0], A.shape[1], A.indptr, A.indices, A.data, x, y)
-    else:
-        y += A @ x
+    Row i holds the identity's entry, then row i of each block in that block's own CSR
+    order, so the product sums ``f_i`` and then each block's terms one after the other,
+    exactly as adding each block's product into ``f`` in place does: the same numbers to
+    the bit, with SciPy's public ``@``."""
+    counts = [np.ones(n, dtype=np.int64)] + [np.diff(B.indptr) for B in blocks]
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(sum(counts), out=indptr[1:])
+    data = np.empty(indptr[-1])
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    at = indptr[:-1].copy()  # where each row's next entry goes
+    data[at], indices[at] = 1.0, np.arange(n)
+    at += 1
+    for k, (B, c) in enumerate(zip(blocks, counts[1:]), start=1):
+        rows = np.repeat(np.arange(n), c)
+        pos = at[rows] + (np.arange(B.nnz) - B.indptr[rows])
+        data[pos], indices[pos] = B.data, B.indices + k * n
+        at += c
+    return sp.csr_matrix((data, indices, indptr), shape=(n, 3 * n))
 
 
 def contact_row(h: float, n_el: int, x_m: float) -> tuple[int, np.ndarray]:
@@ -230,14 +241,22 @@ class Stepper:
         self._ca = (4.0 / dt) * alpha
         self._mass_damp = bool(np.any(alpha != 0))
         # work arrays (no allocation of n-vectors in the hot loop beyond the sparse product)
-        self._r = np.empty(n)
+        if self._kern is None:
+            # b = f + M r (+ C_K q) as one product [I | M | C_K] @ [f, r, q]; r and q are
+            # views into that vector, so the state is in place without a copy per step
+            self._rhs_op = _stacked_rhs_operator(
+                n, [model.M.tocsr()] + ([self._Kb] if self._stiff_damp else []))
+            self._rhs_in = np.empty(3 * n)
+            self._rhs_in[:n] = self._f_const
+            self._r, self._q = self._rhs_in[n:2 * n], self._rhs_in[2 * n:]
+        else:
+            self._r, self._q = np.empty(n), np.empty(n)
         self._tmp = np.empty(n)
         self._spare = np.empty(n)
-        self._M = model.M.tocsr()
 
         self.k = 0
         self.u = np.zeros(n) if u0 is None else np.array(u0, dtype=float)
-        self._q = (2.0 / dt) * self.u  # v = 0 at the start
+        np.multiply(2.0 / dt, self.u, out=self._q)  # v = 0 at the start
         self.slack = self.model.dropper_stretch(self.u) <= 0.0
         self._nc = -1
         self._set_contacts(0)
@@ -402,9 +421,9 @@ class Stepper:
         stiffness-proportional damping, an optional prescribed point force ``force_vals`` on
         the DOFs ``force_idx``) and its one global banded solve. Shared by :meth:`step` and
         :meth:`step_contacts` (the block the contact logic builds on and never changes)."""
-        b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
         kern = self._kern
         if kern is not None:  # y0 = A0^-1 (f + M r (+ C_K q)), one fused kernel
+            b = self._spare  # becomes u_{n+1}; the old u_n becomes the next spare
             f = self._f_const
             if force_idx is not None:  # joins the load for this step only (restored exactly)
                 f = self._f_point
@@ -414,10 +433,7 @@ class Stepper:
             if force_idx is not None:
                 f[force_idx] = saved
             return y0
-        np.copyto(b, self._f_const)
-        _matvec_add(self._M, self._r, b)
-        if self._stiff_damp:  # C_K (2/dt u + v) = C_K q
-            _matvec_add(self._Kb, self._q, b)
+        b = self._rhs_op @ self._rhs_in  # f + M r (+ C_K q), C_K (2/dt u + v) = C_K q
         if force_idx is not None:
             b[force_idx] += force_vals
         y0, info = dpbtrs(self._cb, b, lower=0, overwrite_b=1)
