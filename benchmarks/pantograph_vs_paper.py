@@ -68,13 +68,15 @@ def main() -> None:
         print(f"  {n:3s} {t5[n]:10g}  {so['physical'][n]:12.4f}  "
               f"{r['direct_optimum']['physical'][n]:10.4f}")
     print(f"  Y surface pred  {t5['Y_optimum']:8.4f}  {so['Y_surface']:12.4f}")
-    print(f"  Y true                    {so['Y_true']:12.4f}  {r['direct_optimum']['Y_true']:10.4f}")
+    print(f"  Y true                    {so['Y_true']:12.4f}  "
+          f"{r['direct_optimum']['Y_true']:10.4f}")
     paper_opt = [t5[n] for n in idf.VARIABLES]
     pf = idf.peaks(paper_opt)
     print(f"  paper's optimum on the true model: Y = {idf.objective(paper_opt):.4f}, "
           f"peaks {pf[0]:.3f} / {pf[1]:.3f} Hz; surface of ours predicts "
           f"{float(idf.fit_surface(Xc, ours).predict(idf.to_coded(paper_opt))[0]):.4f}; "
-          f"fit of Table 10's Y predicts {float(fit_paperY.predict(idf.to_coded(paper_opt))[0]):.4f}")
+          "fit of Table 10's Y predicts "
+          f"{float(fit_paperY.predict(idf.to_coded(paper_opt))[0]):.4f}")
     xs_p = idf.minimise_surface(fit_paperY)
     print(f"  SQP on the fit of Table 10's own Y: coded {np.round(xs_p, 3)}, "
           f"predicted {float(fit_paperY.predict(xs_p)[0]):.4f}, true "

@@ -32,9 +32,9 @@ from scipy.linalg.lapack import dpbtrs
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE)]  # this checkout's packages; long_lines.py
 
-from catenary_fe.dynamic import Stepper
-from catenary_fe.static import static_catenary
-from orchestrator.scenario import load_scenario
+from catenary_fe.dynamic import Stepper  # noqa: E402 (after the path set-up above)
+from catenary_fe.static import static_catenary  # noqa: E402
+from orchestrator.scenario import load_scenario  # noqa: E402
 
 
 def bare_solve_us(stepper: Stepper, repeats: int = 600) -> float:

@@ -4,10 +4,10 @@ pass, and the contacts' part of the step (:func:`contacts_step`: window solves, 
 terms, the active set on the small Woodbury system, the state update and the Newmark pass)
 in one call.
 
-Why not LAPACK's ``dpbtrs``: at kd = 5 it spends most of its time in loop overhead and in
-the dependency chain of the substitution (each unknown waits for the previous one through a
-multiply, a subtract and a divide): about 16 ns a row and sweep here. Here the factor ``A0 = U^T U`` is stored as
-``U = D V`` (D its diagonal, V unit upper triangular), row by row:
+Why not LAPACK's ``dpbtrs``: at kd = 5 it spends most of its time in loop overhead and in the
+dependency chain of the substitution (each unknown waits for the previous one through a multiply, a
+subtract and a divide): about 16 ns a row and sweep here. Here the factor ``A0 = U^T U`` is stored
+as ``U = D V`` (D its diagonal, V unit upper triangular), row by row:
 
 - forward, ``V^T z = b`` with ``z = D y``: ``z_i = b_i - sum_k V[i-k, i] z_{i-k}``;
 - backward, ``V x = D^-2 z``: ``x_i = z_i / d_i^2 - sum_k V[i, i+k] x_{i+k}``.
@@ -592,6 +592,6 @@ def active_set(y0, q, r, ka: dict, Zd, dd: DropperData, slack, ca, c4: float,
     _active_set(y0, q, r, dd.dm, dd.dc, dd.pre, dd.bkd, dd.kd_eff, dd.E_minus_l, dd.glo,
                 dd.ghi, dd.goff, dd.gdata, dd.zlo, dd.zhi, dd.zoff, dd.zdata, slack,
                 ka["closed"], Zd, ka["nz"], ka["ny0"], ka["keff"], ka["F0"], ka["cd0"],
-                ka["clen"], ka["cz"], ka["F"], ka["info"], y0 if ca is None else ca, ca is not None, c4,
-                maxit)
+                ka["clen"], ka["cz"], ka["F"], ka["info"], y0 if ca is None else ca,
+                ca is not None, c4, maxit)
 

@@ -14,12 +14,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 from catenary_fe.errors import InputError, PcsimError
-from orchestrator.coupling import (RunSetup, columns_for, prepare, run_cosim,
-                                   run_monolithic)
+from orchestrator.coupling import columns_for, prepare, run_cosim, run_monolithic
 from orchestrator.coupling.pantographs import open_pantograph, with_effects
 from orchestrator.fmi.builtin import resolve_fmu
 from orchestrator.interrupts import signal_name, sigterm_as_interrupt
 from orchestrator.scenario import Scenario, pantograph_sections, scenario_text
+
 
 def check_run_inputs(sc: Scenario, *, speed_kmh: float | None = None,
                      fmu_override: str | None = None, reference: bool = False,

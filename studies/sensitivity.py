@@ -37,7 +37,8 @@ SCENARIO = ROOT / "scenarios" / "vendor_c3dof.toml"
 OUT_JSON = ROOT / "studies" / "sensitivity.json"
 RUNS_DIR = Path("/tmp/sens_runs")
 
-# Paper figures (docs/references/paper.md, section 5.2, Tables 8 and 9); uplift: the largest of the three arms.
+# Paper figures (docs/references/paper.md, section 5.2, Tables 8 and 9); uplift: the largest of the
+# three arms.
 PAPER = {int(v): {"mean_N": t["mean_N"], "std_N": t["std_N"], "max_N": t["max_N"],
                   "min_N": t["min_N"], "uplift_support_max_mm": max(t["uplift_mm"])}
          for v, (_, t) in PAPER_TABLES.items()}
@@ -134,7 +135,8 @@ FIELDS = ("mean_N", "std_N", "max_N", "min_N", "loss_of_contact_pct", "uplift_su
 
 def row_text(case: str, v: int, s: dict) -> str:
     u = s.get("unfiltered", {})
-    return (f"{case:14s} {v:4d} {s['mean_N']:7.1f} {s['std_N']:6.1f} {u.get('std_N', math.nan):7.1f}"
+    return (f"{case:14s} {v:4d} {s['mean_N']:7.1f} {s['std_N']:6.1f} "
+            f"{u.get('std_N', math.nan):7.1f}"
             f" {s['max_N']:6.1f} {s['min_N']:6.1f} {s['loss_of_contact_pct']:6.2f}"
             f" {s['uplift_support_max_mm']:7.1f} {s['wall_s']:5.1f}")
 

@@ -1,4 +1,4 @@
-"""Calibration (issue 9), calibrate side: loading and its errors, alignment with a known
+"""Calibration, calibrate side: loading and its errors, alignment with a known
 shift, each effect's behaviour at the port, the scenario section and scenario_out, the
 statistics-only notes, and the selection loop on a cheap stand-in for the simulator.
 
@@ -16,8 +16,8 @@ import pytest
 
 from catenary_fe.errors import InputError
 from orchestrator.coupling import Kinematics
-from orchestrator.scenario import apply_overrides, load_scenario, scenario_table
 from orchestrator.coupling import effects as fx
+from orchestrator.scenario import apply_overrides, load_scenario, scenario_table
 from orchestrator.workflows.calibration.diagnosis import lag_s, periodic_amplitude
 from orchestrator.workflows.calibration.fit import calibrate_series
 from orchestrator.workflows.calibration.measured import MeasuredRun, load_measured

@@ -1,4 +1,4 @@
-"""Issue 9's recovery tests: `pcsim calibrate` on synthetic data it is not told about.
+"""Recovery tests: `pcsim calibrate` on synthetic data it is not told about.
 
 Each data set is written by `pcsim synth-measurement` (the truth: a mesh twice as fine as
 the model's, effect forms that differ in detail from a library's plain forms, 2 N RMS noise,
@@ -31,7 +31,6 @@ import math
 import os
 
 import pytest
-
 
 MODE = os.environ.get("PCSIM_RECOVERY", "quick")
 QUICK = {"aero_uplift", "time_offset", "noise_only"}

@@ -284,11 +284,11 @@ def static_support_uplift_mm(sc, x_support_m: float) -> float:
 @pytest.mark.slow
 def test_paper_370_kmh_targets(paper_scenario, tmp_path):
     """Table 9 (docs/references/paper.md): mean within 3 %, std within 20 % (the default step
-    is not converged where contact is lost, issue 10), and the paper's verdict on EN 50119's
+    is not converged where contact is lost), and the paper's verdict on EN 50119's
     minimum: mean - 3 sigma < 0, with contact really lost. The uplift is NOT the paper's: ours is
-    82 mm against Table 9's 132 mm (so UIC 799 passes here and fails there; reported in
-    issue 10). It is checked against physics instead: the largest dynamic uplift of the
-    window's supports exceeds the static uplift of one support under the static force (the
+    82 mm against Table 9's 132 mm (so UIC 799 passes here and fails there; a reported gap,
+    docs/validation.md). It is checked against physics instead: the largest dynamic uplift of
+    the window's supports exceeds the static uplift of one support under the static force (the
     contact force averages the static force, so the uplift averages about the static one and
     its maximum lies above), and stays below the encumbrance. Every figure is also today's
     (support/pinned.py)."""

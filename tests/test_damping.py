@@ -1,4 +1,4 @@
-"""Global Rayleigh damping C = alpha*M + beta*K of the assembled catenary (issue 12 item 4).
+"""Global Rayleigh damping C = alpha*M + beta*K of the assembled catenary.
 
 The global factors add to the per-wire ones; the global beta acts on the beams, supports,
 arms, anchors and the taut droppers (a slack dropper loses its damping with its stiffness).
@@ -66,8 +66,8 @@ def test_dropper_damping_matches_brute_force_through_slack_droppers(small_cat, o
 
 
 def test_global_keys_are_scenario_keys(paper_scenario):
-    """Issue 12 item 4: the global pair is accepted on [catenary] (it used to be rejected
-    with "did you mean 'dropper_stiffness_N_m'?") and reaches the model."""
+    """The global pair is accepted on [catenary] (not mistaken for a misspelt
+    dropper key) and reaches the model."""
     from orchestrator.scenario import apply_overrides
 
     sc = apply_overrides(paper_scenario, {"catenary.damping_mass_1_s": 0.0125,

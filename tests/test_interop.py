@@ -1,4 +1,4 @@
-"""Issue 14: the catenary as an FMU, the coupled system as SSP, other FMI masters.
+"""The catenary as an FMU, the coupled system as SSP, other FMI masters.
 
 Every comparison here is between runs of the same arithmetic (the same Stepper, the same
 extrapolation, the same FMUs, the same step), so the bounds are round-off bounds: ten times

@@ -8,7 +8,6 @@ upwards or in a circle fails here before it confuses a reader.
 from __future__ import annotations
 
 import ast
-from collections import defaultdict
 from pathlib import Path
 
 import pytest

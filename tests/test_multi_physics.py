@@ -1,4 +1,4 @@
-"""Two pantographs on the paper's line (issue 11): the leading one as alone until the
+"""Two pantographs on the paper's line: the leading one as alone until the
 trailing one's waves can reach it, the trailing one on a disturbed wire, and a trailing one
 far enough behind that the leading one's waves have died out.
 

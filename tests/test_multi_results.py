@@ -1,4 +1,4 @@
-"""Results per pantograph (issue 11): summary, warnings, plots, the `pcsim run` table and
+"""Results per pantograph: summary, warnings, plots, the `pcsim run` table and
 JSON, and the run folder, for one pantograph (unchanged) and for several.
 
 No master with several pantographs is needed: one real one-pantograph run (monolithic
@@ -15,8 +15,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from orchestrator.coupling import (PANTOGRAPH_COLUMNS, PantographRun, RunResult, RunSetup,
-                                   columns_for, prepare, run_monolithic)
+from orchestrator.coupling import (
+    PANTOGRAPH_COLUMNS,
+    PantographRun,
+    RunResult,
+    RunSetup,
+    columns_for,
+    prepare,
+    run_monolithic,
+)
 from orchestrator.results import plots
 from orchestrator.results.plots import write_plots
 from orchestrator.results.stats import FORCE_KEYS
@@ -251,18 +258,18 @@ def test_table_and_json_show_every_pantograph(pair):
 
 
 def test_convergence_is_compared_per_pantograph(base, pair):
-    from orchestrator.cli.run import _compare_per_pantograph, table_convergence
-    from orchestrator.results.convergence import compare_statistics
+    from orchestrator.cli.run import table_convergence
+    from orchestrator.results.convergence import compare_per_pantograph, compare_statistics
 
     setup, r = base
     s2, r2, summ = pair
-    same = _compare_per_pantograph(summ, summ, compare_statistics)
+    same = compare_per_pantograph(summ, summ, compare_statistics)
     assert same["converged"] is True
     assert [p["name"] for p in same["pantographs"]] == list(NAMES)
     assert same["pantographs"][1]["statistics"]["std_N"]["fine"] == summ["pantographs"][1]["std_N"]
     # the trailing one stops short in the "fine" run: it cannot be judged, nor the run
     short = summarize(*two_pantographs(setup, r, 1000))
-    part = _compare_per_pantograph(summ, short, compare_statistics)
+    part = compare_per_pantograph(summ, short, compare_statistics)
     assert part["pantographs"][0]["converged"] is True
     assert part["pantographs"][1]["converged"] is None and part["converged"] is None
     text = table_convergence({**part, "fine_run_dir": "runs/y"})

@@ -6,8 +6,13 @@ from __future__ import annotations
 import pytest
 
 from catenary_fe.errors import InputError
-from orchestrator.scenario import (apply_overrides, load_scenario, pantograph_sections,
-                                   parse_scenario, scenario_table)
+from orchestrator.scenario import (
+    apply_overrides,
+    load_scenario,
+    pantograph_sections,
+    parse_scenario,
+    scenario_table,
+)
 
 LONG = """extends = "paper"
 [catenary]

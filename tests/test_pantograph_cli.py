@@ -31,7 +31,8 @@ def test_receptance_default_scenario_json_and_plot(capsys, tmp_path):
 
 def test_receptance_bad_parameter_is_one_clear_line(capsys, tmp_path):
     sc = tmp_path / "s.toml"
-    text = (Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml").read_text().replace("m2 = 12.0", "m2 = -12.0")
+    paper = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
+    text = paper.read_text().replace("m2 = 12.0", "m2 = -12.0")
     sc.write_text(text.replace("c3 = 64.9", "c3 = 64.9\nm9 = 1.0"))
     rc, out, err = run(capsys, "receptance", str(sc))
     assert rc == 2 and "Traceback" not in err

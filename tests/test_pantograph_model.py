@@ -8,9 +8,18 @@ import pytest
 import scipy.linalg as sl
 from scipy.integrate import solve_ivp
 
-from pantograph_fmu.model import (DiscreteStepper, PantographParams, ground_offset, load_vectors,
-                                  matrices, receptance, receptance_direct, receptance_peaks,
-                                  state_space, static_state)
+from pantograph_fmu.model import (
+    DiscreteStepper,
+    PantographParams,
+    ground_offset,
+    load_vectors,
+    matrices,
+    receptance,
+    receptance_direct,
+    receptance_peaks,
+    state_space,
+    static_state,
+)
 
 # The paper's identified pantograph (docs/references/paper.md, section 4.3: Table 5 optimum
 # and the fixed values).

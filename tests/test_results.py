@@ -10,8 +10,13 @@ import numpy as np
 import pytest
 
 from catenary_fe.errors import PcsimError
-from orchestrator.results.store import (RunWriter, make_run_dir, read_timeseries, write_json,
-                                        write_manifest)
+from orchestrator.results.store import (
+    RunWriter,
+    make_run_dir,
+    read_timeseries,
+    write_json,
+    write_manifest,
+)
 
 COLUMNS = ["t_s", "x_m", "contact_force_N"]
 

@@ -1,5 +1,5 @@
-"""No silent wrong result, every bad input a clean error before the run folder (issue 10,
-run side): divergence and NaN guards, sizing, judgeable checks, warnings, strict JSON."""
+"""No silent wrong result, every bad input a clean error before the run folder: divergence
+and NaN guards, sizing, judgeable checks, warnings, strict JSON."""
 
 from __future__ import annotations
 
@@ -14,14 +14,25 @@ from support.paths import ROOT
 
 from catenary_fe.errors import InputError, ModelError
 from orchestrator.coupling import prepare, run_cosim
-from orchestrator.coupling.guards import (ENERGY_WINDOW_S, STATE_CHECK_INTERVAL_S, NonFiniteValue,
-                                          RunDiverged, RunGuard, bounds_for, locate)
-from orchestrator.coupling.sizing import check_fits
-from orchestrator.results.stats import (MIN_WINDOW_SAMPLES, criteria, criteria_passed,
-                                        result_warnings)
-from orchestrator.results.store import read_timeseries
+from orchestrator.coupling.guards import (
+    ENERGY_WINDOW_S,
+    STATE_CHECK_INTERVAL_S,
+    NonFiniteValue,
+    RunDiverged,
+    RunGuard,
+    bounds_for,
+    locate,
+)
 from orchestrator.coupling.pantographs import open_pantograph
+from orchestrator.coupling.sizing import check_fits
 from orchestrator.fmi.builtin import resolve_fmu
+from orchestrator.results.stats import (
+    MIN_WINDOW_SAMPLES,
+    criteria,
+    criteria_passed,
+    result_warnings,
+)
+from orchestrator.results.store import read_timeseries
 
 
 def quick(sc, last_span=4, **sim):
@@ -151,8 +162,8 @@ def test_a_run_that_cannot_fit_is_refused_before_anything(run_cli, tmp_path):
 def test_sizing_figures():
     """The estimate by item (8 bytes a float): the droppers' sparse Gram matrix, the
     droppers a window holds per dropper (the 15 m bound of 60 elements of 0.25 m, 8
-    droppers a 50 m span: 2.4, rounded up, and one at each end), the set-up's 4 vectors of n_dof, the time
-    series (n_columns + 10) floats a row."""
+    droppers a 50 m span: 2.4, rounded up, and one at each end), the set-up's 4 vectors of
+    n_dof, the time series (n_columns + 10) floats a row."""
     est = check_fits(length_m=500.0, element_length_m=0.25, n_spans=10, droppers_per_span=8,
                      n_supports=11, n_rows=5532, n_base_columns=8, available_bytes=2**40)
     assert est["n_dof"] == 4 * 2001 and est["n_droppers"] == 80

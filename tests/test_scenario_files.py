@@ -1,5 +1,4 @@
-"""Scenario files written from scratch (issue 12 items 1, 2, 3, 6, 7) and files that are
-not text (issue 10)."""
+"""Scenario files written from scratch, and files that are not text."""
 
 from __future__ import annotations
 
@@ -12,8 +11,16 @@ import pytest
 from support.paths import ROOT
 
 from catenary_fe.errors import InputError
-from orchestrator.scenario import (FmuMapping, apply_overrides, load_scenario, parse_scenario,
-                                   resolve_relative, scenario_table, scenario_text, toml_text)
+from orchestrator.scenario import (
+    FmuMapping,
+    apply_overrides,
+    load_scenario,
+    parse_scenario,
+    resolve_relative,
+    scenario_table,
+    scenario_text,
+    toml_text,
+)
 
 PAPER = ROOT / "scenarios" / "paper.toml"
 
@@ -280,7 +287,7 @@ def test_builtin_fmus_go_to_the_user_cache_unless_inside_the_checkout(tmp_path, 
     assert build.builtin_fmu_dir() == ROOT / "fmus"
 
 
-# --------------------------------------------------------------------------- issue 10
+# ------------------------------------------------------------------ files that are not text
 
 @pytest.mark.parametrize("content, msg", [
     (b"\x7fELF\x02\x01\x01\x00\x00\x00", "is a binary file, not a TOML text file"),

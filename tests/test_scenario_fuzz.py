@@ -1,4 +1,4 @@
-"""Property-based tests (issue 10): random bytes, mangled TOML and random values at random
+"""Property-based tests: random bytes, mangled TOML and random values at random
 keys give a clean InputError or a valid scenario, never another exception, and a scenario
 that loads comes back unchanged from its table (what a run folder writes); a scenario that
 loads can be prepared (static states on a small line) or is refused with a PcsimError.

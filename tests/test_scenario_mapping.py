@@ -1,4 +1,4 @@
-"""The FMU side of a scenario: name suggestions (issue 12 item 5) and the mapping's explicit
+"""The FMU side of a scenario: name suggestions and the mapping's explicit
 head offset and signed scales (item 8)."""
 
 from __future__ import annotations

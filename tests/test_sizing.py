@@ -1,5 +1,5 @@
 """The memory estimate of orchestrator/sizing.py against the stepper's windowed storage and
-the measured peak of real runs (issue 11, "Lines of any length")."""
+the measured peak of real runs."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def _fits(n_spans, h, dt=2.5e-4, n_rows=4000, available=None):
 
 @pytest.mark.parametrize("n_spans, h", [(100, 0.25), (40, 0.05)])
 def test_long_lines_fit_in_a_gib(n_spans, h):
-    """Issue 11: 5 km at 0.25 m and 2 km at 0.05 m run on this machine; their estimate is
+    """5 km at 0.25 m and 2 km at 0.05 m run on this machine; their estimate is
     far below 1 GiB, and the Gram matrix is sparse: a handful of entries per dropper
     (those whose windows overlap), not n_droppers^2."""
     est = _fits(n_spans, h, available=GIB)

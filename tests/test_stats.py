@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 
 from catenary_fe.errors import InputError
-from orchestrator.results.stats import (EN50119_STAT_MAX_N, UIC799_UPLIFT_MAX_MM,
-                                        contact_statistics, criteria, criteria_passed,
-                                        lowpass_zero_phase, support_uplift)
+from orchestrator.results.stats import (
+    EN50119_STAT_MAX_N,
+    UIC799_UPLIFT_MAX_MM,
+    contact_statistics,
+    criteria,
+    criteria_passed,
+    lowpass_zero_phase,
+    support_uplift,
+)
 from orchestrator.workflows.validation.ranges import PAPER_TABLES
 
 FS_HZ = 1000.0  # the paper's 1 ms step
@@ -223,7 +229,7 @@ def test_support_uplift_without_support_in_window():
 
 def _stats(mean, std):
     """The statistics of a run from its mean and std: the statistical max/min recomputed as
-    mean +- 3 std (SPEC notes the printed 59.1 N is not)."""
+    mean +- 3 std (docs/references/paper.md notes the printed 59.1 N is not)."""
     return {"mean_N": mean, "std_N": std, "stat_max_N": mean + 3 * std,
             "stat_min_N": mean - 3 * std}
 

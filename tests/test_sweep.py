@@ -17,8 +17,13 @@ import pytest
 from catenary_fe.errors import InputError
 from orchestrator.results.stats import STAT_KEYS
 from orchestrator.scenario import apply_overrides
-from orchestrator.workflows.sweep import (SPEED_KEY, parse_speeds, parse_sweep_sets, run_sweep,
-                                          sweep_identity)
+from orchestrator.workflows.sweep import (
+    SPEED_KEY,
+    parse_speeds,
+    parse_sweep_sets,
+    run_sweep,
+    sweep_identity,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_SET = {"catenary.element_length_m": 0.25, "simulation.settle_s": 0.2,

@@ -1,5 +1,5 @@
 """`pcsim synth-measurement`: the truth effects at the pantograph port, the sensor model and
-the measured-data folder (issue 9, measurement side). The calibration's recovery of these
+the measured-data folder. The calibration's recovery of these
 data sets is tests/test_calibration_recovery.py."""
 
 from __future__ import annotations
@@ -13,8 +13,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from orchestrator.workflows.synth.effects import (TruthPort, parse_effect, parse_effects,
-                                                  wire_error_m)
+from orchestrator.workflows.synth.effects import (
+    TruthPort,
+    parse_effect,
+    parse_effects,
+    wire_error_m,
+)
 from orchestrator.workflows.synth.pantograph import ModelPantograph
 from orchestrator.workflows.synth.sensor import SensorModel, measure
 from pantograph_fmu.model import DiscreteStepper, PantographParams, static_state

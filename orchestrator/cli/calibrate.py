@@ -1,4 +1,4 @@
-"""`pcsim calibrate`: close the loop with measured data (issue 9)."""
+"""`pcsim calibrate`: close the loop with measured data (docs/calibration.md)."""
 
 from __future__ import annotations
 

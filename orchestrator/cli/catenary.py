@@ -8,9 +8,9 @@ from orchestrator.results.tables import format_table
 
 
 def register(sub) -> None:
-    p = sub.add_parser("droppers", help="dropper lengths and loads of one span (SPEC 1)",
+    p = sub.add_parser("droppers", help="dropper lengths and loads of one span (paper section 2)",
                        description="Dropper lengths, loads and presag of one span from the "
-                       "design formulas (paper section 2, SPEC section 1).")
+                       "design formulas (paper section 2; docs/references/paper.md).")
     add_scenario_args(p, element_length=False)
     p.set_defaults(func=cmd_droppers, table=table_droppers)
 
@@ -116,7 +116,7 @@ def table_static(r: dict) -> str:
 
 
 def register_wave(sub) -> None:
-    p = sub.add_parser("wave-speed", help="the paper's wave propagation test (SPEC 2)",
+    p = sub.add_parser("wave-speed", help="the paper's wave propagation test (paper section 3.3)",
                        description="Impact at the middle of the contact wire; arrival = first "
                        "peak of the displacement pulse at each probe (first local maximum above "
                        "half the probe's largest excursion, parabola-refined); speed = "

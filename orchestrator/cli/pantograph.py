@@ -1,4 +1,4 @@
-"""Pantograph subcommands: build-fmu, receptance, identify (SPEC section 3)."""
+"""Pantograph subcommands: build-fmu, receptance, identify (docs/references/paper.md, section 4)."""
 
 from __future__ import annotations
 
@@ -81,11 +81,8 @@ def cmd_build_fmu(args) -> dict:
     elif args.kind == "pythonfmu":
         path = build.build_fmu(out)
     else:
-        try:
-            from pantograph_fmu.vendor import build_c_fmu
-        except ImportError as exc:
-            raise InputError(f"--kind {args.kind}: the C FMU builder (pantograph_fmu.vendor) "
-                             f"is not available in this installation ({exc})") from None
+        from pantograph_fmu.vendor import build_c_fmu
+
         path = Path(build_c_fmu(args.kind, out))
     problems = validate_fmu(str(path))
     return {"kind": args.kind, "fmu": str(path), "validation_problems": list(problems)}

@@ -95,41 +95,15 @@ def _add_convergence(summary: dict, fine: dict) -> dict:
     its summary.json (the fine run keeps its own folder and summary). With several
     pantographs each pantograph's statistics are compared (``"pantographs"``, one
     comparison each, the shared uplift in every one); the verdict is theirs together."""
-    from orchestrator.results.convergence import compare_statistics
+    from orchestrator.results.convergence import compare_runs
     from orchestrator.results.store import write_json
 
-    if "pantographs" in summary:
-        conv = _compare_per_pantograph(summary, fine, compare_statistics)
-    else:
-        conv = compare_statistics(summary, fine)
+    conv = compare_runs(summary, fine)
     conv["fine_run_dir"] = fine.get("run_dir")
     conv["fine_wall_s"] = fine.get("wall_s")
     summary["convergence"] = conv
     write_json(Path(summary["run_dir"]) / "summary.json", summary)
     return summary
-
-
-def _compare_per_pantograph(coarse: dict, fine: dict, compare) -> dict:
-    """``compare`` (:func:`orchestrator.results.convergence.compare_statistics`) per pantograph of
-    two several-pantograph summaries, matched by name; a pantograph missing from, or not
-    reached in, either run cannot be judged (None), nor then can the run."""
-    shared = ("uplift_support_max_mm", "time_step_s", "macro_step_s")
-
-    def flat(s: dict, name: str) -> dict:
-        p = next((q for q in s.get("pantographs", []) if q["name"] == name), {})
-        return {**p, **{k: s[k] for k in shared if k in s}}
-
-    per = []
-    for p in coarse["pantographs"]:
-        c = compare(flat(coarse, p["name"]), flat(fine, p["name"]))
-        per.append({"name": p["name"], **c})
-    verdicts = [c["converged"] for c in per]
-    first = per[0]
-    return {"pantographs": per,
-            "converged": None if any(v is None for v in verdicts) else all(verdicts),
-            "not_converged": [f"{c['name']}: {k}" for c in per for k in c["not_converged"]],
-            **{k: first[k] for k in ("tolerance_pct", "loss_tolerance_pct", "time_step_s",
-                                     "macro_step_s")}}
 
 
 def _fmt(v):

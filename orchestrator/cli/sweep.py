@@ -64,8 +64,13 @@ def cmd_sweep(args) -> dict:
     from catenary_fe.errors import InputError
     from orchestrator.cli.common import scenario_from_args
     from orchestrator.distributed import check_scheduler_address, check_workers
-    from orchestrator.workflows.sweep import (SPEED_KEY, convergence_available, parse_speeds,
-                                              parse_sweep_sets, progress_printer, run_sweep)
+    from orchestrator.workflows.sweep import (
+        SPEED_KEY,
+        parse_speeds,
+        parse_sweep_sets,
+        progress_printer,
+        run_sweep,
+    )
 
     fixed_axes = collect(lambda: parse_sweep_sets(args.set_values))[0]
 
@@ -92,8 +97,6 @@ def cmd_sweep(args) -> dict:
     checks = [base, axes, lambda: check_workers(args.workers)]
     if args.scheduler is not None:
         checks.append(lambda: check_scheduler_address(args.scheduler))
-    if args.check_convergence:
-        checks.append(convergence_available)
     sc, ax, *_ = collect(*checks)
     out = Path(args.out) if args.out else Path(sc.output.directory) / f"sweep_{sc.name}"
     return run_sweep(sc, ax, out_dir=out, scheduler=args.scheduler, workers=args.workers,

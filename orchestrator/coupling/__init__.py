@@ -14,13 +14,26 @@
 """
 
 from orchestrator.coupling.master import PantographPort, run_cosim
-from orchestrator.coupling.monolithic import (reference_pantograph, reference_pantographs,
-                                              run_monolithic)
+from orchestrator.coupling.monolithic import (
+                                              reference_pantograph,
+                                              reference_pantographs,
+                                              run_monolithic,
+)
 from orchestrator.coupling.pantographs import open_pantograph, with_effects
-from orchestrator.coupling.setup import (BASE_COLUMNS, PANTOGRAPH_COLUMNS, SINK_INTERVAL_S,
-                                         Kinematics, PantographRun, RunResult, RunSetup,
-                                         columns_for, lateral_position, new_stepper,
-                                         pantograph_column, prepare)
+from orchestrator.coupling.setup import (
+                                              BASE_COLUMNS,
+                                              PANTOGRAPH_COLUMNS,
+                                              SINK_INTERVAL_S,
+                                              Kinematics,
+                                              PantographRun,
+                                              RunResult,
+                                              RunSetup,
+                                              columns_for,
+                                              lateral_position,
+                                              new_stepper,
+                                              pantograph_column,
+                                              prepare,
+)
 
 __all__ = ["Kinematics", "RunSetup", "RunResult", "prepare", "run_cosim", "run_monolithic",
            "reference_pantograph", "reference_pantographs", "new_stepper", "lateral_position",

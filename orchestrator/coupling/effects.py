@@ -27,10 +27,10 @@ from dataclasses import dataclass, fields, replace
 from typing import Any, Callable
 
 import numpy as np
-from scipy.linalg import expm
 
 from catenary_fe.errors import InputError
 from orchestrator.scenario import effects as P
+from pantograph_fmu.model import ZeroOrderHold
 
 # ---------------------------------------------------------------------------- context
 
@@ -190,21 +190,13 @@ class HeadModePort(_Wrapper):
         self.m, self.k, self.c = mass_kg, stiffness_N_m, damping_N_s_m
         z, v = inner.head()
         self.y, self.v = z, v
-        self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        # state (y, v); m y'' = -k y - c v + u with u = F_s + k y1 + c v1 - F, held over a step
+        self._zoh = ZeroOrderHold(np.array([[0.0, 1.0], [-self.k / self.m, -self.c / self.m]]),
+                                  np.array([[0.0], [1.0 / self.m]]))
 
     def _spring(self, y, v, y1, v1) -> float:
         """Compressive force the spring puts on the FMU head (N)."""
         return self.ctx.static_force_N - self.k * (y - y1) - self.c * (v - v1)
-
-    def _matrices(self, h: float):
-        hit = self._cache.get(h)
-        if hit is None:
-            # state (y, v); m y'' = -k y - c v + u with u = F_s + k y1 + c v1 - F (held)
-            a = np.array([[0.0, 1.0, 0.0], [-self.k / self.m, -self.c / self.m, 1.0 / self.m],
-                          [0.0, 0.0, 0.0]])
-            E = expm(a * h)
-            hit = self._cache[h] = (E[:2, :2].copy(), E[:2, 2].copy())
-        return hit
 
     def set_contact_force(self, F_N: float) -> None:
         self._F_N = F_N
@@ -212,9 +204,8 @@ class HeadModePort(_Wrapper):
     def do_step(self, t_s: float, h_s: float) -> None:
         y1, v1 = self.inner.head()
         f0 = self._spring(self.y, self.v, y1, v1)
-        Phi, gam = self._matrices(h_s)
         u = self.ctx.static_force_N + self.k * y1 + self.c * v1 - self._F_N
-        s = Phi @ np.array([self.y, self.v]) + gam * u
+        s = self._zoh.step(np.array([self.y, self.v]), np.array([u]), h_s)
         self.y, self.v = float(s[0]), float(s[1])
         f1 = self._spring(self.y, self.v, y1, v1)
         self.inner.set_contact_force(0.5 * (f0 + f1))

@@ -32,11 +32,21 @@ Command-line users get the same through ``--workers N`` / ``--scheduler ADDRESS`
 sweep``, ``pcsim identify``); :func:`add_cluster_args` adds those two options to a parser.
 """
 
-from orchestrator.distributed.cluster import (check_scheduler_address, check_workers,
-                                              default_workers, open_client)
+from orchestrator.distributed.cluster import (
+    check_scheduler_address,
+    check_workers,
+    default_workers,
+    open_client,
+)
 from orchestrator.distributed.fmupool import FmuPool, worker_fmu_pool
-from orchestrator.distributed.points import (PointResult, Progress, call_point, iter_points,
-                                             map_points, map_values)
+from orchestrator.distributed.points import (
+    PointResult,
+    Progress,
+    call_point,
+    iter_points,
+    map_points,
+    map_values,
+)
 
 
 def add_cluster_args(p, *, default_help: str = "a local cluster, one worker per core") -> None:

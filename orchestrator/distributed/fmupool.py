@@ -1,10 +1,9 @@
 """FMUs loaded once per worker process and reused across the runs it does.
 
-FMU handles cannot be pickled (FMI_NOTES: fmpy #26), so no FMU ever crosses the wire: each
-process opens (checks, extracts, loads) an FMU the first time a run needs it, and hands the
-same instance to the next run after ``fmi2Reset`` (:meth:`CoSimFMU.reset`), as fmpy's
-parameter-variation example does. ``execute_run(..., fmu_pool=worker_fmu_pool())`` is the
-whole use.
+FMU handles cannot be pickled (docs/references/fmi_notes.md, fmpy #26), so no FMU ever crosses the
+wire: each process opens (checks, extracts, loads) an FMU the first time a run needs it, and hands
+the same instance to the next run after ``fmi2Reset`` (:meth:`CoSimFMU.reset`), as fmpy's
+parameter-variation example does. ``execute_run(..., fmu_pool=worker_fmu_pool())`` is the whole use.
 """
 
 from __future__ import annotations

@@ -157,7 +157,7 @@ class CoSimFMU(CheckedFile):
         path = self.path
         self._md = md
         self._need_state = need_state
-        # a master that may roll a step back must tell the FMU so (FMI_NOTES)
+        # a master that may roll a step back must tell the FMU so (docs/references/fmi_notes.md)
         self._no_set_prior = fmi2.fmi2False if need_state else fmi2.fmi2True
         self._instance_name = instance_name
         self._log: collections.deque[str] = collections.deque(maxlen=20)
@@ -489,7 +489,7 @@ class CoSimFMU(CheckedFile):
     def reset(self, parameters: dict[str, float] | None = None) -> None:
         """Back to the state right after instantiation (``fmi2Reset``), so that
         :meth:`setup` starts a new run without extracting or loading the FMU again (a worker
-        running many points reuses one instance: FMI_NOTES, fmpy #30).
+        running many points reuses one instance: docs/references/fmi_notes.md, fmpy #30).
 
         ``parameters`` (FMU units) replace those the next :meth:`setup` sets; check their
         names first with :func:`check_fmu`. Saved states are released. After a Fatal status

@@ -1,10 +1,10 @@
 """Build the FE catenary of a scenario as an FMI 2.0 co-simulation FMU (PythonFMU).
 
-The FMU bundles a copy of ``catenary_fe`` under the unique module name ``pcsim_catenary_fe``
-(a host that imported pcsim's own ``catenary_fe`` must not shadow it, FMI_NOTES), the scenario's
-catenary, contact and run procedure as ``resources/catenary_setup.json`` and the raised
-static state as ``resources/catenary_state.npz``. The static solve runs once, at build time;
-the FMU factorises its dynamic matrix once, at the end of initialisation.
+The FMU bundles a copy of ``catenary_fe`` under the unique module name ``pcsim_catenary_fe`` (a host
+that imported pcsim's own ``catenary_fe`` must not shadow it, docs/references/fmi_notes.md), the
+scenario's catenary, contact and run procedure as ``resources/catenary_setup.json`` and the raised
+static state as ``resources/catenary_state.npz``. The static solve runs once, at build time; the FMU
+factorises its dynamic matrix once, at the end of initialisation.
 """
 
 from __future__ import annotations

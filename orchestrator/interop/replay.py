@@ -5,7 +5,7 @@ A co-simulation's ``timeseries.csv`` holds, per macro step ``k`` (row ``k+1``, t
 (``force_to_pantograph_N``) and the head position at the end of the step (``head_z_m``). Fed
 the same held force, any correct FMI master must reproduce the head motion: this module does
 it with ``fmpy.simulate_fmu`` and with libcosim (an override manipulator sets the input before
-each step), for the check of issue 14.
+each step), for the interoperability check (docs/interop.md).
 """
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ scheme, evaluation window) in an ``org.pcsim.run`` annotation that other tools i
 ``pcsim run FILE.ssp`` (:func:`run_ssp`) steps with :mod:`orchestrator.fmi.system`.
 
 Connected variables must carry the same units on both sides: libcosim applies no unit
-conversion on connections (FMI_NOTES), so a pantograph FMU whose mapped variables are not SI
-(a mapping scale other than 1) is refused with the mapping key to blame.
+conversion on connections (docs/references/fmi_notes.md), so a pantograph FMU whose mapped
+variables are not SI (a mapping scale other than 1) is refused with the mapping key to blame.
 """
 
 from __future__ import annotations
@@ -70,15 +70,21 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
     one_pantograph(sc, "export-ssp")  # the system has one pantograph component
     from pyssp_standard.common_content_ssc import Annotation, TypeReal
     from pyssp_standard.parameter_types import ParameterType
-    from pyssp_standard.ssd import (Component, Connection, Connector, DefaultExperiment,
-                                    ParameterBinding, System)
+    from pyssp_standard.ssd import (
+        Component,
+        Connection,
+        Connector,
+        DefaultExperiment,
+        ParameterBinding,
+        System,
+    )
     from pyssp_standard.ssp import SSP
     from pyssp_standard.ssv import SSVElem
     from pyssp_standard.unit import BaseUnit, Unit
 
     from orchestrator.coupling import prepare
-    from orchestrator.interop.catenary_fmu import build_catenary_fmu, setup_data
     from orchestrator.fmi.builtin import resolve_fmu
+    from orchestrator.interop.catenary_fmu import build_catenary_fmu, setup_data
 
     out_path = Path(out_path)
     if out_path.suffix != ".ssp":

@@ -92,3 +92,35 @@ def compare_statistics(coarse: dict[str, Any], fine: dict[str, Any], *,
                             _finite(fine.get("time_step_s"))],
             "macro_step_s": [_finite(coarse.get("macro_step_s")),
                              _finite(fine.get("macro_step_s"))]}
+
+
+def compare_per_pantograph(coarse: dict, fine: dict, compare=None) -> dict:
+    """``compare`` (default :func:`compare_statistics`) per pantograph of two
+    several-pantograph summaries, matched by name; a pantograph missing from, or not reached
+    in, either run cannot be judged (None), nor then can the run."""
+    compare = compare or compare_statistics
+    shared = ("uplift_support_max_mm", "time_step_s", "macro_step_s")
+
+    def flat(s: dict, name: str) -> dict:
+        p = next((q for q in s.get("pantographs", []) if q["name"] == name), {})
+        return {**p, **{k: s[k] for k in shared if k in s}}
+
+    per = []
+    for p in coarse["pantographs"]:
+        c = compare(flat(coarse, p["name"]), flat(fine, p["name"]))
+        per.append({"name": p["name"], **c})
+    verdicts = [c["converged"] for c in per]
+    first = per[0]
+    return {"pantographs": per,
+            "converged": None if any(v is None for v in verdicts) else all(verdicts),
+            "not_converged": [f"{c['name']}: {k}" for c in per for k in c["not_converged"]],
+            **{k: first[k] for k in ("tolerance_pct", "loss_tolerance_pct", "time_step_s",
+                                     "macro_step_s")}}
+
+
+def compare_runs(coarse: dict, fine: dict) -> dict:
+    """Two run summaries compared (:func:`compare_statistics`), per pantograph when the run
+    has several (``"pantographs"`` in the summary)."""
+    if "pantographs" in coarse:
+        return compare_per_pantograph(coarse, fine)
+    return compare_statistics(coarse, fine)

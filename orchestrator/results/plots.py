@@ -4,7 +4,7 @@ validation table's, the calibration report's and the pantograph's receptance.
 Each figure is a :class:`matplotlib.figure.Figure` on its own Agg canvas, not a pyplot
 figure: no global backend is switched (a user's interactive session keeps its own), nothing
 stays registered after saving, so a long batch of runs accumulates no open figures. Limits
-drawn are those of :mod:`orchestrator.results.stats` (SPEC Table 7).
+drawn are those of :mod:`orchestrator.results.stats` (Table 7, docs/references/paper.md).
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Contact-force statistics, support uplift and the acceptance criteria of a run.
 
-The quantities and limits are those of SPEC section 4 (Tables 7-9): statistics over the
-evaluation window (3rd to 8th span by default) of the contact force low-pass filtered at
-20 Hz, statistical max/min = mean +- 3 sigma, EN 50119 limits on them and the UIC 799 OR
+The quantities and limits are those of docs/references/paper.md, section 5.2 (Tables 7-9):
+statistics over the evaluation window (3rd to 8th span by default) of the contact force low-pass
+filtered at 20 Hz, statistical max/min = mean +- 3 sigma, EN 50119 limits on them and the UIC 799 OR
 limit on the uplift at the registration arms.
 
 Conventions used throughout:
@@ -73,7 +73,8 @@ QUANTITIES = {
     UPLIFT_KEY: ("maximum uplift at the support", "mm"),
 }
 
-# SPEC Table 7 (EN 50119, V > 200 km/h; UIC 799 OR). One place, so tests and plots agree.
+# Table 7 of docs/references/paper.md (EN 50119, V > 200 km/h; UIC 799 OR). One place, so
+# tests and plots agree.
 EN50119_MEAN_MAX_N = 200.0
 EN50119_STAT_MAX_N = 350.0
 EN50119_STAT_MIN_N = 0.0
@@ -317,7 +318,8 @@ def _record(name: str, standard: str, value: float, limit: float, unit: str,
 
 
 def criteria(stats: dict, uplift_max_mm: float | None, speed_kmh: float) -> list[dict]:
-    """The acceptance criteria of SPEC Table 7 applied to one run.
+    """The acceptance criteria of Table 7 (docs/references/paper.md, section 5.2) applied to
+    one run.
 
     Taken on the filtered statistics (the top level of :func:`contact_statistics`), as
     EN 50317/50318 assess the force low-passed at 20 Hz. Limits are strict: a value equal to
@@ -393,7 +395,7 @@ def uplift_criterion(uplift_max_mm: float) -> dict:
 
 def lateral_criterion(lateral_max_m: float, half_width_m: float) -> dict:
     """The contact point stays on the collector strip: largest |lateral position| in the
-    window below the strip's half width (m). No note, as it always was."""
+    window below the strip's half width (m). No note."""
     return {"name": "lateral contact position on the collector strip",
             "standard": "collector geometry", "value": lateral_max_m, "limit": half_width_m,
             "unit": "m", "passed": bool(lateral_max_m < half_width_m)}

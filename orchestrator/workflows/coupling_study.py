@@ -1,4 +1,4 @@
-"""Co-simulation error against the macro step H, per coupling scheme (issue 5).
+"""Co-simulation error against the macro step H, per coupling scheme (docs/coupling.md).
 
 The reference is the monolithic solution (:func:`orchestrator.coupling.run_monolithic`) at the
 same catenary time step, sampled at every macro point. For each scheme and H the study

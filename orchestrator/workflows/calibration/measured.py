@@ -1,4 +1,5 @@
-"""A measured-data folder (issue 9): ``runs.toml`` and one CSV per run, loaded and checked.
+"""A measured-data folder (docs/calibration_data.md): ``runs.toml`` and one CSV per run,
+loaded and checked.
 
 ``runs.toml``::
 

@@ -18,8 +18,8 @@ import numpy as np
 
 from catenary_fe.errors import InputError, ModelError
 from orchestrator.coupling import Kinematics, new_stepper, prepare, run_cosim
-from orchestrator.scenario import Scenario
 from orchestrator.coupling import effects as fx
+from orchestrator.scenario import Scenario
 
 # how far off (in static forces) a candidate whose run diverged is scored: the run guard's
 # own force bound (orchestrator.coupling.guards, 25 x the static force)

@@ -254,16 +254,6 @@ def run_point(item: dict[str, Any]) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- the sweep
 
-def convergence_available() -> None:
-    """``--check-convergence`` needs orchestrator.results.convergence (halved_step,
-    compare_statistics); an InputError says so when it is missing."""
-    try:
-        from orchestrator.results.convergence import compare_statistics, halved_step  # noqa: F401
-    except ImportError as exc:
-        raise InputError("--check-convergence: needs orchestrator.results.convergence (halved_step, "
-                         f"compare_statistics), which this installation lacks ({exc})") from None
-
-
 def _load_previous(out_dir: Path, identity: str) -> dict[str, dict]:
     path = out_dir / SWEEP_JSON
     if not path.is_file():
@@ -295,8 +285,6 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     """
     from orchestrator.distributed import iter_points
 
-    if check_convergence:
-        convergence_available()
     if any(k == SPEED_KEY for k, _ in axes[:-1]):  # speed last: the plot's x axis
         axes = [a for a in axes if a[0] != SPEED_KEY] + [a for a in axes if a[0] == SPEED_KEY]
     points = build_points(base, axes)

@@ -8,7 +8,8 @@ not an identity:
 - ``aero_uplift``: ``F = c*v**2 + b*v`` (a small linear term), split between the head and
   the upper frame (``frame_share``), where a plain form puts ``c*v**2`` on the head;
 - ``time_offset``: a delay of the force channel applied to the continuous force before the
-  sensor's low-pass and sampling (in :mod:`orchestrator.workflows.synth.sensor`), optionally drifting;
+  sensor's low-pass and sampling (in :mod:`orchestrator.workflows.synth.sensor`), optionally
+  drifting;
 - ``head_mode``: a collector strip (mass on a spring and damper) on the head, integrated in
   the port wrapper with sub-steps;
 - ``frame_friction``: smooth (tanh) dry friction at the lower frame's hinge, driven by the

@@ -2,11 +2,11 @@
 ``pcsim synth-measurement``.
 
 For each speed the truth is the scenario's catenary, co-simulated by the master
-(:func:`orchestrator.coupling.run_cosim`) with the 3-DOF pantograph of
-``[pantograph.parameters]`` (:class:`~orchestrator.workflows.synth.pantograph.ModelPantograph`) behind a
-:class:`~orchestrator.workflows.synth.effects.TruthPort` carrying the effects; by default at half the
-scenario's element length (``truth_overrides`` changes that, e.g. the time step), so the
-truth is not the calibration's discretisation. The sensor model
+(:func:`orchestrator.coupling.run_cosim`) with the 3-DOF pantograph of ``[pantograph.parameters]``
+(:class:`~orchestrator.workflows.synth.pantograph.ModelPantograph`) behind a
+:class:`~orchestrator.workflows.synth.effects.TruthPort` carrying the effects; by default at half
+the scenario's element length (``truth_overrides`` changes that, e.g. the time step), so the truth
+is not the calibration's discretisation. The sensor model
 (:mod:`orchestrator.workflows.synth.sensor`) turns its rows into the record.
 
 The folder holds what the issue's format asks (``runs.toml``, one CSV per run, the model

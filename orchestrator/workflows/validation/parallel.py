@@ -2,8 +2,7 @@
 
 Every case hands :func:`map_tasks` a list of plain-data tasks ``(function name, kwargs)``;
 the function is looked up by name in :mod:`.tasks` inside the worker, so only plain data
-crosses the process boundary (FMU handles cannot be pickled; FMI_NOTES). Today the workers
-are a process pool; routing through Dask replaces only this function.
+crosses the process boundary (FMU handles cannot be pickled: docs/references/fmi_notes.md).
 """
 
 from __future__ import annotations

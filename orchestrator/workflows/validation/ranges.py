@@ -1,8 +1,8 @@
 """Acceptance ranges and reference figures, in one place.
 
-EN 50318:2002 ranges: shared/EN50318.md (the values public implementations of the 2002
-reference case use). Paper figures: Jung et al. 2012 as cleaned up in shared/SPEC.md; the
-tolerances are those the project set itself (README comparison, issue 5 targets)."""
+EN 50318:2002 ranges: docs/references/en50318.md (the values public implementations of the
+2002 reference case use). Paper figures: Jung et al. 2012, restated in
+docs/references/paper.md; the tolerances are the project's own (PAPER_TOLERANCES below)."""
 
 from __future__ import annotations
 
@@ -16,16 +16,16 @@ EN50318_2002 = {
             "uplift_support_max_mm": (55.0, 65.0), "loss_of_contact_pct": (0.0, 0.0)},
 }
 
-# ---------------------------------------------------------------- the paper (SPEC sections 1-4)
+# ---------------------------------------------------------------- the paper (references/paper.md)
 
 # Table 3: dropper lengths (m), 4 decimals as printed.
 TABLE3_DROPPER_LENGTH_M = [1.2501, 1.1249, 1.0490, 1.0251, 1.0251, 1.0490, 1.1249, 1.2501]
-# SPEC section 1 (recomputed, checked): dropper loads (N), 2 decimals.
+# Dropper loads (N) of the design formulas, 2 decimals (docs/references/paper.md, section 2).
 SPEC1_DROPPER_LOAD_N = [144.87, 73.33, 62.62, 50.58, 50.58, 62.62, 73.33, 144.87]
 # Section 3.2: FE maximum presag (m) and the design value S/2000.
 PRESAG_FE_M = 0.0247
 PRESAG_DESIGN_M = 0.025
-# Section 3.3 / SPEC 2: UIC 799 wave speed (km/h) and the paper's FE figure.
+# docs/references/paper.md, section 3.3: UIC 799 wave speed (km/h) and the paper's FE figure.
 WAVE_SPEED_UIC_KMH = 476.7
 WAVE_SPEED_FE_KMH = 486.5
 WAVE_PROBES_M = [275.0, 325.0, 375.0]
@@ -41,9 +41,10 @@ TABLE9_430 = {"mean_N": 142.0, "std_N": 122.1, "stat_max_N": 508.3, "stat_min_N"
               "max_N": 421.0, "min_N": 16.4, "uplift_mm": [188.9, 211.1, 228.6]}
 
 #: Tolerances of the paper comparison: ("rel", fraction) or ("abs", amount in the unit).
-#: Table 3: the 4 printed decimals; presag: 0.5 % (issue 5); wave speed: 1 % of the paper's
-#: figure; peaks: 0.25 Hz (SPEC 3: analytic peaks against the paper's simulated ones);
-#: contact force: issue 5's targets (305 km/h mean 3 %, std 10 %, uplift 15 %; 370 and
+#: Table 3: the 4 printed decimals; presag: 0.5 %; wave speed: 1 % of the paper's
+#: figure; peaks: 0.25 Hz (docs/references/paper.md, section 4.3: analytic peaks against the
+#: paper's simulated ones);
+#: contact force: the project's targets (305 km/h mean 3 %, std 10 %, uplift 15 %; 370 and
 #: 430 km/h mean 3 %, std 20 %). Other statistics of Tables 8 and 9 have no tolerance and
 #: are reported beside the paper's figure.
 PAPER_TOLERANCES = {

@@ -1,10 +1,10 @@
 """Sensitivity of the EN 50318:2002 case to the details its definition leaves open.
 
-``python3 -m orchestrator.workflows.validation.sensitivity [--out DIR] [--workers N]`` runs the case at
-both speeds for each variant below (every run through :func:`.parallel.map_tasks`) and
-prints a Markdown table of the statistics with their change from the chosen set-up. The
-variants only show how much each choice matters: the scenario's choices were made from
-physics and the standard's intent (docs/validation.md), not from these results.
+``python3 -m orchestrator.workflows.validation.sensitivity [--out DIR] [--workers N]`` runs the case
+at both speeds for each variant below (every run through :func:`.parallel.map_tasks`) and prints a
+Markdown table of the statistics with their change from the chosen set-up. The variants only show
+how much each choice matters: the scenario's choices were made from physics and the standard's
+intent (docs/validation.md), not from these results.
 """
 
 from __future__ import annotations
