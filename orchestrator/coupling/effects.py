@@ -246,10 +246,14 @@ class EffectSpec:
     simulated: bool = True  # False: acts in the comparison only (no re-simulation)
     variant: str = ""  # e.g. the wavelength a wire-irregularity candidate assumes
     scan: tuple[tuple[float, ...], ...] = ()  # other screening points (strongly nonlinear)
+    fixed: tuple[tuple[str, float], ...] = ()  # parameters set, not fitted (a located x)
 
     def params(self, theta, base: dict[str, float] | None = None) -> dict[str, float]:
         out = dict(base or {})
-        if self.name == "wire_irregularity":
+        out.update(dict(self.fixed))
+        if self.name == "dropper_pattern":
+            out["pattern_m"] = tuple(float(v) for v in theta)
+        elif self.name == "wire_irregularity":
             c, s = float(theta[0]), float(theta[1])  # e = c cos(kx) + s sin(kx)
             out["amplitude_m"] = math.hypot(c, s)
             out["phase_rad"] = math.atan2(-s, c) if out["amplitude_m"] > 0 else 0.0
@@ -262,6 +266,8 @@ class EffectSpec:
         if self.name == "wire_irregularity":
             a, ph = params.get("amplitude_m", 0.0), params.get("phase_rad", 0.0)
             return np.array([a * math.cos(ph), -a * math.sin(ph)])
+        if self.name == "dropper_pattern":
+            return np.asarray(params["pattern_m"], dtype=float)
         return np.array([float(params[n]) for n in self.fit])
 
     @property
@@ -269,10 +275,63 @@ class EffectSpec:
         return f"{self.name}[{self.variant}]" if self.variant else self.name
 
 
-def library(span_m: float, n_droppers: int, peak_hz: float | None = None) -> list[EffectSpec]:
+# physical-sense bounds of the line and sensor effects: a tension within 30 % of its design
+# (beyond that the line would not have been accepted), a contact-wire mass from 30 % worn to
+# 60 % iced, dropper lengths within 5 cm, a support within 10 cm, an odometry scale within
+# 2 % and offset within 5 m, a force channel within 30 % and 50 N
+TENSION_BOUNDS = (0.7, 1.3)
+MASS_BOUNDS = (0.7, 1.6)
+DROPPER_BOUND_M = 0.05
+DEFECT_BOUNDS_M = (-0.05, 0.15)  # a broken dropper: longer by far more than its stretch
+SUPPORT_BOUND_M = 0.1
+
+
+def located_specs(located: list[tuple[str, float]]) -> list[EffectSpec]:
+    """Candidates at the positions the location proposes: ``("dropper", x)`` a dropper off
+    its length at x, ``("support", x)`` a support off its height at x."""
+    out = []
+    for kind, x in located:
+        if kind == "dropper":
+            out.append(EffectSpec("dropper_defect", P.DropperDefectParams, ("length_error_m",),
+                                  (0.0,), (0.005,), (DEFECT_BOUNDS_M[0],), (DEFECT_BOUNDS_M[1],),
+                                  "line", ("location",), variant=f"x {x:.2f} m",
+                                  fixed=(("x_m", float(x)),)))
+        elif kind == "support":
+            out.append(EffectSpec("support_height", P.SupportHeightParams, ("offset_m",),
+                                  (0.0,), (0.005,), (-SUPPORT_BOUND_M,), (SUPPORT_BOUND_M,),
+                                  "line", ("location",), variant=f"x {x:.2f} m",
+                                  fixed=(("x_m", float(x)),)))
+    return out
+
+
+def line_and_sensor_specs(n_droppers: int) -> list[EffectSpec]:
+    """The line effects that need no location, and the sensor effects."""
+    nd = max(n_droppers, 1)
+    return [
+        EffectSpec("tension", P.TensionParams, ("contact_factor", "messenger_factor"),
+                   (1.0, 1.0), (0.02, 0.02), (TENSION_BOUNDS[0],) * 2, (TENSION_BOUNDS[1],) * 2,
+                   "line", ("location",)),
+        EffectSpec("wire_mass", P.WireMassParams, ("contact_factor",), (1.0,), (0.05,),
+                   (MASS_BOUNDS[0],), (MASS_BOUNDS[1],), "line", ("location",)),
+        EffectSpec("dropper_pattern", P.DropperPatternParams,
+                   tuple(f"pattern_{j}_m" for j in range(nd)), (0.0,) * nd, (0.005,) * nd,
+                   (-DROPPER_BOUND_M,) * nd, (DROPPER_BOUND_M,) * nd, "line",
+                   ("dropper_periodicity", "location")),
+        EffectSpec("odometry", P.OdometryParams, ("scale_error", "offset_m"), (0.0, 0.0),
+                   (1.0e-3, 0.2), (-0.02, -5.0), (0.02, 5.0), "measured channel", ("lag",),
+                   simulated=False),
+        EffectSpec("force_channel", P.ForceChannelParams, ("gain_error", "offset_N"),
+                   (0.0, 0.0), (0.02, 2.0), (-0.3, -50.0), (0.3, 50.0), "measured channel",
+                   ("mean_offset",), simulated=False),
+    ]
+
+
+def library(span_m: float, n_droppers: int, peak_hz: float | None = None,
+            located: list[tuple[str, float]] | None = None) -> list[EffectSpec]:
     """The candidates, with screening points for this line (the dropper-spacing wavelength
-    is the span over the droppers) and, for the head mode, the frequency the diagnosis found
-    (or 20 Hz)."""
+    is the span over the droppers), for the head mode the frequency the diagnosis found
+    (or 20 Hz), the line and sensor effects, and the located candidates (``located``:
+    :func:`located_specs`)."""
     # The head mode's response is far from linear in its stiffness: screen it on a scan of
     # collector frequencies (1 kg; sqrt(k/m) alone, the contact spring raises the coupled
     # mode), with the diagnosis' peak, then linearise at the best.
@@ -304,7 +363,7 @@ def library(span_m: float, n_droppers: int, peak_hz: float | None = None) -> lis
         EffectSpec("head_stiffness_nonlinear", P.HeadStiffnessNonlinearParams,
                    ("coefficient_N_m2",), (0.0,), (2.0e5,), (-1.0e7,), (1.0e7,), "head force",
                    ("gain", "magnitude")),
-    ]
+    ] + line_and_sensor_specs(n_droppers) + located_specs(located or [])
 
 
 def wavelength_of(spec: EffectSpec, span_m: float, n_droppers: int) -> float:
@@ -317,25 +376,123 @@ EFFECT_NAMES = tuple(f.name for f in fields(P.EffectsSection))
 
 
 def active_effects(effects: P.EffectsSection) -> dict[str, dict[str, float]]:
-    """The effects switched on (magnitude non-zero), name -> parameters."""
+    """The effects switched on (:func:`is_on`), name -> parameters."""
     out = {}
     for f in fields(effects):
         sec = getattr(effects, f.name)
         d = {g.name: getattr(sec, g.name) for g in fields(sec)}
-        if _magnitude(f.name, d) != 0.0:
+        if is_on(f.name, d):
             out[f.name] = d
     return out
 
 
-# the parameter whose 0 switches each effect off
+# the parameter whose 0 switches each effect off (the factors' no-effect value is 1, and a
+# pattern is off while all its entries are 0: see is_on)
 MAGNITUDE = {"aero_uplift": "coefficient_N_s2_m2", "time_offset": "offset_s",
              "head_mode": "mass_kg", "frame_friction": "force_N",
              "wire_irregularity": "amplitude_m",
-             "head_stiffness_nonlinear": "coefficient_N_m2"}
+             "head_stiffness_nonlinear": "coefficient_N_m2",
+             "dropper_defect": "length_error_m", "support_height": "offset_m"}
+# effects that change the catenary itself: the line is rebuilt (static state, factorisation)
+LINE_EFFECTS = ("tension", "wire_mass", "dropper_pattern", "dropper_defect", "support_height")
+# effects on the measured channels: they act in the comparison, a plain run is unchanged
+MEASUREMENT_EFFECTS = ("time_offset", "odometry", "force_channel")
+# each effect's no-effect values (the magnitudes' 0 where not listed)
+NO_EFFECT = {"tension": {"contact_factor": 1.0, "messenger_factor": 1.0},
+             "wire_mass": {"contact_factor": 1.0},
+             "odometry": {"scale_error": 0.0, "offset_m": 0.0},
+             "force_channel": {"gain_error": 0.0, "offset_N": 0.0}}
 
 
-def _magnitude(name: str, d: dict[str, float]) -> float:
-    return d[MAGNITUDE[name]]
+def is_on(name: str, d: dict[str, Any]) -> bool:
+    """Whether the effect ``name`` with parameters ``d`` changes anything."""
+    if name in NO_EFFECT:
+        return any(float(d[k]) != v for k, v in NO_EFFECT[name].items())
+    if name == "dropper_pattern":
+        return any(float(e) != 0.0 for e in d["pattern_m"])
+    return float(d[MAGNITUDE[name]]) != 0.0
+
+
+def line_part(active: dict[str, dict]) -> dict[str, dict]:
+    """The line effects of ``active`` (those that change the catenary)."""
+    return {k: v for k, v in active.items() if k in LINE_EFFECTS}
+
+
+def line_key(active: dict[str, dict]) -> tuple:
+    """A hashable key of the line effects of ``active`` (the model they build)."""
+    return tuple(sorted((k, tuple(sorted(v.items()))) for k, v in line_part(active).items()))
+
+
+def line_catenary(cat, line: dict[str, dict]):
+    """The catenary parameters with the tension and mass factors of ``line`` applied."""
+    cw, ms = cat.contact_wire, cat.messenger
+    if "tension" in line:
+        t = line["tension"]
+        cw = replace(cw, tension_N=cw.tension_N * float(t["contact_factor"]))
+        ms = replace(ms, tension_N=ms.tension_N * float(t["messenger_factor"]))
+    if "wire_mass" in line:
+        cw = replace(cw, mass_per_length_kg_m=cw.mass_per_length_kg_m
+                     * float(line["wire_mass"]["contact_factor"]))
+    return replace(cat, contact_wire=cw, messenger=ms)
+
+
+def line_model(cat, line: dict[str, dict], where: str = "effects"):
+    """The catenary model with the line effects ``line`` (:data:`LINE_EFFECTS`).
+
+    The droppers keep the lengths the line was built with (the design's, from ``cat``): a
+    tension or mass error changes the wires, not the droppers. Dropper errors add to those
+    lengths; a support offset displaces the ground springs of that support's messenger
+    support and registration arm, which is a load ``k * offset`` on each."""
+    from catenary_fe.mesh import W_C, W_M
+    from catenary_fe.model import build_model
+    from catenary_fe.static import corrected_dropper_lengths
+
+    lengths, _ = corrected_dropper_lengths(cat)
+    model = build_model(line_catenary(cat, line), lengths)
+    full = np.array(model.dropper_length_m, dtype=float)
+    mesh = model.mesh
+    x_d = mesh.dropper_nodes * mesh.element_length_m
+    if "dropper_pattern" in line:
+        pat = np.asarray(line["dropper_pattern"]["pattern_m"], dtype=float)
+        if len(pat) != cat.n_droppers:
+            raise InputError(f"{where}.dropper_pattern.pattern_m: {len(pat)} values, the span "
+                             f"has {cat.n_droppers} droppers (catenary.dropper_x_m)")
+        full += np.tile(pat, cat.n_spans)
+    if "dropper_defect" in line:
+        d = line["dropper_defect"]
+        j = int(np.argmin(np.abs(x_d - float(d["x_m"]))))
+        full[j] += float(d["length_error_m"])
+    f = model.f_gravity
+    if "support_height" in line:
+        d = line["support_height"]
+        x_s = mesh.support_nodes * mesh.element_length_m
+        node = mesh.support_nodes[int(np.argmin(np.abs(x_s - float(d["x_m"]))))]
+        f = f.copy()
+        f[mesh.dof(node, W_M)] += cat.messenger_support_stiffness_N_m * float(d["offset_m"])
+        f[mesh.dof(node, W_C)] += cat.registration_arm_stiffness_N_m * float(d["offset_m"])
+    return replace(model, dropper_length_m=full, f_gravity=f)
+
+
+def sensor_part(active: dict[str, dict]) -> dict[str, dict]:
+    """The measurement effects of ``active`` (they act in the comparison)."""
+    return {k: v for k, v in active.items() if k in MEASUREMENT_EFFECTS}
+
+
+def true_position(x_recorded_m: np.ndarray, active: dict[str, dict]) -> np.ndarray:
+    """Where the pantograph was when the position channel recorded ``x_recorded_m``
+    (the inverse of ``odometry``'s ``x (1 + s) + offset``)."""
+    d = active.get("odometry")
+    if d is None:
+        return x_recorded_m
+    return (x_recorded_m - float(d["offset_m"])) / (1.0 + float(d["scale_error"]))
+
+
+def recorded_force(F_N: np.ndarray, active: dict[str, dict]) -> np.ndarray:
+    """The force channel as recorded (``force_channel``: ``F (1 + gain) + offset``)."""
+    d = active.get("force_channel")
+    if d is None:
+        return F_N
+    return F_N * (1.0 + float(d["gain_error"])) + float(d["offset_N"])
 
 
 def effects_section(active: dict[str, dict[str, float]]) -> P.EffectsSection:
@@ -343,8 +500,9 @@ def effects_section(active: dict[str, dict[str, float]]) -> P.EffectsSection:
     sec = P.EffectsSection()
     for name, d in active.items():
         cur = getattr(sec, name)
-        sec = replace(sec, **{name: replace(cur, **{k: float(v) for k, v in d.items()
-                                                    if k in {g.name for g in fields(cur)}})})
+        sec = replace(sec, **{name: replace(cur, **{
+            k: (tuple(float(e) for e in v) if isinstance(v, (tuple, list)) else float(v))
+            for k, v in d.items() if k in {g.name for g in fields(cur)}})})
     return sec
 
 
@@ -458,7 +616,9 @@ def apply_time_offset(t_s: np.ndarray, force_N: np.ndarray, offset_s: float) -> 
     return np.interp(t_s - offset_s, t_s, force_N)
 
 
-__all__ = ["PortContext", "EffectSpec", "library", "wrap", "active_effects",
+__all__ = ["PortContext", "EffectSpec", "library", "wrap", "active_effects", "is_on",
+           "line_model", "line_part", "line_key", "sensor_part", "true_position",
+           "recorded_force", "LINE_EFFECTS", "MEASUREMENT_EFFECTS", "located_specs",
            "effects_section", "context_for", "apply_time_offset", "frame_force_setter",
            "EFFECT_NAMES", "HeadForcePort", "FrameForcePort", "GapPort", "HeadModePort"]
 

@@ -88,6 +88,20 @@ class RunSetup:
 
 
 
+def line_static(sc: Scenario) -> tuple[CatenaryModel, object]:
+    """The catenary model with the scenario's line effects (``[effects]``: tension, wire
+    mass, dropper and support errors; see :func:`orchestrator.coupling.effects.line_model`)
+    and its static state under gravity."""
+    from orchestrator.coupling import effects as fx
+
+    line = fx.line_part(fx.active_effects(sc.effects))
+    if not line:
+        model, st, _ = static_catenary(sc.catenary)
+        return model, st
+    model = fx.line_model(sc.catenary, line, f"{sc.source}: effects")
+    return model, solve_static(model)
+
+
 def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
     """Static states and kinematics of the paper's four-step procedure.
 
@@ -127,7 +141,7 @@ def prepare(sc: Scenario, speed_kmh: float | None = None) -> RunSetup:
                n_supports=cat.n_spans + 1, n_rows=rows_for(t_end, H),
                n_base_columns=1 + len(PANTOGRAPH_COLUMNS) * len(pans),
                time_step_s=sim.time_step_s)
-    model, st, _ = static_catenary(cat)
+    model, st = line_static(sc)
     f = np.zeros(model.n_dof)
     rows = []
     for _, off, pan in pans:

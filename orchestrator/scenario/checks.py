@@ -148,7 +148,7 @@ def show_bad(value) -> str:
 
 
 def _check(value, check: str | None, key: str, errors: list[str]) -> None:
-    if check is None or value is MISSING or value is None:
+    if check is None or check == "may_be_empty" or value is MISSING or value is None:
         return
     if check == "positive" and not value > 0:
         errors.append(f"{key}: must be > 0, got {value!r}")
@@ -199,7 +199,10 @@ def _build(cls, table: dict, prefix: str, errors: list[str]):
     for name, f in flds.items():
         key = f"{prefix}.{name}" if prefix else name
         if name in table:
-            v = _convert(table[name], hints[name], key, errors)
+            if f.metadata.get("check") == "may_be_empty" and table[name] == []:
+                v = ()  # an array that may be empty (an effect's pattern: off)
+            else:
+                v = _convert(table[name], hints[name], key, errors)
             _check(v, f.metadata.get("check"), key, errors)
             if v is not MISSING:
                 kwargs[name] = v

@@ -83,7 +83,8 @@ def schema_markdown() -> str:
             if check.startswith("choice:"):
                 check = "one of " + ", ".join(check.split(":", 1)[1].split(","))
             elif check:
-                check = {"positive": "> 0", "nonnegative": ">= 0", "nonzero": "not 0"}[check]
+                check = {"positive": "> 0", "nonnegative": ">= 0", "nonzero": "not 0",
+                         "may_be_empty": "may be empty"}[check]
             doc = f.metadata.get("doc", "") + (f" ({check})" if check else "")
             rows.append(f"| `{f.name}` | {f.metadata.get('unit', '')} | {default} | {doc} |")
         if rows:

@@ -90,6 +90,82 @@ class HeadStiffnessNonlinearParams:
 
 
 @dataclass(frozen=True)
+class TensionParams:
+    """Wire tensions off the design: each a factor on the scenario's tension (1 = as
+    designed). The line is rebuilt with it: a new static state and a new factorised stepper;
+    the dropper lengths stay those the line was built with."""
+
+    contact_factor: float = field_spec(1.0, unit="-", doc="Contact-wire tension over its design "
+                                       "value (1 = off).", check="positive")
+    messenger_factor: float = field_spec(1.0, unit="-", doc="Messenger tension over its design "
+                                         "value (1 = off).", check="positive")
+
+
+@dataclass(frozen=True)
+class WireMassParams:
+    """Contact-wire mass per length off the design (wear below 1, ice above): a factor on
+    ``catenary.contact_wire.mass_per_length_kg_m``, weight included."""
+
+    contact_factor: float = field_spec(1.0, unit="-", doc="Contact-wire mass over its design value "
+                                       "(1 = off).", check="positive")
+
+
+@dataclass(frozen=True)
+class DropperPatternParams:
+    """Dropper length errors per dropper position in the span, the same in every span
+    (``pattern_m[j]`` adds to the length of dropper j of every span: longer lowers the
+    contact wire there)."""
+
+    pattern_m: tuple[float, ...] = field_spec((), unit="m", doc="Length error of each dropper "
+                                              "position of the span (one per "
+                                              "catenary.dropper_x_m; empty = off).",
+                                              check="may_be_empty")
+
+
+@dataclass(frozen=True)
+class DropperDefectParams:
+    """One dropper off its length, located: the dropper nearest ``x_m`` (from the line's
+    first support) is ``length_error_m`` longer (a few mm beyond its static stretch and it
+    hangs slack: a missing or broken dropper)."""
+
+    x_m: float = field_spec(0.0, unit="m", doc="Position of the dropper along the line.",
+                            check="nonnegative")
+    length_error_m: float = field_spec(0.0, unit="m", doc="Length error (0 = off; > 0 longer, "
+                                       "slack beyond its static stretch).")
+
+
+@dataclass(frozen=True)
+class SupportHeightParams:
+    """One support off its height, located: the messenger support and the registration arm
+    of the support nearest ``x_m`` are ``offset_m`` higher (their ground springs displaced)."""
+
+    x_m: float = field_spec(0.0, unit="m", doc="Position of the support along the line.",
+                            check="nonnegative")
+    offset_m: float = field_spec(0.0, unit="m", doc="Height offset (0 = off; > 0 higher).")
+
+
+@dataclass(frozen=True)
+class OdometryParams:
+    """The position channel is off: the recorded position is
+    ``x * (1 + scale_error) + offset_m`` for the true x. Applied when comparing with a
+    measurement; a plain run is unchanged."""
+
+    scale_error: float = field_spec(0.0, unit="-", doc="Relative scale error of the recorded "
+                                    "position (0 = off; 0.004 = 0.4 % long).")
+    offset_m: float = field_spec(0.0, unit="m", doc="Offset of the recorded position (0 = off).")
+
+
+@dataclass(frozen=True)
+class ForceChannelParams:
+    """The force channel's calibration is off: the recorded force is
+    ``F * (1 + gain_error) + offset_N``. Applied when comparing with a measurement."""
+
+    gain_error: float = field_spec(0.0, unit="-", doc="Relative gain error of the force channel "
+                                   "(0 = off).")
+    offset_N: float = field_spec(0.0, unit="N", doc="Offset of the force channel (0 = off).")
+
+
+@dataclass(frozen=True)
 class EffectsSection:
     """Effects the plain model lacks, each off unless its magnitude is non-zero."""
 
@@ -102,3 +178,16 @@ class EffectsSection:
                                                            "wire height error.")
     head_stiffness_nonlinear: HeadStiffnessNonlinearParams = field_spec(
         HeadStiffnessNonlinearParams(), doc="Stroke-dependent head stiffness.")
+    tension: TensionParams = field_spec(TensionParams(), doc="Wire tensions off the design (line).")
+    wire_mass: WireMassParams = field_spec(WireMassParams(), doc="Contact-wire mass off the "
+                                           "design (line).")
+    dropper_pattern: DropperPatternParams = field_spec(DropperPatternParams(), doc="Dropper length "
+                                                       "errors repeated in every span (line).")
+    dropper_defect: DropperDefectParams = field_spec(DropperDefectParams(), doc="One dropper off "
+                                                     "its length, located (line).")
+    support_height: SupportHeightParams = field_spec(SupportHeightParams(), doc="One support off "
+                                                     "its height, located (line).")
+    odometry: OdometryParams = field_spec(OdometryParams(), doc="Position channel scale and "
+                                          "offset (sensor).")
+    force_channel: ForceChannelParams = field_spec(ForceChannelParams(), doc="Force channel gain "
+                                                   "and offset (sensor).")

@@ -10,7 +10,7 @@ from typing import Callable
 import numpy as np
 
 from catenary_fe.errors import InputError
-from orchestrator.coupling.effects import MAGNITUDE, effects_section
+from orchestrator.coupling.effects import effects_section, is_on
 from orchestrator.scenario import Scenario
 from orchestrator.workflows.calibration.fit import calibrate_series
 from orchestrator.workflows.calibration.measured import MeasuredData
@@ -66,7 +66,7 @@ def calibrate(data: MeasuredData, sc: Scenario, fmu_path: Path, out_dir: Path,
                           "before_mean_N": before["model"]["mean_N"],
                           "after_mean_N": s["model"]["mean_N"]})
     scen_out = write_scenario_out(out_dir / "scenario_out.toml", sc, effects_section(
-        {k: v for k, v in active.items() if v[MAGNITUDE[k]] != 0.0}))
+        {k: v for k, v in active.items() if is_on(k, v)}))
     result = {
         "effects": effects,
         "error_before": {"rms_N": fit["rms_before_N"] if fit else None},
@@ -84,6 +84,8 @@ def calibrate(data: MeasuredData, sc: Scenario, fmu_path: Path, out_dir: Path,
         "screening": fit["screening"] if fit else [],
         "diagnosis": {"features": fit["diagnosis"]["features"],
                       "per_run": fit["diagnosis"]["per_run"]} if fit else None,
+        "location": fit["location"] if fit else None,
+        "lines_built": sim.n_lines,
         "statistics_runs": stats_runs,
         "mean_vs_speed": mean_rows,
         "simulations": sim.n_runs,

@@ -35,8 +35,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares, lsq_linear
 
-from orchestrator.coupling.effects import MAGNITUDE, EffectSpec, library, wavelength_of
+from orchestrator.coupling.effects import EffectSpec, is_on, library, sensor_part, wavelength_of
 from orchestrator.workflows.calibration.diagnosis import diagnose, evidence_for
+from orchestrator.workflows.calibration.location import locate
 from orchestrator.workflows.calibration.measured import MeasuredRun
 from orchestrator.workflows.calibration.residual import Aligned, align, errors, rms_over, x_end_for
 from orchestrator.workflows.calibration.simulate import Simulator
@@ -67,21 +68,22 @@ class Problem:
     log: list[str] = field(default_factory=list)
 
     def aligned(self, active: dict[str, dict[str, float]]) -> list[Aligned]:
-        # an effect at zero magnitude is off: the same (cached) run as without it
-        active = {k: v for k, v in active.items() if v[MAGNITUDE[k]] != 0.0}
+        # an effect at its no-effect value is off: the same (cached) run as without it
+        active = {k: v for k, v in active.items() if is_on(k, v)}
         off = active.get("time_offset", {}).get("offset_s", 0.0)
-        return [align(self.sim.run(r.speed_kmh, x_end_for(r), active), r, off)
-                for r in self.runs]
+        return [align(self.sim.run(r.speed_kmh, x_end_for(r), active), r, off,
+                      sensor_part(active)) for r in self.runs]
 
     def residual(self, active) -> np.ndarray:
         return np.concatenate([a.residual_N for a in self.aligned(active)])
 
     def residual_run(self, active, i: int) -> np.ndarray:
         """The residual of run ``i`` alone."""
-        active = {k: v for k, v in active.items() if v[MAGNITUDE[k]] != 0.0}
+        active = {k: v for k, v in active.items() if is_on(k, v)}
         off = active.get("time_offset", {}).get("offset_s", 0.0)
         r = self.runs[i]
-        return align(self.sim.run(r.speed_kmh, x_end_for(r), active), r, off).residual_N
+        return align(self.sim.run(r.speed_kmh, x_end_for(r), active), r, off,
+                     sensor_part(active)).residual_N
 
     def fold_masks(self, n_rows: list[int]) -> list[np.ndarray]:
         """Each fold as a mask over the concatenated rows."""
@@ -321,7 +323,10 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
     kept: list[Kept] = []
     tried, untried, screens = [], [], []
     memo: dict = {}  # candidate -> its screening point, contribution and sensitivities
-    specs = library(span, nd, diag["peak_hz"])
+    loc = locate([(r.speed_kmh, a.x_m, a.residual_N) for r, a in zip(runs, al0)], span,
+                 cat.dropper_x_m, cat.n_spans)
+    say(f"location: {loc['reading']}")
+    specs = library(span, nd, diag["peak_hz"], located=loc["candidates"])
     for spec in specs:
         if spec.name == "frame_friction" and sim.frame_force_problem:
             untried.append({"name": spec.name, "reason": sim.frame_force_problem})
@@ -380,7 +385,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
     final = _active(kept)
     al1 = prob.aligned(final)
     return {"kept": kept, "tried": tried, "untried": untried, "screening": screens,
-            "diagnosis": diag, "runs": runs,
+            "diagnosis": diag, "location": loc, "runs": runs,
             "aligned_before": al0, "aligned_after": al1, "rms_before_N": rms0,
             "rms_after_N": rms_over(al1), "held_out_before_N": rms0,
             "held_out_after_N": ho_cur, "gain_needed_pct": 100 * gain_needed,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from orchestrator.coupling.effects import apply_time_offset
+from orchestrator.coupling.effects import apply_time_offset, recorded_force, true_position
 from orchestrator.results.stats import lowpass_zero_phase
 from orchestrator.workflows.calibration.measured import MeasuredRun
 from orchestrator.workflows.calibration.simulate import SimRecord
@@ -44,8 +44,14 @@ def x_end_for(run: MeasuredRun) -> float:
     return float(np.max(run.x_m)) + run.speed_m_s * MARGIN_S + 5.0
 
 
-def align(rec: SimRecord, run: MeasuredRun, offset_s: float = 0.0) -> Aligned:
-    """The model of ``rec`` as the measurement of ``run`` would have recorded it."""
+def align(rec: SimRecord, run: MeasuredRun, offset_s: float = 0.0,
+          sensor: dict[str, dict] | None = None) -> Aligned:
+    """The model of ``rec`` as the measurement of ``run`` would have recorded it.
+
+    ``sensor``: the measurement effects besides the lag (``odometry``: the model is read
+    where the pantograph truly was when the position channel recorded x; ``force_channel``:
+    the model's force through the channel's gain and offset)."""
+    sensor = sensor or {}
     t, x, F = rec.t_s, rec.x_m, rec.force_N
     fs = 1.0 / float(t[1] - t[0])
     Ff = lowpass_zero_phase(F, fs, run.lowpass_hz) if run.lowpass_hz > 0 else F
@@ -54,11 +60,14 @@ def align(rec: SimRecord, run: MeasuredRun, offset_s: float = 0.0) -> Aligned:
     moving = v >= 0.99 * run.speed_m_s  # at full speed (after the ramp)
     i0 = int(np.argmax(moving))
     xm, Fm, vm = x[i0:], Ff[i0:], rec.head_v_m_s[i0:]
+    # the rows compared are those on the model's stretch by the recorded position, whatever
+    # the odometry effect: the set of rows must not move with a fitted parameter
     rows = np.flatnonzero((run.x_m >= xm[0]) & (run.x_m <= xm[-1]))
     xq = run.x_m[rows]
+    xt = true_position(xq, sensor)
     return Aligned(x_m=xq, t_s=run.t_s[rows], measured_N=run.force_N[rows],
-                   model_N=np.interp(xq, xm, Fm), model_head_v_m_s=np.interp(xq, xm, vm),
-                   rows=rows)
+                   model_N=recorded_force(np.interp(xt, xm, Fm), sensor),
+                   model_head_v_m_s=np.interp(xt, xm, vm), rows=rows)
 
 
 def errors(a: Aligned) -> dict[str, float]:

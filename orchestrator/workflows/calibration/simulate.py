@@ -1,16 +1,20 @@
 """Cheap re-simulation for the calibration: one static solution and one factorised stepper
-for every run, effects attached at the FMU's port, no run folder.
+for every run on the same line, effects attached at the FMU's port, no run folder.
 
 The static states (gravity, raised pantograph) and the stepper's factorised dynamic matrix
-depend on neither the speed nor the effects, so :class:`Simulator` builds them once
-(:func:`orchestrator.coupling.prepare`, :func:`orchestrator.coupling.new_stepper`) and restores the
-stepper's first state before each run. A run ends just past the last measured position.
+depend on neither the speed nor the port's effects, so :class:`Simulator` builds them once
+per line (:func:`orchestrator.coupling.prepare`, :func:`orchestrator.coupling.new_stepper`)
+and restores the stepper's first state before each run. A line effect (tension, wire mass,
+dropper or support errors: :data:`orchestrator.coupling.effects.LINE_EFFECTS`) changes the
+catenary, so each of its trial values gets its own set-up, kept in a small cache (the plain
+line's is never dropped). A run ends just past the last measured position.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -20,6 +24,8 @@ from catenary_fe.errors import InputError, ModelError
 from orchestrator.coupling import Kinematics, new_stepper, prepare, run_cosim
 from orchestrator.coupling import effects as fx
 from orchestrator.scenario import Scenario
+
+LINE_CACHE = 6  # set-ups of changed lines kept (each: a model, static states, a stepper)
 
 # how far off (in static forces) a candidate whose run diverged is scored: the run guard's
 # own force bound (orchestrator.coupling.guards, 25 x the static force)
@@ -46,6 +52,8 @@ class Simulator:
         self.setup = prepare(sc)
         self.stepper = new_stepper(self.setup)
         self._first = self.stepper.save()
+        self._lines: OrderedDict[tuple, tuple] = OrderedDict()  # line key -> set-up
+        self.n_lines = 0  # changed lines built (static state + factorisation each)
         self.n_runs = 0
         self.n_diverged = 0
         self.wall_s = 0.0
@@ -67,11 +75,32 @@ class Simulator:
     def line_length_m(self) -> float:
         return self.sc.catenary.length_m
 
+    def line(self, active: dict[str, dict]) -> tuple:
+        """(set-up, stepper, its first state) of the line with the line effects of
+        ``active``: the plain line's, or one built for these values (cached)."""
+        key = fx.line_key(active)
+        if not key:
+            return self.setup, self.stepper, self._first
+        hit = self._lines.get(key)
+        if hit is not None:
+            self._lines.move_to_end(key)
+            return hit
+        sc = replace(self.sc, effects=fx.effects_section(fx.line_part(active)))
+        setup = prepare(sc)
+        stepper = new_stepper(setup)
+        hit = (setup, stepper, stepper.save())
+        self.n_lines += 1
+        self._lines[key] = hit
+        if len(self._lines) > LINE_CACHE:
+            self._lines.popitem(last=False)
+        return hit
+
     def run(self, speed_kmh: float, x_end_m: float,
             active: dict[str, dict[str, float]]) -> SimRecord:
         """The run at ``speed_kmh`` up to ``x_end_m`` with the simulated effects of
-        ``active`` (``time_offset`` is the comparison's); cached by its arguments."""
-        active = {k: v for k, v in active.items() if k != "time_offset"}
+        ``active`` (the measurement effects are the comparison's); cached by its
+        arguments."""
+        active = {k: v for k, v in active.items() if k not in fx.MEASUREMENT_EFFECTS}
         key = (round(speed_kmh, 9), round(x_end_m, 6),
                tuple(sorted((k, tuple(sorted(v.items()))) for k, v in active.items())))
         hit = self._cache.get(key)
@@ -79,7 +108,7 @@ class Simulator:
             return hit
         from orchestrator.coupling.pantographs import open_pantograph
 
-        base = self.setup
+        base, stepper, first = self.line(active)
         sim = self.sc.simulation
         kin = Kinematics(base.kin.x0_m, speed_kmh / 3.6, sim.settle_s, sim.ramp_s)
         H = sim.macro_step_s
@@ -90,9 +119,9 @@ class Simulator:
         fmu, z_off = open_pantograph(self.sc, self.fmu_path, setup)
         try:
             port = fx.wrap(fmu, active, fx.context_for(setup), self.sc.pantograph.mapping)
-            self.stepper.restore(self._first)
-            self.stepper.active_set_failures = 0
-            r = run_cosim(setup, port, z_offset_m=z_off, stepper=self.stepper)
+            stepper.restore(first)
+            stepper.active_set_failures = 0
+            r = run_cosim(setup, port, z_offset_m=z_off, stepper=stepper)
         except ModelError:
             # These effect parameters make the coupled run diverge (the run guard stopped
             # it): the candidate is scored as a model off by the guard's force bound

@@ -1,0 +1,131 @@
+"""Where along the line the residual sits, and whether it is the line's.
+
+A line defect (a dropper off its length, a support off its height) puts its residual at the
+same *position* at every speed; a pantograph effect follows time and frequency, so at
+another speed its residual falls elsewhere along the line. :func:`locate` uses that:
+
+- the residual's RMS per span, per dropper bay (between two neighbouring droppers or a
+  dropper and a support) and around each support (half a bay either side), over all runs;
+- ``position_coherence``: how well the runs' residual profiles along the line agree, the
+  mean pairwise correlation of each run's residual smoothed over ``smooth_m`` and resampled
+  on a common grid (1: the same pattern at every speed, the line's; about 0: not locked to
+  the position);
+- located candidates: where the position-locked part (the mean of the runs' profiles)
+  peaks, the dropper nearest to it and, when the peak lies within half a bay of a support,
+  that support. The fit then tries each (``orchestrator.coupling.effects.located_specs``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MIN_COHERENCE = 0.5  # below it the residual is not locked to the position: no candidates
+MIN_CONCENTRATION = 1.5  # peak bay RMS over the stretch's RMS (of the mean profile)
+
+
+def _profile(x: np.ndarray, r: np.ndarray, grid: np.ndarray, smooth_m: float) -> np.ndarray:
+    """The residual along the line, averaged over ``smooth_m`` bins, on ``grid``."""
+    order = np.argsort(x)
+    x, r = x[order], r[order]
+    edges = np.append(grid - 0.5 * smooth_m, grid[-1] + 0.5 * smooth_m)
+    idx = np.clip(np.searchsorted(edges, x) - 1, 0, len(grid) - 1)
+    s = np.bincount(idx, weights=r, minlength=len(grid))
+    n = np.bincount(idx, minlength=len(grid))
+    out = np.full(len(grid), np.nan)
+    out[n > 0] = s[n > 0] / n[n > 0]
+    return out
+
+
+def bays(span_m: float, dropper_x_m, n_spans: int) -> np.ndarray:
+    """Edges of the dropper bays along the line (supports and droppers, sorted, m)."""
+    per = np.concatenate([[0.0], np.asarray(dropper_x_m, float)])
+    return np.append(np.concatenate([k * span_m + per for k in range(n_spans)]),
+                     n_spans * span_m)
+
+
+def locate(runs: list[tuple[float, np.ndarray, np.ndarray]], span_m: float, dropper_x_m,
+           n_spans: int, smooth_m: float = 1.0) -> dict:
+    """Where the residual concentrates and the located candidates it proposes.
+
+    ``runs``: (speed_kmh, positions m, residual N) of each time-series run."""
+    dropper_x_m = np.asarray(dropper_x_m, float)
+    x_all = np.concatenate([x for _, x, _ in runs])
+    r_all = np.concatenate([r for _, _, r in runs])
+    x_lo, x_hi = float(np.min(x_all)), float(np.max(x_all))
+    grid = np.arange(x_lo + 0.5 * smooth_m, x_hi, smooth_m)
+    profs = np.array([_profile(x, r, grid, smooth_m) for _, x, r in runs])
+    ok = np.all(np.isfinite(profs), axis=0)
+    coh = None
+    if len(runs) >= 2 and ok.sum() > 3:
+        p = profs[:, ok] - np.mean(profs[:, ok], axis=1, keepdims=True)
+        cs = []
+        for i in range(len(runs)):
+            for j in range(i + 1, len(runs)):
+                den = float(np.linalg.norm(p[i]) * np.linalg.norm(p[j]))
+                cs.append(float(p[i] @ p[j]) / den if den > 0 else 0.0)
+        coh = float(np.mean(cs))
+    mean_prof = np.nanmean(profs, axis=0) if len(runs) else np.zeros(len(grid))
+    mean_prof = np.where(np.isfinite(mean_prof), mean_prof, 0.0)
+
+    edges = bays(span_m, dropper_x_m, n_spans)
+
+    def rms_between(a: float, b: float, x=x_all, r=r_all) -> float | None:
+        m = (x >= a) & (x < b)
+        return float(np.sqrt(np.mean(r[m] ** 2))) if m.any() else None
+
+    per_span = [{"span": k + 1, "from_m": k * span_m, "to_m": (k + 1) * span_m,
+                 "rms_N": rms_between(k * span_m, (k + 1) * span_m)}
+                for k in range(n_spans)]
+    per_bay = [{"from_m": float(a), "to_m": float(b), "rms_N": rms_between(a, b),
+                "locked_rms_N": rms_between(a, b, grid, mean_prof)}
+               for a, b in zip(edges[:-1], edges[1:])]
+    per_span = [s for s in per_span if s["rms_N"] is not None]
+    per_bay = [b for b in per_bay if b["rms_N"] is not None]
+    x_sup = np.arange(n_spans + 1) * span_m
+    gaps = np.diff(edges)
+    per_support = []
+    for k, xs in enumerate(x_sup):
+        i = int(np.searchsorted(edges, xs))
+        half = 0.5 * float(min(gaps[max(i - 1, 0)], gaps[min(i, len(gaps) - 1)]))
+        v = rms_between(xs - half, xs + half)
+        if v is not None:
+            per_support.append({"support": k + 1, "x_m": float(xs), "rms_N": v})
+
+    # the position-locked part's peak, and what sits there
+    candidates: list[tuple[str, float]] = []
+    locked_rms = float(np.sqrt(np.mean(mean_prof ** 2))) if len(mean_prof) else 0.0
+    k = int(np.argmax(np.abs(mean_prof))) if len(mean_prof) else 0
+    x_peak = float(grid[k]) if len(grid) else None
+    bay_locked = [b["locked_rms_N"] or 0.0 for b in per_bay]
+    concentration = (max(bay_locked) / locked_rms) if locked_rms > 0 and bay_locked else 0.0
+    x_drop = np.concatenate([j * span_m + dropper_x_m for j in range(n_spans)])
+    if x_peak is not None and (coh is None or coh >= MIN_COHERENCE) \
+            and concentration >= MIN_CONCENTRATION:
+        jd = int(np.argmin(np.abs(x_drop - x_peak)))
+        candidates.append(("dropper", float(x_drop[jd])))
+        js = int(np.argmin(np.abs(x_sup - x_peak)))
+        i = int(np.searchsorted(edges, x_sup[js]))
+        half = 0.5 * float(min(gaps[max(i - 1, 0)], gaps[min(i, len(gaps) - 1)]))
+        if abs(x_sup[js] - x_peak) <= half:
+            candidates.append(("support", float(x_sup[js])))
+    worst = max(per_bay, key=lambda b: b["locked_rms_N"] or 0.0) if per_bay else None
+    return {"per_span": per_span, "per_bay": per_bay, "per_support": per_support,
+            "position_coherence": coh, "locked_rms_N": locked_rms,
+            "concentration": concentration, "peak_x_m": x_peak,
+            "worst_bay": worst, "candidates": candidates,
+            "reading": _reading(coh, concentration, x_peak, worst)}
+
+
+def _reading(coh, concentration, x_peak, worst) -> str:
+    if coh is None:
+        return "one run: whether the residual is locked to the position cannot be told"
+    if coh < MIN_COHERENCE:
+        return (f"the residual is not locked to the position (coherence {coh:.2f} between "
+                "speeds): a pantograph or sensor effect, not a located line defect")
+    where = (f"; it concentrates {concentration:.1f}x in the bay "
+             f"{worst['from_m']:.2f}-{worst['to_m']:.2f} m (peak at {x_peak:.1f} m)"
+             if concentration >= MIN_CONCENTRATION and worst else "; spread along the line")
+    return f"the same residual at every speed (coherence {coh:.2f}): the line's{where}"
+
+
+__all__ = ["locate", "bays", "MIN_COHERENCE"]
