@@ -310,9 +310,13 @@ def line_and_sensor_specs(n_droppers: int) -> list[EffectSpec]:
     return [
         EffectSpec("tension", P.TensionParams, ("contact_factor", "messenger_factor"),
                    (1.0, 1.0), (0.02, 0.02), (TENSION_BOUNDS[0],) * 2, (TENSION_BOUNDS[1],) * 2,
-                   "line", ("location",)),
+                   "line", ("location",),
+                   # the force pattern moves with the wave speed: far from linear in the
+                   # factor, so screened on a scan first, as the head mode
+                   scan=tuple((f, 1.0) for f in (0.85, 0.9, 0.95, 1.05, 1.1))),
         EffectSpec("wire_mass", P.WireMassParams, ("contact_factor",), (1.0,), (0.05,),
-                   (MASS_BOUNDS[0],), (MASS_BOUNDS[1],), "line", ("location",)),
+                   (MASS_BOUNDS[0],), (MASS_BOUNDS[1],), "line", ("location",),
+                   scan=((0.9,), (1.1,), (1.2,), (1.4,))),
         EffectSpec("dropper_pattern", P.DropperPatternParams,
                    tuple(f"pattern_{j}_m" for j in range(nd)), (0.0,) * nd, (0.005,) * nd,
                    (-DROPPER_BOUND_M,) * nd, (DROPPER_BOUND_M,) * nd, "line",

@@ -121,7 +121,8 @@ def _reading(coh, concentration, x_peak, worst) -> str:
         return "one run: whether the residual is locked to the position cannot be told"
     if coh < MIN_COHERENCE:
         return (f"the residual is not locked to the position (coherence {coh:.2f} between "
-                "speeds): a pantograph or sensor effect, not a located line defect")
+                "speeds): no located line defect (a pantograph or sensor effect, or one of "
+                "the whole line such as a tension error)")
     where = (f"; it concentrates {concentration:.1f}x in the bay "
              f"{worst['from_m']:.2f}-{worst['to_m']:.2f} m (peak at {x_peak:.1f} m)"
              if concentration >= MIN_CONCENTRATION and worst else "; spread along the line")
