@@ -15,6 +15,10 @@ run (exit 1) with a dead FMU instead of an interrupted one (exit 130). Every FMI
 makes into an in-process FMU is therefore wrapped in :data:`fmu_call` (a re-entrant
 context, two integer operations): a signal that arrives inside is recorded, the call
 finishes normally, and the interrupt is raised as the call returns, from pcsim's own code.
+
+The same hold serves any short section that must not be cut in two: :data:`signals_held`
+(the same object) keeps a block of the time series and the count of rows written together,
+so an interrupted run's ``summary.json`` counts exactly the rows its file holds.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ import contextlib
 import signal
 import threading
 
-__all__ = ["Terminated", "sigterm_as_interrupt", "exit_code_for", "signal_name", "fmu_call"]
+__all__ = ["Terminated", "sigterm_as_interrupt", "exit_code_for", "signal_name", "fmu_call",
+           "signals_held"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -60,6 +65,8 @@ class _FmuCall:
 
 
 fmu_call = _FmuCall()
+#: ``with signals_held:`` around a section that must finish once begun (see the docstring)
+signals_held = fmu_call
 
 
 def _handler(signum, frame):

@@ -160,3 +160,39 @@ def test_manifest_without_fmu(tmp_path):
     m = write_manifest(tmp_path, "", "builtin:paper.toml", None, None, ["pcsim"])
     assert m["fmu"] == {"path": None, "sha256": None}
     assert Path(tmp_path / "scenario.toml").read_text() == ""
+
+
+def test_a_signal_during_a_block_write_neither_loses_nor_repeats_rows(tmp_path):
+    """SIGTERM arriving between a block's write and its count (here: inside the write) is
+    held until both are done, so the file holds each row once and the count says so."""
+    import os
+    import signal
+
+    from orchestrator.interrupts import Terminated, sigterm_as_interrupt
+
+    class SignalOnWrite:
+        """The run file, with SIGTERM sent to this process while a block is written."""
+
+        def __init__(self, fh):
+            self.fh, self.armed = fh, True
+
+        def write(self, text):
+            n = self.fh.write(text)
+            if self.armed:
+                self.armed = False
+                os.kill(os.getpid(), signal.SIGTERM)
+            return n
+
+        def __getattr__(self, name):
+            return getattr(self.fh, name)
+
+    with sigterm_as_interrupt():
+        w = RunWriter(tmp_path, COLUMNS, flush_every=100)
+        w._fh = SignalOnWrite(w._fh)  # the only way to land a signal inside the write
+        with pytest.raises(Terminated):
+            with w:
+                for k in range(1000):
+                    w.append(np.array([k * 1e-3, 0.1 * k, 140.0]))
+    ts = read_timeseries(tmp_path)
+    assert len(ts["t_s"]) == w.n_rows == 100
+    np.testing.assert_allclose(ts["t_s"], np.arange(100) * 1e-3, rtol=1e-11)

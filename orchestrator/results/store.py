@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from catenary_fe.errors import PcsimError
+from orchestrator.interrupts import signals_held
 
 __all__ = ["RunWriter", "make_run_dir", "write_atomic", "write_json", "write_manifest",
            "read_timeseries", "pantograph_names", "jsonable",
@@ -148,11 +149,14 @@ class RunWriter:
         text = io.StringIO()
         np.savetxt(text, self._buf[:self._n_buf], fmt=self._fmt, delimiter=",")
         # One write of whole lines, then hand it to the OS: a crash of this process after
-        # flush() returns loses nothing of it.
-        self._fh.write(text.getvalue())
-        self._fh.flush()
-        self._n_written += self._n_buf
-        self._n_buf = 0
+        # flush() returns loses nothing of it. A Ctrl-C or SIGTERM arriving here is held until
+        # the count matches the file: cut between the two, the rows would be written again by
+        # close() and counted once.
+        with signals_held:
+            self._fh.write(text.getvalue())
+            self._fh.flush()
+            self._n_written += self._n_buf
+            self._n_buf = 0
 
     @property
     def n_rows(self) -> int:
