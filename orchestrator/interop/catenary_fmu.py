@@ -93,3 +93,42 @@ def build_catenary_fmu(sc, out_dir: Path, speed_kmh: float | None = None) -> Pat
         target = out_dir / fmu_filename(sc)
         shutil.move(str(built), target)
     return target
+
+
+def probe_load(path: Path, n_steps: int = 3) -> dict:
+    """Load the catenary FMU at ``path`` in this process as a host would (extract into a new
+    temporary folder, instantiate, initialise) and take ``n_steps`` steps; returns the
+    seconds that took (``load_s``), where the bundled kernels were imported from
+    (``kernels_file``) and numba's cache counts summed over the kernels (``cache_hits``,
+    ``cache_misses``: a miss is a compilation). For the load benchmark and its test: run it
+    in a fresh process, since a process imports the bundle once."""
+    import time
+
+    from orchestrator.fmi.system import SystemFMU
+
+    t0 = time.perf_counter()
+    f = SystemFMU.open("catenary", Path(path))
+    try:
+        f.setup(0.0)
+        step = _time_step_s(Path(path))
+        for k in range(n_steps):
+            f.do_step(k * step, step)
+    finally:
+        f.close()
+    load_s = time.perf_counter() - t0
+    kernels = sys.modules.get(f"{BUNDLE_NAME}.kernels")
+    hits = misses = 0
+    for obj in vars(kernels).values() if kernels else ():
+        st = getattr(obj, "stats", None)
+        if st is not None and hasattr(st, "cache_hits"):
+            hits += sum(st.cache_hits.values())
+            misses += sum(st.cache_misses.values())
+    return {"load_s": load_s, "kernels_file": getattr(kernels, "__file__", None),
+            "cache_hits": hits, "cache_misses": misses}
+
+
+def _time_step_s(path: Path) -> float:
+    import zipfile
+
+    with zipfile.ZipFile(path) as zf:
+        return float(json.loads(zf.read("resources/catenary_setup.json"))["time_step_s"])

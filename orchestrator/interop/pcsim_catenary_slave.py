@@ -12,9 +12,14 @@ Interface (all SI, upward positive, contact force compressive positive):
 - inputs ``head_displacement`` (m, in the wire's frame: the pantograph FMU's
   ``head_initial_position`` is set to ``head_initial_position`` of this FMU) and
   ``head_velocity`` (m/s), the pantograph head at the start of the step;
-- outputs ``contact_force`` (the step's trapezoidal mean, the force to hand to the
-  pantograph), ``contact_force_end`` (at the end of the step), ``position`` (the contact
-  point, m from the first support) and ``wire_displacement`` (the wire under the head, m);
+- outputs ``contact_force`` (the step's trapezoidal mean: the force to hand to the pantograph
+  when the master steps the catenary first, Gauss-Seidel), ``contact_force_next`` (the mean
+  extrapolated one step on, from the last three means, with ``head_extrapolation_order``: the
+  force to hand to the pantograph when the master steps both FMUs from the same instant with
+  held inputs, as libcosim, ecos and fmpy do; it is what pcsim's own ``jacobi`` scheme hands
+  the pantograph, so such a master reproduces that scheme), ``contact_force_end`` (at the end
+  of the step), ``position`` (the contact point, m from the first support) and
+  ``wire_displacement`` (the wire under the head, m);
 - parameters ``speed_kmh`` (running speed after the ramp) and ``head_extrapolation_order``
   (0, 1, 2): within a step the head motion is extrapolated from the last inputs, as the pcsim
   master's own Gauss-Seidel scheme does, so a master that only holds its inputs (libcosim,
@@ -23,21 +28,72 @@ Interface (all SI, upward positive, contact force compressive positive):
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import os
+import shutil
+import sys
+import tempfile
 from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
+BUNDLE = "pcsim_catenary_fe"
+# any fixed time: the folder's name is the hash of the sources, so the stamp needs no news
+_SOURCE_MTIME = 946684800.0
+
+
+def stable_bundle_dir(resources: Path) -> Path | None:
+    """A copy of the bundled package at a path that is the same in every process:
+    ``$XDG_CACHE_HOME/pcsim/numba/<hash of the sources>/`` (default ``~/.cache``), made once.
+
+    numba's ``cache=True`` keeps the compiled kernels in ``__pycache__`` next to the source
+    and keys them by the source file's path and its stamp (modification time and size);
+    a host unzips the FMU into a new temporary folder in every process, with new
+    modification times, so the kernels next to that copy compile in every process. The
+    copy here has a path and a stamp that change only with the sources. None (the kernels
+    then compile next to the unzipped copy, as before) if the cache cannot be written."""
+    src = resources / BUNDLE
+    files = sorted(src.glob("*.py"))
+    if not files:
+        return None
+    h = hashlib.sha256()
+    for f in files:
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    cache = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    root = Path(cache).expanduser() / "pcsim" / "numba" / h.hexdigest()[:20]
+    if (root / BUNDLE / "__init__.py").is_file():
+        return root
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=".copy_", dir=root))
+        for f in files:
+            shutil.copyfile(f, tmp / f.name)
+            os.utime(tmp / f.name, (_SOURCE_MTIME, _SOURCE_MTIME))
+        try:
+            os.rename(tmp, root / BUNDLE)  # atomic: another process may have won the race
+        except OSError:
+            shutil.rmtree(tmp, ignore_errors=True)
+    except OSError:
+        return None
+    return root if (root / BUNDLE / "__init__.py").is_file() else None
+
+
+if BUNDLE not in sys.modules:
+    _stable = stable_bundle_dir(Path(__file__).resolve().parent)
+    if _stable is not None:
+        sys.path.insert(0, str(_stable))
+
 # The bundled copy of catenary_fe (unique name: a host's own catenary_fe must not shadow it).
-from pcsim_catenary_fe.dynamic import Stepper, StepperState
-from pcsim_catenary_fe.kinematics import Kinematics
-from pcsim_catenary_fe.macro import MacroStep
-from pcsim_catenary_fe.model import build_model
-from pcsim_catenary_fe.params import CatenaryParams, ContactParams, WireParams
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
+from pcsim_catenary_fe.dynamic import Stepper, StepperState  # noqa: E402
+from pcsim_catenary_fe.kinematics import Kinematics, extrapolate  # noqa: E402
+from pcsim_catenary_fe.macro import MacroStep  # noqa: E402
+from pcsim_catenary_fe.model import build_model  # noqa: E402
+from pcsim_catenary_fe.params import CatenaryParams, ContactParams, WireParams  # noqa: E402
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real  # noqa: E402
+from pythonfmu.enums import Fmi2Status  # noqa: E402
 
 SETUP_FILE = "catenary_setup.json"
 STATE_FILE = "catenary_state.npz"
@@ -97,11 +153,14 @@ class PcsimCatenary(Fmi2Slave):
                                         variability=Fmi2Variability.continuous,
                                         description=f"{meaning} [{unit}]"))
         F0 = float(s["static_force_N"])
-        self._out = {"contact_force": F0, "contact_force_end": F0,
+        self._out = {"contact_force": F0, "contact_force_next": F0, "contact_force_end": F0,
                      "position": float(s["x0_m"]), "wire_displacement": float(s["z_wire0_m"])}
         for name, unit, meaning in (
                 ("contact_force", "N", "mean contact force over the last step, compressive "
-                 "positive (hand it to the pantograph)"),
+                 "positive (hand it to the pantograph in a sequential master, catenary "
+                 "first)"),
+                ("contact_force_next", "N", "mean contact force extrapolated to the next "
+                 "step (hand it to the pantograph in a parallel master with held inputs)"),
                 ("contact_force_end", "N", "contact force at the end of the last step"),
                 ("position", "m", "contact point along the line, from the first support"),
                 ("wire_displacement", "m", "contact wire under the head, upward")):
@@ -116,6 +175,8 @@ class PcsimCatenary(Fmi2Slave):
         self._heads = None  # ([zh], [vh]): that history as MacroStep takes it
         self._F_start = [0.0]  # the step's start force, as MacroStep takes it
         self._n_hist = 0
+        self._F_hist = [F0, F0, F0]  # newest first: the step means, the static force before
+        self._n_F = 1
 
     # ------------------------------------------------------------------ set-up
     def exit_initialization_mode(self):
@@ -141,6 +202,8 @@ class PcsimCatenary(Fmi2Slave):
         z, v = float(self.head_displacement), float(self.head_velocity)
         self._set_hist([[z, z, z], [v, v, v]])
         self._n_hist = 0
+        F0 = float(s["static_force_N"])
+        self._F_hist, self._n_F = [F0, F0, F0], 1
 
     def _set_hist(self, hist):
         """Keep the input history ``[zh, vh]`` and its one-pantograph view for MacroStep."""
@@ -174,8 +237,16 @@ class PcsimCatenary(Fmi2Slave):
             self.log(f"PcsimCatenary: non-finite contact force at t = {current_time} s",
                      Fmi2Status.error)
             return False
-        self._out.update(contact_force=macro.F_mean[0], contact_force_end=F, position=x,
-                         wire_displacement=st.wire_z(x))
+        # the means so far, extrapolated one step on: the force pcsim's jacobi scheme
+        # hands the pantograph for the next step (master.py), so that a master which holds
+        # its inputs over the step hands the pantograph the same
+        Fh = self._F_hist
+        Fh[2], Fh[1], Fh[0] = Fh[1], Fh[0], macro.F_mean[0]
+        self._n_F = min(self._n_F + 1, 3)
+        F_next = extrapolate(Fh[0], Fh[1], Fh[2], self._n_F, int(self.head_extrapolation_order),
+                             1.0)
+        self._out.update(contact_force=macro.F_mean[0], contact_force_next=F_next,
+                         contact_force_end=F, position=x, wire_displacement=st.wire_z(x))
         return True
 
     # ------------------------------------------------------------------ state
@@ -183,7 +254,8 @@ class PcsimCatenary(Fmi2Slave):
         st = self._stepper
         out = {"vars": super()._get_fmu_state(), "out": dict(self._out),
                "hist": [list(self._hist[0]), list(self._hist[1])] if self._hist else None,
-               "n_hist": self._n_hist, "stepper": None}
+               "n_hist": self._n_hist, "F_hist": list(self._F_hist), "n_F": self._n_F,
+               "stepper": None}
         if st is not None:
             s = st.save()
             out["stepper"] = {"k": s.k, "u": s.u, "q": s.q, "r": s.r, "slack": s.slack,
@@ -195,6 +267,7 @@ class PcsimCatenary(Fmi2Slave):
         self._out = dict(state["out"])
         self._set_hist(state["hist"] and [list(state["hist"][0]), list(state["hist"][1])])
         self._n_hist = state["n_hist"]
+        self._F_hist, self._n_F = list(state["F_hist"]), state["n_F"]
         s = state["stepper"]
         if s is not None and self._stepper is not None:
             self._stepper.restore(StepperState(
