@@ -19,9 +19,12 @@ pytestmark = pytest.mark.slow  # builds FMUs and runs short co-simulations (~30 
 
 SHORT = {"catenary.element_length_m": 0.25, "catenary.n_spans": 5,
          "simulation.eval_last_span": 4}
-CONNECTIONS = [("pantograph", "head_displacement", "catenary", "head_displacement"),
-               ("pantograph", "head_velocity", "catenary", "head_velocity"),
-               ("catenary", "contact_force", "pantograph", "contact_force")]
+HEAD = [("pantograph", "head_displacement", "catenary", "head_displacement"),
+        ("pantograph", "head_velocity", "catenary", "head_velocity")]
+# catenary first (gauss-seidel): the pantograph gets the step's mean
+CONNECTIONS = HEAD + [("catenary", "contact_force", "pantograph", "contact_force")]
+# the exported package, for masters that hold their inputs (jacobi-held): the mean one on
+SSP_CONNECTIONS = HEAD + [("catenary", "contact_force_next", "pantograph", "contact_force")]
 
 
 def _libcosim_or_skip():
@@ -49,6 +52,21 @@ def builtin_run(short_scenario):
     path = resolve_fmu(short_scenario)
     setup, r = cosim(short_scenario, fmu_path=path)
     return setup, path, r
+
+
+@pytest.fixture(scope="module")
+def builtin_jacobi_run(short_scenario, builtin_run):
+    """The built-in co-simulation in pcsim's jacobi scheme (the force extrapolated)."""
+    from support.cosim import cosim
+
+    return cosim(short_scenario, fmu_path=builtin_run[1], scheme="jacobi")
+
+
+def _statistics(setup, r):
+    from orchestrator.results.stats import contact_statistics
+
+    return contact_statistics(r.col("t_s"), r.col("x_m"), r.col("contact_force_N"),
+                              setup.window_m, 20.0)
 
 
 @pytest.fixture(scope="module")
@@ -147,19 +165,34 @@ def ssp_file(short_scenario, tmp_path_factory):
     return export_ssp(short_scenario, tmp_path_factory.mktemp("ssp") / "paper.ssp")
 
 
-def test_ssp_run_with_our_master_equals_the_builtin_run(builtin_run, ssp_file, run_cli):
+def test_ssp_run_with_our_master_equals_the_builtin_jacobi_run(builtin_jacobi_run, ssp_file,
+                                                               run_cli):
+    """Held inputs plus contact_force_next is pcsim's extrapolating jacobi, to round-off."""
     import json
 
-    from orchestrator.results.stats import contact_statistics
-
-    setup, _, r = builtin_run
-    ref = contact_statistics(r.col("t_s"), r.col("x_m"), r.col("contact_force_N"),
-                             setup.window_m, 20.0)
+    ref = _statistics(*builtin_jacobi_run)
     code, out, err = run_cli("run", ssp_file, "--json")
     assert code == 0, err
     got = json.loads(out)
+    assert got["scheme"] == "jacobi-held"
     for k in ("mean_N", "std_N", "max_N", "min_N"):
-        assert abs(got[k] - ref[k]) <= round_off_bound("ssp_statistics_N"), (k, got[k], ref[k])
+        assert abs(got[k] - ref[k]) <= round_off_bound("ssp_jacobi_statistics_N"), (k, got[k], ref[k])
+
+
+def test_ssp_in_a_held_input_master_gives_pcsim_runs_answer(builtin_run, ssp_file):
+    """The issue's bar: a generic fixed-step master (libcosim; pcsim's jacobi-held where
+    libcosim cannot load) within 0.1 % of `pcsim run` (gauss-seidel) in mean and std, where
+    handing the pantograph the held mean (contact_force) missed it by 2.6 % in std."""
+    from orchestrator.interop.libcosim import available, run_ssp_libcosim
+    from orchestrator.interop.ssp import run_ssp
+
+    ref = _statistics(builtin_run[0], builtin_run[2])
+    runs = {"jacobi-held": run_ssp(ssp_file, scheme="jacobi-held")}
+    if available() is None:
+        runs["libcosim"] = run_ssp_libcosim(ssp_file)
+    for name, got in runs.items():
+        for k in ("mean_N", "std_N"):
+            assert abs(got[k] - ref[k]) <= 1e-3 * abs(ref[k]), (name, k, got[k], ref[k])
 
 
 def test_ssp_package_structure(ssp_file):
@@ -174,16 +207,24 @@ def test_ssp_package_structure(ssp_file):
     with tempfile.TemporaryDirectory() as tmp:
         sysd = read_ssp(ssp_file, tmp)
     assert {c.name for c in sysd.components} == {"pantograph", "catenary"}
-    assert set(sysd.connections) == set(CONNECTIONS)
+    assert set(sysd.connections) == set(SSP_CONNECTIONS)
+    assert sysd.settings["schemes"] == ["jacobi-held"]
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(zipfile.ZipFile(ssp_file).read("SystemStructure.ssd"))
+    cat = [c for c in root.iter() if c.tag.endswith("}Component")
+           and c.get("name") == "catenary"][0]
+    outs = {c.get("name") for c in cat.iter() if c.tag.endswith("}Connector")
+            and c.get("kind") == "output"}
+    assert {"position", "contact_force_end", "contact_force_next"} <= outs
     assert sysd.settings["macro_step_s"] == 0.001 and sysd.stop_time_s > 1.0
 
 
-def test_libcosim_runs_the_ssp_like_our_jacobi_master(ssp_file):
+def test_libcosim_runs_the_ssp_like_our_jacobi_held_master(ssp_file):
     _libcosim_or_skip()
     from orchestrator.interop.libcosim import run_ssp_libcosim
     from orchestrator.interop.ssp import run_ssp
 
-    ours = run_ssp(ssp_file, scheme="jacobi")
+    ours = run_ssp(ssp_file, scheme="jacobi-held")
     theirs = run_ssp_libcosim(ssp_file)
     a, b = ours["time_series"], theirs["time_series"]
     dF = np.max(np.abs(a["contact_force_N"][1:] - b["contact_force_N"]))
@@ -216,7 +257,15 @@ def test_ssp_run_options_are_checked(ssp_file, run_cli):
                            "--set", "catenary.n_spans=3")
     assert code == 2
     assert "--set catenary.n_spans: not used by an SSP run" in err
-    assert "--set simulation.scheme=iterative: an SSP run takes gauss-seidel or jacobi" in err
+    assert ("--set simulation.scheme=iterative: an FMU system takes gauss-seidel or "
+            "jacobi-held") in err
+    assert "Traceback" not in err
+    # pcsim's extrapolating jacobi is named apart from the held-input one
+    code, _, err = run_cli("run", ssp_file, "--set", "simulation.scheme=jacobi")
+    assert code == 2 and "'jacobi' is the scenario scheme of pcsim's own master" in err
+    # the package's connections are made for a parallel master
+    code, _, err = run_cli("run", ssp_file, "--set", "simulation.scheme=gauss-seidel")
+    assert code == 2 and "the package's connections are made for jacobi-held" in err
     assert "Traceback" not in err
 
 

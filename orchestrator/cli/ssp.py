@@ -25,8 +25,9 @@ def register(sub) -> None:
 
     p = sub.add_parser(
         "ssp-compare", help="run an SSP package with pcsim's master and with libcosim",
-        description="Runs FILE.ssp with pcsim's master (Jacobi and Gauss-Seidel) and with OSP "
-        "libcosim (libcosimpy; its fixed-step algorithm is Jacobi with held inputs) and "
+        description="Runs FILE.ssp with pcsim's FMU-system master (jacobi-held, and "
+        "gauss-seidel where the package's connections are made for it) and with OSP libcosim "
+        "(libcosimpy; its fixed-step algorithm is Jacobi with held inputs, jacobi-held) and "
         "prints the contact-force statistics of each and their differences.")
     p.add_argument("ssp", metavar="FILE.ssp")
     add_json_arg(p)
@@ -57,8 +58,9 @@ def table_export_ssp(r: dict) -> str:
 
 def run_ssp_file(path: str, set_values: list[str]) -> dict:
     """`pcsim run FILE.ssp`: the package with pcsim's master. Of the scenario keys only
-    simulation.scheme (gauss-seidel or jacobi) and simulation.macro_step_s apply."""
+    simulation.scheme (gauss-seidel or jacobi-held) and simulation.macro_step_s apply."""
     from orchestrator.cli.common import parse_set_args
+    from orchestrator.fmi.system import SCHEMES, scheme_problem
     from orchestrator.interop.ssp import run_ssp
 
     p = Path(path)
@@ -69,8 +71,8 @@ def run_ssp_file(path: str, set_values: list[str]) -> dict:
            "simulation.macro_step_s are)" for k in sets
            if k not in ("simulation.scheme", "simulation.macro_step_s")]
     scheme = sets.get("simulation.scheme")
-    if scheme is not None and scheme not in ("gauss-seidel", "jacobi"):
-        bad.append(f"--set simulation.scheme={scheme}: an SSP run takes gauss-seidel or jacobi")
+    if scheme is not None and scheme not in SCHEMES:
+        bad.append("--set " + scheme_problem(scheme, "simulation.scheme"))
     step = sets.get("simulation.macro_step_s")
     if step is not None and not (isinstance(step, (int, float)) and step > 0):
         bad.append(f"--set simulation.macro_step_s={step}: must be a step > 0 s")
@@ -91,7 +93,7 @@ def table_ssp_run(r: dict) -> str:
 
 def cmd_ssp_compare(args) -> dict:
     from orchestrator.interop.libcosim import available, run_ssp_libcosim
-    from orchestrator.interop.ssp import run_ssp
+    from orchestrator.interop.ssp import package_schemes, run_ssp
 
     p = Path(args.ssp)
     if not p.is_file():
@@ -99,21 +101,23 @@ def cmd_ssp_compare(args) -> dict:
     why = available()
     if why:
         raise InputError(f"ssp-compare: {why} (pip install 'pcsim[interop]')")
-    runs = {"pcsim jacobi": run_ssp(p, scheme="jacobi"),
-            "pcsim gauss-seidel": run_ssp(p, scheme="gauss-seidel"),
-            "libcosim": run_ssp_libcosim(p)}
+    runs = {"pcsim jacobi-held": run_ssp(p, scheme="jacobi-held")}
+    if "gauss-seidel" in package_schemes(p):
+        runs["pcsim gauss-seidel"] = run_ssp(p, scheme="gauss-seidel")
+    runs["libcosim"] = run_ssp_libcosim(p)
     for r in runs.values():
         r.pop("time_series")
-    ref = runs["pcsim jacobi"]
+    ref = runs["pcsim jacobi-held"]
     diff = {k: 100.0 * (runs["libcosim"][k] - ref[k]) / abs(ref[k]) if ref[k] else None
             for k in FORCE_STAT_KEYS}
-    return {"ssp": str(p), "runs": runs, "libcosim_vs_pcsim_jacobi_pct": diff}
+    return {"ssp": str(p), "runs": runs, "libcosim_vs_pcsim_jacobi_held_pct": diff}
 
 
 def table_ssp_compare(r: dict) -> str:
     names = list(r["runs"])
     rows = [[k] + [r["runs"][n][k] for n in names]
-            + ["-" if r["libcosim_vs_pcsim_jacobi_pct"][k] is None
-               else f"{r['libcosim_vs_pcsim_jacobi_pct'][k]:+.4f}"] for k in FORCE_STAT_KEYS]
-    return format_table(["statistic"] + names + ["libcosim vs pcsim jacobi %"], rows,
+            + ["-" if r["libcosim_vs_pcsim_jacobi_held_pct"][k] is None
+               else f"{r['libcosim_vs_pcsim_jacobi_held_pct'][k]:+.4f}"]
+            for k in FORCE_STAT_KEYS]
+    return format_table(["statistic"] + names + ["libcosim vs pcsim jacobi-held %"], rows,
                         floatfmt="{:.3f}")

@@ -5,8 +5,12 @@ Each FMU is a :class:`SystemFMU` (the checked in-process FMU, variables by value
 reference); the connections copy an output onto an input between steps. ``gauss-seidel``
 steps the FMUs one after another in the given order, each reading its inputs from what the
 ones before it just produced (pcsim's default: catenary first, then the pantograph with the
-force the catenary produced); ``jacobi`` steps them all from the same instant (what
-libcosim's fixed-step algorithm does).
+force the catenary produced); ``jacobi-held`` steps them all from the same instant, each
+holding over the step the inputs it was given at its start (what the fixed-step algorithms of
+libcosim, ecos and fmpy do). It is not the scenario scheme ``jacobi`` of pcsim's own master
+(``orchestrator/coupling/master.py``), which hands the pantograph the force extrapolated from
+past steps: with the catenary FMU's ``contact_force_next`` connected to the pantograph,
+``jacobi-held`` gives that scheme's answer.
 """
 
 from __future__ import annotations
@@ -20,6 +24,19 @@ import numpy as np
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.fmi.checked import CoSimFMU
 from orchestrator.fmi.checks import check_description
+
+SCHEMES = ("gauss-seidel", "jacobi-held")
+
+
+def scheme_problem(scheme, where: str) -> str:
+    """The message for ``where = scheme``, not one of :data:`SCHEMES` (``jacobi``, pcsim's
+    extrapolating scheme, named apart)."""
+    msg = f"{where}={scheme}: an FMU system takes gauss-seidel or jacobi-held"
+    if scheme == "jacobi":
+        msg += (" ('jacobi' is the scenario scheme of pcsim's own master, which extrapolates "
+                "the force handed to the pantograph; an FMU system holds its inputs over a "
+                "step, as libcosim does: jacobi-held)")
+    return msg
 
 
 @dataclass(frozen=True)
@@ -79,8 +96,8 @@ def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, ste
                record: list[tuple[str, str]] = ()) -> dict[str, np.ndarray]:
     """Step the (set-up) FMUs from t = 0 to ``t_end_s`` at ``step_s``; returns ``t_s`` and each
     recorded ``"fmu.var"`` (one row per step, the first at t = 0)."""
-    if scheme not in ("gauss-seidel", "jacobi"):
-        raise InputError(f"scheme must be gauss-seidel or jacobi, got {scheme!r}")
+    if scheme not in SCHEMES:
+        raise InputError(scheme_problem(scheme, "scheme"))
     order = list(order or fmus)
     n = int(round(t_end_s / step_s))
     wires = {name: ([], [], []) for name in fmus}  # dst -> (src fmu, src vr, dst vr)
@@ -107,7 +124,7 @@ def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, ste
     for k in range(n):
         t = k * step_s
         try:
-            if scheme == "jacobi":
+            if scheme == "jacobi-held":
                 feeds = {name: [fmus[s].get_real([vr])[0] for s, vr in zip(*wires[name][:2])]
                          for name in order}
                 for name in order:

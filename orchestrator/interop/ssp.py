@@ -3,9 +3,13 @@
 :func:`export_ssp` writes ``FILE.ssp`` with pyssp-standard: the pantograph FMU and the catenary
 FMU (built from the scenario) under ``resources/``, ``SystemStructure.ssd`` with both components,
 their connectors with units, the three connections (head displacement and velocity to the
-catenary, contact force back), each component's parameter values inline, the run's stop time
-as the default experiment, and pcsim's own settings (step, scheme, order of the sequential
-scheme, evaluation window) in an ``org.pcsim.run`` annotation that other tools ignore.
+catenary, and back the catenary's ``contact_force_next``, the force pcsim's ``jacobi`` scheme
+would hand the pantograph, so that a master stepping both FMUs from the same instant with held
+inputs, as libcosim, ecos and fmpy do, gives that scheme's answer), each component's parameter
+values inline, the run's stop time as the default experiment, and pcsim's own settings (step,
+scheme, the schemes the connections are made for, evaluation window) in an ``org.pcsim.run``
+annotation that other tools ignore. The catenary's contact position and end-of-step force are
+connectors too, so a tool's record has them.
 
 :func:`read_ssp` reads such a package back into a :class:`SspSystem`, which
 ``pcsim run FILE.ssp`` (:func:`run_ssp`) steps with :mod:`orchestrator.fmi.system`.
@@ -101,7 +105,10 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
         pan_params[m.initial_position] = setup.z_head0_m / m.initial_position_scale
     pan_params[iface["contact_force"]] = sc.pantograph.static_force_N  # starts in equilibrium
     sim = sc.simulation
-    settings = {"macro_step_s": sim.macro_step_s, "scheme": sim.scheme,
+    # the connections are made for a parallel master with held inputs (jacobi-held): a
+    # sequential one would hand the pantograph the next step's force
+    settings = {"macro_step_s": sim.macro_step_s, "scheme": "jacobi-held",
+                "schemes": ["jacobi-held"],
                 "sequence": ["catenary", "pantograph"], "window_m": list(setup.window_m),
                 "lowpass_hz": sc.output.lowpass_hz, "speed_kmh": setup.kin.speed_m_s * 3.6,
                 "scenario": sc.name, "record": {"contact_force_N": "catenary.contact_force_end",
@@ -145,13 +152,14 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
                 system.elements.append(component(
                     "catenary", cat_fmu,
                     [("head_displacement", "input", "m"), ("head_velocity", "input", "m/s"),
-                     ("contact_force", "output", "N")],
+                     ("contact_force", "output", "N"), ("contact_force_next", "output", "N"),
+                     ("contact_force_end", "output", "N"), ("position", "output", "m")],
                     {"speed_kmh": data["speed_kmh"]}))
                 for a, av, b, bv in (("pantograph", iface["head_displacement"], "catenary",
                                       "head_displacement"),
                                      ("pantograph", iface["head_velocity"], "catenary",
                                       "head_velocity"),
-                                     ("catenary", "contact_force", "pantograph",
+                                     ("catenary", "contact_force_next", "pantograph",
                                       iface["contact_force"])):
                     system.connections.append(Connection(start_element=a, start_connector=av,
                                                          end_element=b, end_connector=bv))
@@ -217,13 +225,26 @@ def read_ssp(path: Path, workdir: Path) -> SspSystem:
     return SspSystem(tuple(comps), conns, float(de.get("stopTime")), settings)
 
 
+# what a package written before the schemes were named apart records as its scheme: the
+# scenario's, run by the FMU-system master as below
+_LEGACY_SCHEMES = {None: "gauss-seidel", "iterative": "gauss-seidel", "jacobi": "jacobi-held"}
+
+
+def package_schemes(path: Path) -> list[str]:
+    """The FMU-system schemes the package's connections are made for."""
+    from orchestrator.fmi.system import SCHEMES
+
+    with tempfile.TemporaryDirectory(prefix="pcsim_ssp_") as tmp:
+        return list(read_ssp(path, Path(tmp)).settings.get("schemes", SCHEMES))
+
+
 def run_ssp(path: Path, *, scheme: str | None = None, step_s: float | None = None) -> dict:
     """``pcsim run FILE.ssp``: step the package's FMUs with
     :func:`~orchestrator.fmi.system.run_system` and return the contact-force statistics over
     the evaluation window the package records."""
     import time
 
-    from orchestrator.fmi.system import Connection, SystemFMU, run_system
+    from orchestrator.fmi.system import SCHEMES, Connection, SystemFMU, run_system
     from orchestrator.results.stats import FORCE_KEYS, contact_statistics
 
     with tempfile.TemporaryDirectory(prefix="pcsim_ssprun_") as tmp:
@@ -234,9 +255,12 @@ def run_ssp(path: Path, *, scheme: str | None = None, step_s: float | None = Non
             raise InputError(f"{path}: the {PCSIM_ANNOTATION} annotation lacks "
                              f"{', '.join(missing)} (needed to evaluate the run)")
         H = step_s or st["macro_step_s"]
-        scheme = scheme or st.get("scheme", "gauss-seidel")
-        if scheme == "iterative":
-            scheme = "gauss-seidel"
+        scheme = scheme or _LEGACY_SCHEMES.get(st.get("scheme"), st.get("scheme"))
+        made_for = st.get("schemes", list(SCHEMES))
+        if scheme not in made_for:
+            raise InputError(f"{path}: simulation.scheme={scheme}: the package's connections "
+                             f"are made for {' or '.join(made_for)} (its {PCSIM_ANNOTATION} "
+                             "annotation)")
         fmus = {}
         try:
             for c in sysd.components:

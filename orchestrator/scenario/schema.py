@@ -183,7 +183,9 @@ class SimulationSection:
                                      "multiple of time_step_s).", check="positive")
     scheme: str = field_spec("gauss-seidel", unit="-", doc="Coupling scheme: 'gauss-seidel' "
                              "(sequential: catenary first with the extrapolated head motion, then "
-                             "the FMU with the resulting force), 'jacobi' (parallel) or "
+                             "the FMU with the resulting force), 'jacobi' (parallel: both "
+                             "from the same instant, the FMU with the force extrapolated from "
+                             "past steps; an SSP run's 'jacobi-held' holds it instead) or "
                              "'iterative' (repeat the step with states restored until the "
                              "interface converges).", check="choice:gauss-seidel,jacobi,iterative")
     extrapolation_order: int = field_spec(2, unit="-", doc="Order (0, 1, 2) of the polynomial "

@@ -84,8 +84,9 @@ ROUND_OFF = {
     "catenary_fmu_force_N": 8.46e-9,
     "catenary_fmu_position_m": 5.7e-14,  # one ulp of the 250 m positions
     "catenary_fmu_head_m": 3.23e-13,
-    # `pcsim run` of the exported SSP against the built-in run: the statistics
-    "ssp_statistics_N": 1.13e-9,
+    # `pcsim run` of the exported SSP (jacobi-held, contact_force_next) against the built-in
+    # run in its jacobi scheme: the statistics
+    "ssp_jacobi_statistics_N": 1.73e-9,
     # libcosim against our Jacobi master on the same SSP: forces and statistics
     "libcosim_force_N": 1.07e-8,
     "libcosim_statistics_N": 2.88e-10,
