@@ -176,7 +176,8 @@ def test_ssp_run_with_our_master_equals_the_builtin_jacobi_run(builtin_jacobi_ru
     got = json.loads(out)
     assert got["scheme"] == "jacobi-held"
     for k in ("mean_N", "std_N", "max_N", "min_N"):
-        assert abs(got[k] - ref[k]) <= round_off_bound("ssp_jacobi_statistics_N"), (k, got[k], ref[k])
+        bound = round_off_bound("ssp_jacobi_statistics_N")
+        assert abs(got[k] - ref[k]) <= bound, (k, got[k], ref[k])
 
 
 def test_ssp_in_a_held_input_master_gives_pcsim_runs_answer(builtin_run, ssp_file):

@@ -87,7 +87,7 @@ ROUND_OFF = {
     # `pcsim run` of the exported SSP (jacobi-held, contact_force_next) against the built-in
     # run in its jacobi scheme: the statistics
     "ssp_jacobi_statistics_N": 1.73e-9,
-    # libcosim against our Jacobi master on the same SSP: forces and statistics
+    # libcosim against our jacobi-held master on the same SSP: forces and statistics
     "libcosim_force_N": 1.07e-8,
     "libcosim_statistics_N": 2.88e-10,
     # the pantograph FMU alone, driven by the recorded forces (fmpy and libcosim)
