@@ -292,3 +292,35 @@ def test_read_ssp_refuses_escaping_members(tmp_path):
         zf.writestr("../evil.txt", "x")
     with pytest.raises(InputError, match="outside the extraction folder"):
         read_ssp(bad, tmp_path / "out")
+
+
+def test_catenary_fmu_kernels_compile_once_per_machine(catenary_fmu, tmp_path):
+    """The numba cache sits at a path keyed by the bundled sources, not in the host's
+    temporary unzip folder: a second process reads it and compiles nothing (numba's own
+    cache counts, no timing). Compiles the kernels once (~25 s)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from support.paths import ROOT
+
+    env = dict(os.environ, PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path / "cache"))
+    probe = ("import json, sys; from orchestrator.interop.catenary_fmu import probe_load; "
+             "print(json.dumps(probe_load(sys.argv[1])))")
+
+    def fresh_process():
+        res = subprocess.run([sys.executable, "-c", probe, str(catenary_fmu)], env=env,
+                             cwd=tmp_path, capture_output=True, text=True)
+        assert res.returncode == 0, res.stderr
+        return json.loads(res.stdout.strip().splitlines()[-1])
+
+    first = fresh_process()
+    stable = tmp_path / "cache" / "pcsim" / "numba"
+    assert first["kernels_file"].startswith(str(stable)), first
+    assert first["cache_misses"] > 0  # compiled here, the cache being empty
+    cached = list(stable.glob("*/pcsim_catenary_fe/__pycache__/kernels.*.nbi"))
+    assert cached, sorted(str(p) for p in stable.rglob("*"))
+    second = fresh_process()
+    assert second["kernels_file"] == first["kernels_file"]
+    assert second["cache_misses"] == 0 and second["cache_hits"] > 0, second
