@@ -18,8 +18,9 @@ def register(sub) -> None:
         "Writes a run folder (time series, summary.json, plots, manifest) and prints the "
         "contact-force statistics over the evaluation window with the EN 50119 and UIC 799 "
         "checks (per pantograph when the scenario has several). SCENARIO may also be an SSP "
-        "package written by `pcsim export-ssp`: it is then run with pcsim's master (only "
-        "--set simulation.scheme / simulation.macro_step_s apply).")
+        "package written by `pcsim export-ssp`: it is then run with pcsim's FMU-system "
+        "master (only --set simulation.scheme=gauss-seidel|jacobi-held, where the package "
+        "allows it, and simulation.macro_step_s apply).")
     add_scenario_args(p)
     p.add_argument("--speed", type=float, default=None, metavar="KMH",
                    help="running speed in km/h (default: simulation.speed_kmh, 305)")
