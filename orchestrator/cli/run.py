@@ -18,8 +18,10 @@ def register(sub) -> None:
         "Writes a run folder (time series, summary.json, plots, manifest) and prints the "
         "contact-force statistics over the evaluation window with the EN 50119 and UIC 799 "
         "checks (per pantograph when the scenario has several). SCENARIO may also be an SSP "
-        "package written by `pcsim export-ssp`: it is then run with pcsim's master (only "
-        "--set simulation.scheme / simulation.macro_step_s apply).")
+        "package (SSP 1.0, e.g. written by `pcsim export-ssp`): it is then run with pcsim's "
+        "master, connections converted as the package says (units, linear "
+        "transformations), FMUs other than pcsim's built-in ones in a child process "
+        "(--fmu-process; only --set simulation.scheme / simulation.macro_step_s apply).")
     add_scenario_args(p)
     p.add_argument("--speed", type=float, default=None, metavar="KMH",
                    help="running speed in km/h (default: simulation.speed_kmh, 305)")
@@ -49,7 +51,7 @@ def cmd_run(args) -> dict:
         from orchestrator.cli.ssp import run_ssp_file, table_ssp_run
 
         args.table = table_ssp_run
-        return run_ssp_file(args.scenario, args.set_values)
+        return run_ssp_file(args.scenario, args.set_values, process=args.fmu_process)
 
     def scenario():
         sc = scenario_from_args(args)

@@ -55,9 +55,11 @@ def table_export_ssp(r: dict) -> str:
     return f"wrote {r['ssp']} from {r['scenario']}"
 
 
-def run_ssp_file(path: str, set_values: list[str]) -> dict:
+def run_ssp_file(path: str, set_values: list[str], *, process: str | None = None) -> dict:
     """`pcsim run FILE.ssp`: the package with pcsim's master. Of the scenario keys only
-    simulation.scheme (gauss-seidel or jacobi) and simulation.macro_step_s apply."""
+    simulation.scheme (gauss-seidel or jacobi) and simulation.macro_step_s apply;
+    ``process`` is --fmu-process (default "auto": a child process for any FMU but pcsim's
+    built-in ones)."""
     from orchestrator.cli.common import parse_set_args
     from orchestrator.interop.ssp import run_ssp
 
@@ -76,7 +78,7 @@ def run_ssp_file(path: str, set_values: list[str]) -> dict:
         bad.append(f"--set simulation.macro_step_s={step}: must be a step > 0 s")
     if bad:
         raise InputError(bad)
-    r = run_ssp(p, scheme=scheme, step_s=step)
+    r = run_ssp(p, scheme=scheme, step_s=step, process=process or "auto")
     r.pop("time_series")
     return r
 

@@ -169,6 +169,23 @@ def check_description(path: Path, *, need_state: bool = False) -> tuple[Any, lis
     return md, p
 
 
+def parameter_problems(path: Path, md, parameters: dict) -> list[str]:
+    """What is wrong with the start values ``parameters`` (variable name -> value) of the FMU
+    ``path`` with model description ``md``: unknown names, a non-integral value for an
+    Integer variable, a variable that is neither Real nor Integer."""
+    types = {v.name: v.type for v in md.modelVariables}
+    p = []
+    for k, val in parameters.items():
+        if k not in types:
+            p.append(f"{path}: parameter '{k}': no such variable")
+        elif types[k] == "Integer" and not float(val).is_integer():
+            p.append(f"{path}: parameter '{k}' = {val!r}: the variable is an Integer")
+        elif types[k] not in ("Real", "Integer"):
+            p.append(f"{path}: parameter '{k}': a {types[k]} variable (pcsim sets Real and "
+                     "Integer start values only)")
+    return p
+
+
 def check_fmu(path: Path, mapping: FmuMapping, parameters: dict[str, float], *,
               need_state: bool = False) -> tuple[Any, list[str]]:
     """All problems that would stop this FMU from working with this mapping: those of

@@ -7,6 +7,12 @@ steps the FMUs one after another in the given order, each reading its inputs fro
 ones before it just produced (pcsim's default: catenary first, then the pantograph with the
 force the catenary produced); ``jacobi`` steps them all from the same instant (what
 libcosim's fixed-step algorithm does).
+
+A connection may carry an affine conversion (``factor``, ``offset``: the input gets
+``factor * output + offset``, the SSP package's unit conversion and linear transformation
+composed). :func:`open_system_fmu` opens each FMU in this process or in a child process
+(:class:`~orchestrator.fmi.child.ChildSystemFMU`), which turns a crash of the FMU into a
+clean error.
 """
 
 from __future__ import annotations
@@ -19,17 +25,20 @@ import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.fmi.checked import CoSimFMU
-from orchestrator.fmi.checks import check_description
+from orchestrator.fmi.checks import check_description, parameter_problems
 
 
 @dataclass(frozen=True)
 class Connection:
-    """``src.var`` (an output) drives ``dst.var`` (an input) between steps."""
+    """``src.var`` (an output) drives ``dst.var`` (an input) between steps: the input is set
+    to ``factor * output + offset``."""
 
     src: str
     src_var: str
     dst: str
     dst_var: str
+    factor: float = 1.0
+    offset: float = 0.0
 
 
 class SystemFMU(CoSimFMU):
@@ -42,27 +51,27 @@ class SystemFMU(CoSimFMU):
     the same extraction, log capture and FMI error reports."""
 
     @classmethod
-    def open(cls, name: str, path: Path,
-             parameters: dict[str, float] | None = None) -> "SystemFMU":
+    def open(cls, name: str, path: Path, parameters: dict[str, float] | None = None, *,
+             unzip_dir: Path | None = None) -> "SystemFMU":
         """Check the FMU and load its library as component ``name`` (its FMI instance
         name); ``parameters`` (variable name -> value, FMU units) are set by :meth:`setup`
-        before initialisation, as an Integer where the variable is one.
+        before initialisation, as an Integer where the variable is one. ``unzip_dir``: as
+        for :meth:`CoSimFMU.open`.
 
         Raises
         ------
         InputError
-            With every problem found in the file, the archive and the parameter names.
+            With every problem found in the file, the archive and the parameters.
         """
         path = Path(path)
         params = dict(parameters or {})
         md, problems = check_description(path)
         if md is not None:
             types = {v.name: v.type for v in md.modelVariables}
-            problems += [f"{path}: parameter '{k}': no such variable" for k in params
-                         if k not in types]
+            problems += parameter_problems(path, md, params)
         if problems:
             raise InputError(problems)
-        self = cls.load(path, md, instance_name=name)
+        self = cls.load(path, md, instance_name=name, unzip_dir=unzip_dir)
         self.name = name
         self._reals = {k: float(v) for k, v in params.items() if types[k] != "Integer"}
         self._integers = {k: int(v) for k, v in params.items() if types[k] == "Integer"}
@@ -74,6 +83,28 @@ class SystemFMU(CoSimFMU):
         self.initialise(t0, self._reals, self._integers)
 
 
+SYSTEM_CALL_TIMEOUT_S = 120.0  # a generous bound: a catenary FMU's first step may compile
+
+
+def open_system_fmu(name: str, path: Path, parameters: dict[str, float] | None = None, *,
+                    process: str = "auto", call_timeout_s: float = SYSTEM_CALL_TIMEOUT_S):
+    """An FMU of a system as :meth:`SystemFMU.open` opens it, in this process
+    (``process = "in"``) or in a child process (``"child"``, where an abort or a segfault of
+    the FMU is a clean :class:`~orchestrator.fmi.errors.FmuError` and a call that does not
+    return within ``call_timeout_s`` kills it); ``"auto"``: in this process only for a file
+    byte-identical to one of pcsim's built-in FMUs
+    (:func:`~orchestrator.fmi.child.is_builtin_file`), a child process for any other."""
+    from orchestrator.fmi.child import PROCESS_MODES, ChildSystemFMU, is_builtin_file
+
+    if process not in PROCESS_MODES:
+        raise InputError(f"FMU process mode {process!r}; one of {', '.join(PROCESS_MODES)}")
+    if process == "auto":
+        process = "in" if is_builtin_file(path) else "child"
+    if process == "in":
+        return SystemFMU.open(name, path, parameters)
+    return ChildSystemFMU.open(name, path, parameters, call_timeout_s=call_timeout_s)
+
+
 def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, step_s: float,
                t_end_s: float, scheme: str = "gauss-seidel", order: list[str] | None = None,
                record: list[tuple[str, str]] = ()) -> dict[str, np.ndarray]:
@@ -83,11 +114,14 @@ def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, ste
         raise InputError(f"scheme must be gauss-seidel or jacobi, got {scheme!r}")
     order = list(order or fmus)
     n = int(round(t_end_s / step_s))
-    wires = {name: ([], [], []) for name in fmus}  # dst -> (src fmu, src vr, dst vr)
+    # dst -> (src fmu, src vr, dst vr, (factor, offset) or None)
+    wires = {name: ([], [], [], []) for name in fmus}
     for c in connections:
         wires[c.dst][0].append(c.src)
         wires[c.dst][1].append(fmus[c.src].value_reference(c.src_var))
         wires[c.dst][2].append(fmus[c.dst].value_reference(c.dst_var))
+        wires[c.dst][3].append(None if (c.factor, c.offset) == (1.0, 0.0)
+                               else (c.factor, c.offset))
     rec = [(f, fmus[f].value_reference(v)) for f, v in record]
     out = np.full((n + 1, 1 + len(rec)), np.nan)
 
@@ -96,11 +130,14 @@ def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, ste
         for i, (f, vr) in enumerate(rec):
             row[1 + i] = fmus[f].get_real([vr])[0]
 
+    def inputs(name):
+        srcs, svrs, _, conv = wires[name]
+        vals = [fmus[s].get_real([vr])[0] for s, vr in zip(srcs, svrs)]
+        return [v if c is None else c[0] * v + c[1] for v, c in zip(vals, conv)]
+
     def feed(name):
-        srcs, svrs, dvrs = wires[name]
-        if dvrs:
-            vals = [fmus[s].get_real([vr])[0] for s, vr in zip(srcs, svrs)]
-            fmus[name].set_real(dvrs, vals)
+        if wires[name][2]:
+            fmus[name].set_real(wires[name][2], inputs(name))
 
     t = 0.0
     snapshot(out[0])
@@ -108,8 +145,7 @@ def run_system(fmus: dict[str, SystemFMU], connections: list[Connection], *, ste
         t = k * step_s
         try:
             if scheme == "jacobi":
-                feeds = {name: [fmus[s].get_real([vr])[0] for s, vr in zip(*wires[name][:2])]
-                         for name in order}
+                feeds = {name: inputs(name) for name in order}
                 for name in order:
                     if feeds[name]:
                         fmus[name].set_real(wires[name][2], feeds[name])

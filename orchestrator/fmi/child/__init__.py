@@ -12,13 +12,18 @@ fixed-size binary records (:mod:`.protocol`), and turns a dead or silent child i
 ``pantograph.process`` chooses: ``"in"``, ``"child"``, or ``"auto"``: in-process for the
 built-in FMUs (our own code, checked by the test suite), a child process for any other FMU.
 The cost that decides this is measured by ``benchmarks/fmu_process.py`` (README).
+
+:class:`ChildSystemFMU` does the same for an FMU of an FMU system (``pcsim run FILE.ssp``),
+where the files come out of a package: there ``"auto"`` runs in this process only a file
+byte-identical to a built-in FMU (:func:`is_builtin_file`).
 """
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
-from orchestrator.fmi.child.parent import ChildFMU
+from orchestrator.fmi.child.parent import ChildFMU, ChildSystemFMU
 from orchestrator.scenario import FmuMapping
 
 PROCESS_MODES = ("auto", "in", "child")
@@ -30,6 +35,23 @@ def _builtin_paths() -> set[Path]:
 
     p = builtin_fmu_path()
     return {p.resolve(), *((p.parent / vendor.fmu_filename(k)).resolve() for k in vendor.KINDS)}
+
+
+def is_builtin_file(path: Path) -> bool:
+    """Whether ``path`` holds the same bytes as one of the built-in FMUs built so far (none
+    is built here)."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        mine = None
+        for p in _builtin_paths():
+            if p.is_file() and p.stat().st_size == size:
+                mine = mine or hashlib.sha256(path.read_bytes()).hexdigest()
+                if hashlib.sha256(p.read_bytes()).hexdigest() == mine:
+                    return True
+    except OSError:
+        return False
+    return False
 
 
 def resolve_process(mode: str, fmu_path: Path) -> str:
@@ -63,4 +85,5 @@ def open_fmu(path: Path, mapping: FmuMapping, parameters: dict[str, float], *,
                          instance_name=instance_name, call_timeout_s=call_timeout_s)
 
 
-__all__ = ["ChildFMU", "open_fmu", "resolve_process", "PROCESS_MODES"]
+__all__ = ["ChildFMU", "ChildSystemFMU", "is_builtin_file", "open_fmu", "resolve_process",
+           "PROCESS_MODES"]

@@ -61,11 +61,22 @@ def serve(rfd: int, wfd: int) -> int:
         return 0
     fmu = None
     try:
-        fmu = CoSimFMU.open(cfg["path"], FmuMapping(**cfg["mapping"]), cfg["parameters"],
-                            need_state=cfg["need_state"], instance_name=cfg["instance_name"],
-                            unzip_dir=cfg["unzip_dir"])
-        fmu.setup(cfg["t0_s"], cfg["static_force_N"], cfg["initial_position_m"])
-        z, v = fmu.head()
+        if cfg.get("system"):  # an FMU of an FMU system: no pantograph mapping, no head
+            from orchestrator.fmi.system import SystemFMU
+
+            fmu = SystemFMU.open(cfg["instance_name"], cfg["path"], cfg["parameters"],
+                                 unzip_dir=cfg["unzip_dir"])
+            fmu.setup(cfg["t0_s"])
+
+            def head() -> tuple[float, float]:
+                return 0.0, 0.0
+        else:
+            fmu = CoSimFMU.open(cfg["path"], FmuMapping(**cfg["mapping"]), cfg["parameters"],
+                                need_state=cfg["need_state"],
+                                instance_name=cfg["instance_name"], unzip_dir=cfg["unzip_dir"])
+            fmu.setup(cfg["t0_s"], cfg["static_force_N"], cfg["initial_position_m"])
+            head = fmu.head
+        z, v = head()
     except BaseException as exc:  # noqa: BLE001 - everything goes back to the parent
         reply_error(exc)
         if fmu is not None:
@@ -83,12 +94,12 @@ def serve(rfd: int, wfd: int) -> int:
                 if op == P.STEP_F:
                     fmu.set_contact_force(a)
                     fmu.do_step(b, c)
-                    reply(*fmu.head())
+                    reply(*head())
                 elif op == P.STEP:
                     fmu.do_step(b, c)
-                    reply(*fmu.head())
+                    reply(*head())
                 elif op == P.HEAD:
-                    reply(*fmu.head())
+                    reply(*head())
                 elif op == P.FORCE:
                     fmu.set_contact_force(a)
                     reply()

@@ -25,7 +25,13 @@ from typing import Any
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.fmi.archive import extract_fmu
-from orchestrator.fmi.checks import CheckedFile, check_fmu, describe_variable
+from orchestrator.fmi.checks import (
+    CheckedFile,
+    check_description,
+    check_fmu,
+    describe_variable,
+    parameter_problems,
+)
 from orchestrator.fmi.child import protocol as P
 from orchestrator.fmi.errors import FmuError
 from orchestrator.scenario import FmuMapping
@@ -67,11 +73,18 @@ class ChildFMU(CheckedFile):
         if problems:
             raise InputError(problems)
         self = cls.identified(path, md)
-        self._variables = [describe_variable(v) for v in md.modelVariables]
         # absolute: the child runs in its own folder
-        self._cfg = {"path": str(path.resolve()), "mapping": dataclasses.asdict(mapping),
-                     "parameters": dict(parameters), "need_state": need_state,
-                     "instance_name": instance_name}
+        return self._spawn(md, {"path": str(path.resolve()),
+                                "mapping": dataclasses.asdict(mapping),
+                                "parameters": dict(parameters), "need_state": need_state,
+                                "instance_name": instance_name}, call_timeout_s)
+
+    def _spawn(self, md, cfg: dict, call_timeout_s: float) -> "ChildFMU":
+        """Extract the checked FMU into a folder of this instance and start the child;
+        ``cfg`` goes to the child with the set-up message."""
+        path = self.path
+        self._variables = [describe_variable(v) for v in md.modelVariables]
+        self._cfg = cfg
         self._timeout = call_timeout_s if math.isfinite(call_timeout_s) else None
         self._proc: subprocess.Popen | None = None
         self._broken = False  # a call was cut short: the stream is out of step
@@ -209,11 +222,14 @@ class ChildFMU(CheckedFile):
     # ---------------------------------------------------------------- set-up
     def setup(self, t0_s: float, static_force_N: float, initial_position_m: float) -> None:
         """Instantiate and initialise the FMU in the child (see CoSimFMU.setup)."""
+        z, v = self._send_setup(t0_s, static_force_N=float(static_force_N),
+                                initial_position_m=float(initial_position_m))
+        self._head = (z, v)
+
+    def _send_setup(self, t0_s: float, **extra: float) -> tuple[float, float]:
         if self._proc is None or self._broken:
             raise PcsimError(f"{self.path.name}: setup() after close() or a failure")
-        cfg = dict(self._cfg, unzip_dir=str(self._unzip), t0_s=float(t0_s),
-                   static_force_N=float(static_force_N),
-                   initial_position_m=float(initial_position_m))
+        cfg = dict(self._cfg, unzip_dir=str(self._unzip), t0_s=float(t0_s), **extra)
         self._t = float(t0_s)
         try:
             P.write_all(self._w, P.encode_json(cfg))
@@ -221,7 +237,7 @@ class ChildFMU(CheckedFile):
             raise self._died("set-up", self._t) from None
         timeout = None if self._timeout is None else max(self._timeout, STARTUP_TIMEOUT_S)
         z, v, _ = self._wait_reply(P.OP_NAMES[P.SETUP], timeout)
-        self._head = (z, v)
+        return z, v
 
     # ---------------------------------------------------------------- PantographPort
     def set_contact_force(self, F_N: float) -> None:
@@ -339,3 +355,48 @@ class ChildFMU(CheckedFile):
     def __repr__(self) -> str:
         pid = self._proc.pid if getattr(self, "_proc", None) is not None else None
         return f"ChildFMU({self.path.name!r}, pid={pid})"
+
+
+class ChildSystemFMU(ChildFMU):
+    """An FMU of an FMU system served by a child process: the interface of
+    :class:`orchestrator.fmi.system.SystemFMU` (``value_reference``, ``setup(t0)``,
+    ``do_step``, ``set_real``/``get_real``, ``close``) with :class:`ChildFMU`'s handling of a
+    crash, a hang and the extraction folder."""
+
+    @classmethod
+    def open(cls, name: str, path: Path, parameters: dict[str, float] | None = None, *,
+             call_timeout_s: float = 10.0) -> "ChildSystemFMU":
+        """Check the FMU as :meth:`SystemFMU.open` does (nothing of it runs here), extract
+        it and start the child process.
+
+        Raises
+        ------
+        InputError
+            With every problem found in the file, the archive and the parameters.
+        """
+        path = Path(path)
+        params = dict(parameters or {})
+        md, problems = check_description(path)
+        if md is not None:
+            problems += parameter_problems(path, md, params)
+        if problems:
+            raise InputError(problems)
+        self = cls.identified(path, md)
+        self.name = name
+        self._vrs = {v.name: v.valueReference for v in md.modelVariables}
+        return self._spawn(md, {"system": True, "path": str(path.resolve()),
+                                "parameters": params, "instance_name": name},
+                           call_timeout_s)
+
+    def setup(self, t0: float) -> None:  # type: ignore[override]
+        """Instantiate and initialise at ``t0`` (s) with the parameters given to
+        :meth:`open`."""
+        self._send_setup(t0)
+
+    def value_reference(self, name: str) -> int:
+        """The value reference of the FMU variable ``name``."""
+        vr = self._vrs.get(name)
+        if vr is None:
+            raise InputError(f"{self.path}: no variable '{name}' (have: "
+                             f"{', '.join(self._vrs)})")
+        return vr
