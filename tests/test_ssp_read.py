@@ -361,3 +361,94 @@ def test_a_step_failure_is_a_pcsim_error_and_folders_go(tmp_path, c3dof_fmu, pri
     with pytest.raises(PcsimError, match="SIGABRT"):
         run_ssp(_package(tmp_path, c3dof_fmu, b_fmu=fault_c_abort, stop="0.3"))
     assert list(private_tmp.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- the full system
+
+@pytest.fixture(scope="module")
+def vendor_system(tmp_path_factory):
+    """The short paper study with the C pantograph in kN (scenarios/vendor_c3dof.toml): the
+    reference `pcsim run` statistics, and an exported package of the same system whose
+    pantograph side is still written in N (export needs scale 1), to be edited."""
+    from support.cosim import cosim
+    from support.paths import ROOT
+
+    from orchestrator.fmi.builtin import resolve_fmu
+    from orchestrator.interop.ssp import export_ssp
+    from orchestrator.results.stats import contact_statistics
+    from orchestrator.scenario import apply_overrides, load_scenario
+
+    short = {"catenary.element_length_m": 0.25, "catenary.n_spans": 5,
+             "simulation.eval_last_span": 4}
+    sc = apply_overrides(load_scenario(ROOT / "scenarios" / "vendor_c3dof.toml"), short)
+    setup, r = cosim(sc, fmu_path=resolve_fmu(sc))
+    ref = contact_statistics(r.col("t_s"), r.col("x_m"), r.col("contact_force_N"),
+                             setup.window_m, sc.output.lowpass_hz)
+    si = apply_overrides(sc, {"pantograph.mapping.contact_force_scale": 1.0,
+                              "pantograph.mapping.static_force_scale": 1.0})
+    d = tmp_path_factory.mktemp("vendor_ssp")
+    return ref, export_ssp(si, d / "si.ssp"), sc.pantograph.static_force_N, d
+
+
+def _kn_package(src: Path, dst: Path, static_N: float, how: str) -> Path:
+    """The package with the pantograph's force connector in kN and the force reaching it
+    converted by ``how``: "linear" (ssc:LinearTransformation factor 0.001, unit conversion
+    suppressed) or "units" (kN defined in ssd:Units, the static force given in N)."""
+    from xml.etree import ElementTree as ET
+
+    from orchestrator.interop.ssp import SSC_NS, SSD_NS, SSV_NS
+
+    for prefix, ns in (("ssd", SSD_NS), ("ssc", SSC_NS), ("ssv", SSV_NS)):
+        ET.register_namespace(prefix, ns)
+    q = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS}
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "SystemStructure.ssd":
+                root = ET.fromstring(data)
+                pan = root.find(".//ssd:Component[@name='pantograph']", q)
+                pan.find("ssd:Connectors/ssd:Connector[@name='panto.Fc_in']/ssc:Real",
+                         q).set("unit", "kN")
+                for prm in pan.iter(f"{{{SSV_NS}}}Parameter"):
+                    real = prm.find("ssv:Real", q)
+                    if prm.get("name") == "panto.Fc_in":
+                        real.set("value", repr(static_N / 1000.0))
+                    elif prm.get("name") == "panto.F_static":
+                        assert float(real.get("value")) == static_N  # written in N
+                        if how == "units":
+                            real.set("unit", "N")
+                        else:
+                            real.set("value", repr(static_N / 1000.0))
+                conn = root.find(".//ssd:Connection[@endConnector='panto.Fc_in']", q)
+                if how == "linear":
+                    conn.set("suppressUnitConversion", "true")
+                    conn.insert(0, ET.Element(f"{{{SSC_NS}}}LinearTransformation",
+                                              {"factor": "0.001"}))
+                else:
+                    u = ET.SubElement(root.find("ssd:Units", q), f"{{{SSC_NS}}}Unit",
+                                      {"name": "kN"})
+                    ET.SubElement(u, f"{{{SSC_NS}}}BaseUnit",
+                                  {"kg": "1", "m": "1", "s": "-2", "factor": "1000"})
+                data = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+            zout.writestr(item, data)
+    return dst
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["linear", "units"])
+def test_kn_pantograph_package_equals_pcsim_run(how, vendor_system):
+    """The C pantograph in kN behind a converting connection runs as `pcsim run` runs
+    scenarios/vendor_c3dof.toml (its mapping: 1000 N per kN), to round-off."""
+    from support.pinned import round_off_bound
+
+    from orchestrator.interop.ssp import run_ssp
+
+    ref, si, static_N, d = vendor_system
+    got = run_ssp(_kn_package(si, d / f"{how}.ssp", static_N, how), process="in")
+    for k in ("mean_N", "std_N", "max_N", "min_N"):
+        assert abs(got[k] - ref[k]) <= round_off_bound("ssp_statistics_N"), (k, got[k], ref[k])
+    # the package as exported, its connector in N on an FMU variable in kN, is refused
+    with pytest.raises(InputError, match=r"connection catenary.contact_force -> "
+                       r"pantograph.panto.Fc_in: connector 'pantograph.panto.Fc_in' is "
+                       r"declared in 'N', its FMU variable in 'kN'"):
+        run_ssp(si, process="in")

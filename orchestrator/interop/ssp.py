@@ -7,8 +7,13 @@ catenary, contact force back), each component's parameter values inline, the run
 as the default experiment, and pcsim's own settings (step, scheme, order of the sequential
 scheme, evaluation window) in an ``org.pcsim.run`` annotation that other tools ignore.
 
-:func:`read_ssp` reads such a package back into a :class:`SspSystem`, which
-``pcsim run FILE.ssp`` (:func:`run_ssp`) steps with :mod:`orchestrator.fmi.system`.
+:func:`read_ssp` reads such a package (or any SSP 1.0 package of FMU components) into a
+:class:`SspSystem`, which ``pcsim run FILE.ssp`` (:func:`run_ssp`) steps with
+:mod:`orchestrator.fmi.system`: each connection from the output to the input with the
+conversion the package implies (connector units through ``ssd:Units``, then an
+``ssc:LinearTransformation``), anything it cannot apply refused naming the connection; the
+package is untrusted input (archive checks, sources inside the package, FMUs checked before
+they run and, unless built-in, run in a child process; docs/interop.md).
 
 Connected variables must carry the same units on both sides: libcosim applies no unit
 conversion on connections (docs/references/fmi_notes.md), so a pantograph FMU whose mapped
@@ -586,7 +591,7 @@ def read_ssp(path: Path, workdir: Path) -> SspSystem:
         driven[ie, ic] = f"{oe}.{oc}"
         factor, offset = 1.0, 0.0
         if ov.type != "Real":
-            p.append(f"{what}: a {ov.type} connection; pcsim's master connects Real "
+            p.append(f"{what}: connects {ov.type} variables; pcsim's master connects Real "
                      "variables only")
             continue
         if not _boolean(c.get("suppressUnitConversion")) and ou and iu and ou != iu:
