@@ -241,5 +241,5 @@ def test_read_ssp_refuses_escaping_members(tmp_path):
     with zipfile.ZipFile(bad, "w") as zf:
         zf.writestr("SystemStructure.ssd", "<x/>")
         zf.writestr("../evil.txt", "x")
-    with pytest.raises(InputError, match="outside the extraction folder"):
+    with pytest.raises(InputError, match="outside the folder the SSP package is extracted to"):
         read_ssp(bad, tmp_path / "out")
