@@ -208,7 +208,8 @@ def test_ssp_package_structure(ssp_file):
     with tempfile.TemporaryDirectory() as tmp:
         sysd = read_ssp(ssp_file, tmp)
     assert {c.name for c in sysd.components} == {"pantograph", "catenary"}
-    assert set(sysd.connections) == set(SSP_CONNECTIONS)
+    assert {(c.src, c.src_var, c.dst, c.dst_var) for c in sysd.connections} == set(CONNECTIONS)
+    assert all((c.factor, c.offset) == (1.0, 0.0) for c in sysd.connections)
     assert sysd.settings["schemes"] == ["jacobi-held"]
     import xml.etree.ElementTree as ET
     root = ET.fromstring(zipfile.ZipFile(ssp_file).read("SystemStructure.ssd"))
@@ -290,7 +291,7 @@ def test_read_ssp_refuses_escaping_members(tmp_path):
     with zipfile.ZipFile(bad, "w") as zf:
         zf.writestr("SystemStructure.ssd", "<x/>")
         zf.writestr("../evil.txt", "x")
-    with pytest.raises(InputError, match="outside the extraction folder"):
+    with pytest.raises(InputError, match="outside the folder the SSP package is extracted to"):
         read_ssp(bad, tmp_path / "out")
 
 
