@@ -33,18 +33,9 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_ssp_compare, table=table_ssp_compare)
 
 
-def _require_pyssp() -> None:
-    try:
-        import pyssp_standard  # noqa: F401
-    except ImportError:
-        raise InputError("export-ssp needs pyssp-standard: pip install 'pcsim[interop]'") \
-            from None
-
-
 def cmd_export_ssp(args) -> dict:
     from orchestrator.interop.ssp import export_ssp
 
-    _require_pyssp()
     check_speed(args.speed)
     sc = scenario_from_args(args)
     path = export_ssp(sc, Path(args.out), speed_kmh=args.speed)
