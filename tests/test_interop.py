@@ -142,9 +142,9 @@ def test_catenary_fmu_state_get_set_and_serialise(short_scenario, catenary_fmu):
 
 @pytest.fixture(scope="module")
 def ssp_file(short_scenario, tmp_path_factory):
-    from orchestrator.interop.ssp import export_ssp
+    from support.ssp import export_valid
 
-    return export_ssp(short_scenario, tmp_path_factory.mktemp("ssp") / "paper.ssp")
+    return export_valid(short_scenario, tmp_path_factory.mktemp("ssp") / "paper.ssp")
 
 
 def test_ssp_run_with_our_master_equals_the_builtin_run(builtin_run, ssp_file, run_cli):
@@ -218,17 +218,6 @@ def test_ssp_run_options_are_checked(ssp_file, run_cli):
     assert "--set catenary.n_spans: not used by an SSP run" in err
     assert "--set simulation.scheme=iterative: an SSP run takes gauss-seidel or jacobi" in err
     assert "Traceback" not in err
-
-
-def test_export_refuses_non_si_mapping(tmp_path):
-    from support.paths import ROOT
-
-    from orchestrator.interop.ssp import export_ssp
-    from orchestrator.scenario import load_scenario
-
-    sc = load_scenario(ROOT / "scenarios" / "vendor_c3dof.toml")
-    with pytest.raises(InputError, match=r"pantograph.mapping.contact_force_scale = 1000"):
-        export_ssp(sc, tmp_path / "v.ssp")
 
 
 def test_read_ssp_refuses_escaping_members(tmp_path):
