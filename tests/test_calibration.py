@@ -130,6 +130,102 @@ def test_cli_bad_folder_exits_2_without_traceback(tmp_path, capsys):
     assert "a.csv: row 7, column contact_force_N" in err and "Traceback" not in err
 
 
+def test_forces_in_kilonewtons_are_refused_with_the_mean_that_gave_it_away(tmp_path):
+    t, x, F = series()  # mean 145 N: a pantograph's contact force
+    d = write_folder(tmp_path / "m", {"a.csv": (305.0, t, x, F / 1000.0)})
+    with pytest.raises(InputError) as e:
+        load_measured(d, 500.0, 120.0)
+    text = "\n".join(e.value.problems)
+    mean_kn = float(np.mean(F / 1000.0))
+    assert f"mean contact force {mean_kn:.4g} N" in text and "kN" in text, text
+    assert "a.csv: column contact_force_N" in text
+    # statistics given in kN too
+    (d / "runs.toml").write_text('[[run]]\nspeed_kmh = 305.0\nstatistics = {mean_N = 0.1458, '
+                                 'std_N = 0.0395}\n')
+    with pytest.raises(InputError, match="statistics.mean_N: mean contact force 0.1458 N"):
+        load_measured(d, 500.0, 120.0)
+    # in newtons both load; without the static force nothing is checked
+    write_folder(tmp_path / "m", {"a.csv": (305.0, t, x, F)})
+    assert load_measured(d, 500.0, 120.0).runs[0].is_series
+    write_folder(tmp_path / "m", {"a.csv": (305.0, t, x, F / 1000.0)})
+    assert load_measured(d, 500.0).runs[0].is_series
+
+
+def test_files_outside_the_data_folder_are_refused_without_being_read(tmp_path, monkeypatch):
+    secret = tmp_path / "secret.csv"
+    secret.write_text("SECRET-FIRST-LINE\n")
+    d = tmp_path / "a" / "b" / "m"
+    t, x, F = series()
+    write_folder(d, {"ok.csv": (305.0, t, x, F)})
+    (d / "link.csv").symlink_to(secret)  # a link inside the folder that leads out of it
+    names = ["/etc/passwd", "../../../../etc/passwd", "../../../secret.csv", "link.csv"]
+    (d / "runs.toml").write_text('scenario = "../../../secret.csv"\n' + "".join(
+        f'[[run]]\nfile = "{n}"\nspeed_kmh = 305.0\n' for n in names))
+    opened = []
+    real_open = Path.open
+
+    def spy(self, *a, **k):
+        opened.append(self.resolve())
+        return real_open(self, *a, **k)
+
+    monkeypatch.setattr(Path, "open", spy)
+    with pytest.raises(InputError) as e:
+        load_measured(d, 500.0, 145.0)
+    text = "\n".join(e.value.problems)
+    for i, n in enumerate(names, 1):
+        assert f"run {i}: file: {n!r} lies outside the data folder" in text, text
+    assert "scenario: '../../../secret.csv' lies outside the data folder" in text
+    assert "SECRET" not in text and "root:" not in text
+    assert secret.resolve() not in opened and Path("/etc/passwd") not in opened, opened
+
+
+def test_cli_refuses_a_scenario_outside_the_folder_and_a_binary_runs_toml(tmp_path, capsys):
+    from orchestrator.cli.app import main
+
+    d = tmp_path / "m"
+    d.mkdir()
+    (d / "runs.toml").write_text('scenario = "/etc/passwd"\n[[run]]\nfile = "a.csv"\n'
+                                 'speed_kmh = 305.0\n')
+    assert main(["calibrate", str(d), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "scenario: '/etc/passwd' lies outside the data folder" in err
+    assert "Traceback" not in err and "root:" not in err
+    (d / "runs.toml").write_bytes(bytes(range(256)) * 4)
+    assert main(["calibrate", str(d), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "runs.toml: not a text (TOML) file" in err and "Traceback" not in err
+    (d / "runs.toml").write_bytes(b"[[run]]\x00\x00\x00")
+    with pytest.raises(InputError, match="runs.toml: not a text \\(TOML\\) file"):
+        load_measured(d)
+
+
+def test_a_csv_with_a_byte_order_mark_is_read(tmp_path):
+    t, x, F = series()
+    text = "time_s,position_m,contact_force_N\n" + "".join(
+        f"{a:.5f},{b:.5f},{c:.4f}\n" for a, b, c in zip(t, x, F))
+    d = write_folder(tmp_path / "m", {"a.csv": (305.0, "\ufeff" + text)})  # as Excel saves
+    assert (d / "a.csv").read_bytes()[:3] == b"\xef\xbb\xbf"
+    (r,) = load_measured(d, 500.0, 145.0).runs
+    assert r.t_s[0] == pytest.approx(t[0], abs=1e-5) and len(r.t_s) == len(t)
+    # and a BOM on runs.toml too
+    (d / "runs.toml").write_bytes(b"\xef\xbb\xbf" + (d / "runs.toml").read_bytes())
+    assert load_measured(d, 500.0, 145.0).runs[0].is_series
+
+
+def test_cross_correlation_by_fft_equals_one_dot_product_per_lag():
+    from orchestrator.workflows.calibration.diagnosis import cross_correlation
+
+    rng = np.random.default_rng(4)
+    n, L = 3001, 60
+    m = rng.standard_normal(n)
+    s = np.roll(m, -13) + 0.3 * rng.standard_normal(n)  # s[i] = m[i + 13]: c peaks at k = 13
+    lags, c = cross_correlation(m, s, L)
+    ref = [sum(m[i + k] * s[i] for i in range(max(0, -k), min(n, n - k))) / (n - abs(k))
+           for k in lags]
+    assert np.allclose(c, ref, rtol=0, atol=1e-12)
+    assert lags[np.argmax(c)] == 13
+
+
 # ---------------------------------------------------------------------------- residual
 
 def _record(v_kmh=305.0, H=1e-3, x_end=260.0, settle=0.5, ramp=0.5, lag=0.0):

@@ -38,22 +38,28 @@ def cmd_calibrate(args) -> dict:
     from orchestrator.cli.common import scenario_from_args
     from orchestrator.fmi.builtin import resolve_fmu
     from orchestrator.workflows.calibration.calibrate import calibrate
-    from orchestrator.workflows.calibration.measured import load_measured, read_index
+    from orchestrator.workflows.calibration.measured import inside, load_measured, read_index
 
     folder = Path(args.measured)
     index, _ = read_index(folder)
     scen = args.scenario
     if scen is None and isinstance(index.get("scenario"), str):
-        scen = str(folder / index["scenario"])
-        if not Path(scen).is_file():
-            raise InputError(f"{folder / 'runs.toml'}: scenario: no file at {scen}")
+        name = index["scenario"]
+        path = inside(folder, name)
+        if path is None:  # refused before anything is read
+            raise InputError(f"{folder / 'runs.toml'}: scenario: {name!r} lies outside the "
+                             "data folder; files must stay inside it (give --scenario for a "
+                             "scenario elsewhere)")
+        if not path.is_file():
+            raise InputError(f"{folder / 'runs.toml'}: scenario: no file at {folder / name}")
+        scen = str(folder / name)
     args.scenario = scen
     sc = scenario_from_args(args)
-    data = load_measured(folder, sc.catenary.length_m)
+    data = load_measured(folder, sc.catenary.length_m, sc.pantograph.static_force_N)
     fmu = resolve_fmu(sc, args.fmu)
     out = Path(args.out) if args.out else Path(f"calibration-{folder.resolve().name}")
-    say = (lambda m: None) if args.json else (lambda m: print(m, file=sys.stderr,
-                                                              flush=True))
+    # progress goes to stderr also with --json (stdout then holds the JSON alone)
+    say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
     return calibrate(data, sc, fmu, out, say)
 
 

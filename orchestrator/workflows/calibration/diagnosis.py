@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 from scipy.optimize import minimize_scalar
-from scipy.signal import welch
+from scipy.signal import correlate, welch
 
 from orchestrator.workflows.calibration.measured import MeasuredRun
 from orchestrator.workflows.calibration.residual import Aligned
@@ -31,6 +31,18 @@ def _feature(key: str, name: str, value, unit: str, points_to: str, detail: str 
             "detail": detail}
 
 
+def cross_correlation(m: np.ndarray, s: np.ndarray, max_lag: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """(lags k = -max_lag..max_lag, c_k) with ``c_k = sum_i m[i + k] s[i] / (n - |k|)``,
+    the mean product of ``m`` shifted by k samples against ``s``. By FFT
+    (``scipy.signal.correlate(method="fft")``): O(n log n) for every lag at once, where one
+    dot product per lag costs O(n * max_lag), hours on a record of millions of rows."""
+    n = len(m)
+    full = correlate(m, s, mode="full", method="fft")  # full[k + n - 1] = sum m[i+k] s[i]
+    lags = np.arange(-max_lag, max_lag + 1)
+    return lags, full[lags + n - 1] / (n - np.abs(lags))
+
+
 def lag_s(a: Aligned, max_lag_s: float = 0.2) -> float:
     """Lag of the measurement behind the model (s): the sample where their
     cross-correlation peaks, refined to the shift that matches best in least squares
@@ -38,11 +50,7 @@ def lag_s(a: Aligned, max_lag_s: float = 0.2) -> float:
     dt = float(np.median(np.diff(a.t_s)))
     m = a.measured_N - np.mean(a.measured_N)
     s = a.model_N - np.mean(a.model_N)
-    n = len(m)
-    L = min(int(max_lag_s / dt), n // 4)
-    lags = np.arange(-L, L + 1)
-    c = np.array([np.dot(m[max(k, 0):n + min(k, 0)], s[max(-k, 0):n - max(k, 0)]) /
-                  (n - abs(k)) for k in lags])
+    lags, c = cross_correlation(m, s, min(int(max_lag_s / dt), len(m) // 4))
     i = int(np.argmax(c))
     # refine between samples: the shift of the model that best matches in least squares
     # (the correlation peak of a few low-frequency components is too broad to interpolate)
@@ -177,4 +185,5 @@ def evidence_for(keys: tuple[str, ...], diag: dict) -> str:
     return "; ".join(out)
 
 
-__all__ = ["diagnose", "lag_s", "periodic_amplitude", "spectral_peaks", "evidence_for"]
+__all__ = ["diagnose", "lag_s", "cross_correlation", "periodic_amplitude", "spectral_peaks",
+           "evidence_for"]

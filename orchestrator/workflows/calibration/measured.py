@@ -79,19 +79,56 @@ def read_index(folder: Path) -> tuple[dict, list[str]]:
         raise InputError(f"{folder}: not a folder (a measured-data folder holds runs.toml "
                          "and the CSV files)")
     try:
-        data = tomllib.loads(idx.read_text())
+        raw = idx.read_bytes()
     except OSError as exc:
         raise InputError(f"{idx}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{idx}: not a text (TOML) file: byte {exc.start} is not UTF-8"
+                         ) from None
+    if "\x00" in text:
+        raise InputError(f"{idx}: not a text (TOML) file: it holds NUL bytes") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{idx}: not valid TOML: {exc}") from None
     return data, []
 
 
-def load_measured(folder: Path | str, line_length_m: float | None = None) -> MeasuredData:
+def inside(folder: Path, name: str) -> Path | None:
+    """``folder / name`` if that file lies inside ``folder`` (after resolving ``..`` and
+    symbolic links), else None. Nothing is opened: a name that leaves the folder is refused
+    before it is read, so its content can never show up in an error."""
+    root = Path(folder).resolve()
+    p = Path(name)
+    if p.is_absolute() or "\x00" in name:
+        return None
+    q = (root / p).resolve()
+    return q if q == root or root in q.parents else None
+
+
+def check_force_magnitude(mean_N: float, static_force_N: float) -> str:
+    """'' when a record's mean contact force is of the pantograph's order, else the
+    problem: a mean below a tenth or above ten times the static force (forces in kN, or in
+    mN, or the wrong column) would "fit" any effect to an absurd size."""
+    lo, hi = 0.1 * static_force_N, 10.0 * static_force_N
+    if lo <= mean_N <= hi:
+        return ""
+    hint = (" (forces in kN? they must be in newtons)" if 0 < abs(mean_N) < lo else "")
+    return (f"mean contact force {mean_N:.4g} N, expected {lo:.3g} to {hi:.3g} N (a tenth "
+            f"to ten times the scenario's static force {static_force_N:g} N){hint}")
+
+
+def load_measured(folder: Path | str, line_length_m: float | None = None,
+                  static_force_N: float | None = None) -> MeasuredData:
     """Load and check a measured-data folder.
 
     ``line_length_m``: the modelled line's length; positions outside ``[0, line_length_m]``
-    are errors (None: not checked, e.g. before the scenario is known).
+    are errors (None: not checked, e.g. before the scenario is known). ``static_force_N``:
+    the pantograph's static force; a record whose mean contact force is not within a tenth
+    to ten times it is refused (:func:`check_force_magnitude`; None: not checked).
+    Every file named must lie inside ``folder`` (:func:`inside`).
     """
     folder = Path(folder)
     data, problems = read_index(folder)
@@ -105,7 +142,11 @@ def load_measured(folder: Path | str, line_length_m: float | None = None) -> Mea
         if not isinstance(scen, str):
             problems.append(f"{idx}: scenario: expected a file name, got {scen!r}")
         else:
-            scen_path = folder / scen
+            scen_path = inside(folder, scen)
+            if scen_path is None:
+                problems.append(f"{idx}: scenario: {scen!r} lies outside the data folder; "
+                                "files must stay inside it (give --scenario for a scenario "
+                                "elsewhere)")
     runs_raw = data.get("run")
     if not isinstance(runs_raw, list) or not runs_raw:
         problems.append(f"{idx}: run: no [[run]] tables (each names a CSV file or gives "
@@ -151,6 +192,11 @@ def load_measured(folder: Path | str, line_length_m: float | None = None) -> Mea
                 if k not in st:
                     problems.append(f"{where}: statistics.{k}: required key is missing")
                     bad = True
+            if not bad and static_force_N is not None and _num(st.get("mean_N")):
+                why = check_force_magnitude(float(st["mean_N"]), static_force_N)
+                if why:
+                    problems.append(f"{where}: statistics.mean_N: {why}")
+                    bad = True
             if not bad and v is not None:
                 runs.append(MeasuredRun(label=f"statistics@{v:g} km/h", speed_kmh=float(v),
                                         lowpass_hz=float(lp),
@@ -160,8 +206,18 @@ def load_measured(folder: Path | str, line_length_m: float | None = None) -> Mea
         if not isinstance(f, str):
             problems.append(f"{where}: file: expected a file name, got {f!r}")
             continue
-        run, probs = _read_series(folder / f, f, v, float(lp), line_length_m)
+        path = inside(folder, f)
+        if path is None:
+            problems.append(f"{where}: file: {f!r} lies outside the data folder; the CSV "
+                            "files must be inside it (nothing was read)")
+            continue
+        run, probs = _read_series(path, f, v, float(lp), line_length_m)
         problems += probs
+        if run is not None and static_force_N is not None:
+            why = check_force_magnitude(float(np.mean(run.force_N)), static_force_N)
+            if why:
+                problems.append(f"{path}: column contact_force_N: {why}")
+                run = None
         if run is not None:
             runs.append(run)
     if problems:
@@ -187,7 +243,8 @@ def _read_series(path: Path, name: str, speed_kmh: float | None, lowpass_hz: flo
                  line_length_m: float | None) -> tuple[MeasuredRun | None, list[str]]:
     """Read one CSV; returns the run (None when it has problems) and its problems."""
     try:
-        with path.open(newline="") as fh:
+        # utf-8-sig: a spreadsheet's byte-order mark is not part of the first column's name
+        with path.open(newline="", encoding="utf-8-sig") as fh:
             rows = list(csv.reader(fh))
     except OSError as exc:
         return None, [f"{path}: cannot read ({exc.strerror})"]
@@ -255,4 +312,5 @@ def _read_series(path: Path, name: str, speed_kmh: float | None, lowpass_hz: flo
                        t_s=t, x_m=x, force_N=F), []
 
 
-__all__ = ["MeasuredRun", "MeasuredData", "load_measured", "COLUMNS", "STAT_KEYS"]
+__all__ = ["MeasuredRun", "MeasuredData", "load_measured", "read_index", "inside",
+           "check_force_magnitude", "COLUMNS", "STAT_KEYS"]
