@@ -40,7 +40,11 @@ def calibrate(data: MeasuredData, sc: Scenario, fmu_path: Path, out_dir: Path,
     effects = []
     if fit:
         for k in fit["kept"]:
+            u = k.uncertainty
             effects.append({"name": k.spec.name, "parameters": k.spec.params(k.theta, k.base),
+                            "interval": u.get("interval"), "at_bound": u.get("at_bound"),
+                            "interval_jacobian": u.get("interval_jacobian"),
+                            "interval_bootstrap": u.get("interval_bootstrap"),
                             "evidence": k.evidence,
                             "error_reduction_pct": k.error_reduction_pct})
     stats_runs = [statistics_run(sim, r, len({q.speed_kmh for q in data.runs}), active)
@@ -73,7 +77,16 @@ def calibrate(data: MeasuredData, sc: Scenario, fmu_path: Path, out_dir: Path,
         "error_after": {"rms_N": fit["rms_after_N"] if fit else None},
         "held_out": {"rms_before_N": fit["held_out_before_N"] if fit else None,
                      "rms_after_N": fit["held_out_after_N"] if fit else None,
-                     "folds": fit["folds"] if fit else "none (no time series)"},
+                     "folds": fit["folds"] if fit else "none (no time series)",
+                     "per_fold_after_N": dict(zip(fit["fold_labels"],
+                                                  fit["held_out_folds_after_N"]))
+                     if fit else {}},
+        "noise_floor_N": fit["unexplained"]["noise_floor_N"] if fit else None,
+        "unexplained_rms_N": fit["unexplained"]["unexplained_rms_N"] if fit else None,
+        "unexplained_signature": ({**fit["unexplained"]["signature"],
+                                   "sentence": fit["unexplained"]["sentence"]}
+                                  if fit else None),
+        "correlations": fit["correlations"] if fit else [],
         "runs": runs_out,
         "scenario_out": str(scen_out),
         "scenario": sc.source, "measured": str(data.folder),
@@ -83,7 +96,8 @@ def calibrate(data: MeasuredData, sc: Scenario, fmu_path: Path, out_dir: Path,
         "cannot_try": fit["untried"] if fit else [],
         "screening": fit["screening"] if fit else [],
         "diagnosis": {"features": fit["diagnosis"]["features"],
-                      "per_run": fit["diagnosis"]["per_run"]} if fit else None,
+                      "per_run": fit["diagnosis"]["per_run"],
+                      "spatial_peaks": fit["diagnosis"]["spatial_peaks"]} if fit else None,
         "statistics_runs": stats_runs,
         "mean_vs_speed": mean_rows,
         "simulations": sim.n_runs,

@@ -99,6 +99,49 @@ def spectral_peaks(a: Aligned, band_hz: float, n: int = 3) -> list[tuple[float, 
     return out[:n]
 
 
+def spatial_peaks(per_run: list[dict], span_m: float, n_droppers: int,
+                  tol: float = 0.06) -> tuple[list[dict], set[tuple[int, int]]]:
+    """Spectral peaks that are one wavelength, not one frequency: a peak at f1 at speed v1
+    and at f2 at v2 with v1/f1 = v2/f2 (within ``tol``) while f1 and f2 themselves differ by
+    more than ``tol``, so a fixed frequency cannot explain both. A feature of the line (a
+    height error, a dropper pattern) sits at the same place at every speed; a pantograph
+    mode at the same frequency.
+
+    ``per_run``: diagnose's rows (``speed_kmh``, ``spectral_peaks``). Returns the wavelength
+    groups (``wavelength_m``, ``peaks`` as (speed, Hz), ``of_span``: the span over it) and
+    the (run, peak) indices they take, which are then not read as frequencies."""
+    pts = [(i, j, p["speed_kmh"] / 3.6, q["frequency_hz"], q["ratio"])
+           for i, p in enumerate(per_run) for j, q in enumerate(p["spectral_peaks"])]
+    groups, used = [], set()
+    for i, j, v, f, q in sorted(pts, key=lambda t: -t[4]):
+        if (i, j) in used:
+            continue
+        lam = v / f
+        members = [(i, j, v, f)]
+        for i2, j2, v2, f2, _ in pts:
+            if i2 == i or (i2, j2) in used or any(m[0] == i2 for m in members):
+                continue
+            if abs((v2 / f2) / lam - 1) < tol and abs(f2 / f - 1) > tol:
+                members.append((i2, j2, v2, f2))
+        if len(members) >= 2:
+            lam_m = float(np.mean([m[2] / m[3] for m in members]))
+            used |= {(m[0], m[1]) for m in members}
+            groups.append({"wavelength_m": lam_m, "of_span": span_m / lam_m,
+                           "peaks": [(m[2] * 3.6, m[3]) for m in members]})
+    return groups, used
+
+
+def _lambda_name(lam: float, span_m: float, n_droppers: int) -> str:
+    """'span / 2', 'the dropper spacing', ... when lam is a simple fraction of the span."""
+    k = span_m / lam
+    if abs(k - round(k)) < 0.06 * k and round(k) >= 1:
+        n = int(round(k))
+        return "the span" if n == 1 else f"span / {n}"
+    if abs(lam / (span_m / max(n_droppers, 1)) - 1) < 0.06:
+        return "the dropper spacing"
+    return f"{k:.2f} per span"
+
+
 def diagnose(pairs: list[tuple[MeasuredRun, Aligned]], span_m: float,
              n_droppers: int) -> dict:
     """The features over all time-series runs: ``{"features": [...], "per_run": [...],
@@ -156,11 +199,31 @@ def diagnose(pairs: list[tuple[MeasuredRun, Aligned]], span_m: float,
                           "wire_irregularity",
         f"{lam_d:g} m; share of residual variance " + ", ".join(
             f"{p['dropper_share_pct']:.0f} %" for p in per_run)))
-    best = max(all_peaks, key=lambda p: p[1]) if all_peaks else None
+    # a peak is first tested as a wavelength (the same at every speed), and only the peaks
+    # that are not one are read as frequencies (a mode)
+    groups, used = spatial_peaks(per_run, span_m, n_droppers)
+    for g in groups:
+        g["what"] = _lambda_name(g["wavelength_m"], span_m, n_droppers)
+    temporal = [(q["frequency_hz"], q["ratio"]) for i, p in enumerate(per_run)
+                for j, q in enumerate(p["spectral_peaks"]) if (i, j) not in used]
+    if groups:
+        g = groups[0]
+        feats.append(_feature(
+            "spatial_peak", "spectral peak that is one wavelength at every speed",
+            g["wavelength_m"], "m", "wire_irregularity",
+            ", ".join(f"{f:.2f} Hz at {v:g} km/h" for v, f in g["peaks"])
+            + f": one wavelength {g['wavelength_m']:.1f} m ({g['what']}), a feature of the "
+            "line, not a frequency"))
+    elif len(per_run) < 2 and all_peaks:
+        feats.append(_feature("spatial_peak", "spectral peak that is one wavelength at "
+                              "every speed", None, "m", "wire_irregularity",
+                              "one speed: a wavelength cannot be told from a frequency"))
+    best = max(temporal, key=lambda p: p[1]) if temporal else None
     feats.append(_feature("spectral_peak", "spectral peak the model lacks",
                           best[0] if best else None, "Hz", "head_mode",
                           f"measured/model PSD ratio {best[1]:.1f}" if best
-                          else "none above twice the model's PSD"))
+                          else ("none but the wavelength(s) above" if groups
+                                else "none above twice the model's PSD")))
     feats.append(_feature("velocity_sign", "dependence on the sign of the head velocity",
                           float(np.mean([p["velocity_sign_difference_N"] for p in per_run])),
                           "N", "frame_friction",
@@ -171,7 +234,8 @@ def diagnose(pairs: list[tuple[MeasuredRun, Aligned]], span_m: float,
     feats.append(_feature("magnitude", "dependence on amplitude (magnitude)", float(np.mean(
         [p["magnitude_slope"] for p in per_run])), "-", "head_stiffness_nonlinear",
         "slope of the residual against the magnitude of that deviation"))
-    return {"features": feats, "per_run": per_run, "peak_hz": best[0] if best else None}
+    return {"features": feats, "per_run": per_run, "peak_hz": best[0] if best else None,
+            "spatial_peaks": groups}
 
 
 def evidence_for(keys: tuple[str, ...], diag: dict) -> str:
@@ -186,4 +250,4 @@ def evidence_for(keys: tuple[str, ...], diag: dict) -> str:
 
 
 __all__ = ["diagnose", "lag_s", "cross_correlation", "periodic_amplitude", "spectral_peaks",
-           "evidence_for"]
+           "spatial_peaks", "evidence_for"]

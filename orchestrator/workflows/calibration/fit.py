@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares, lsq_linear
@@ -55,6 +55,7 @@ class Kept:
     base: dict[str, float]
     evidence: str
     error_reduction_pct: float
+    uncertainty: dict = field(default_factory=dict)  # uncertainty.assess's entry
 
 
 @dataclass
@@ -72,6 +73,12 @@ class Problem:
         off = active.get("time_offset", {}).get("offset_s", 0.0)
         return [align(self.sim.run(r.speed_kmh, x_end_for(r), active), r, off)
                 for r in self.runs]
+
+    def completed(self, active) -> bool:
+        """Whether every run with these effects completed (none diverged)."""
+        active = {k: v for k, v in active.items() if v[MAGNITUDE[k]] != 0.0}
+        return all(getattr(self.sim.run(r.speed_kmh, x_end_for(r), active), "completed", True)
+                   for r in self.runs)
 
     def residual(self, active) -> np.ndarray:
         return np.concatenate([a.residual_N for a in self.aligned(active)])
@@ -102,14 +109,29 @@ def make_folds(aligned: list[Aligned]) -> list[tuple[int, np.ndarray]]:
     return [(0, first), (0, ~first)]
 
 
-def noise_gain(runs: list[MeasuredRun]) -> float:
-    """Relative held-out RMS reduction that counts as clearly more than the noise."""
+def n_effective(runs: list[MeasuredRun]) -> float:
+    """The records' independent samples: sum of 2 x band x duration."""
     n_eff = 0.0
     for r in runs:
         fs = r.sampling_hz
         band = r.lowpass_hz if 0 < r.lowpass_hz < fs / 2 else fs / 2
         n_eff += 2.0 * band * float(r.t_s[-1] - r.t_s[0])
-    return max(MIN_GAIN, 2.0 / math.sqrt(2.0 * max(n_eff, 1.0)))
+    return n_eff
+
+
+def noise_gain(runs: list[MeasuredRun]) -> float:
+    """Relative held-out RMS reduction that counts as clearly more than the noise."""
+    return max(MIN_GAIN, 2.0 / math.sqrt(2.0 * max(n_effective(runs), 1.0)))
+
+
+def fold_labels(runs: list[MeasuredRun]) -> list[str]:
+    if len(runs) >= 2:
+        return [f"{r.label} ({r.speed_kmh:g} km/h)" for r in runs]
+    return [f"{runs[0].label}, first half", f"{runs[0].label}, second half"]
+
+
+def fold_rms(r: np.ndarray, masks: list[np.ndarray]) -> list[float]:
+    return [float(np.sqrt(np.mean(r[m] ** 2))) for m in masks]
 
 
 # ---------------------------------------------------------------------------- parameters
@@ -129,7 +151,9 @@ def _base(spec: EffectSpec, span_m: float, n_droppers: int) -> dict[str, float]:
 
     d = {f.name: f.default for f in fields(spec.section)}
     if spec.name == "wire_irregularity":
-        d["wavelength_m"] = wavelength_of(spec, span_m, n_droppers)
+        d["wavelength_m"] = (float(spec.variant.split()[1])
+                             if spec.variant.startswith("wavelength ")
+                             else wavelength_of(spec, span_m, n_droppers))
         d.pop("amplitude_m")
         d.pop("phase_rad")
     else:
@@ -275,20 +299,23 @@ def fit_joint(prob: Problem, items: list[tuple[EffectSpec, np.ndarray, dict]],
 
 
 def held_out(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray,
-             masks: list[np.ndarray]) -> tuple[float, list[np.ndarray]]:
+             masks: list[np.ndarray]) -> tuple[float, list[float], bool]:
     """Held-out RMS: per fold, u moved by a Gauss-Newton step on the training rows, then
-    the held-out fold re-simulated."""
+    the held-out fold re-simulated. Returns (pooled RMS, each fold's RMS, whether any of
+    these runs diverged)."""
     r = prob.residual(stack.active(u))
-    ss, n, us = 0.0, 0, []
+    diverged = not prob.completed(stack.active(u))
+    ss, n, per = 0.0, 0, []
     for m in masks:
         tr = ~m
         step = lsq_linear(J[tr], -r[tr], bounds=(stack.lo - u, stack.hi - u)).x
         u_i = u + step
-        us.append(u_i)
         r_i = prob.residual(stack.active(u_i))
+        diverged = diverged or not prob.completed(stack.active(u_i))
         ss += float(np.sum(r_i[m] ** 2))
         n += int(m.sum())
-    return math.sqrt(ss / n), us
+        per.append(float(np.sqrt(np.mean(r_i[m] ** 2))))
+    return math.sqrt(ss / n), per, diverged
 
 
 def _polish(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray) -> np.ndarray:
@@ -302,35 +329,74 @@ def _polish(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray) -> np.nd
 
 # ---------------------------------------------------------------------------- the loop
 
+def _decide(gain: float, gain_needed: float, per_before: list[float],
+            per_after: list[float], diverged: bool, unc: dict) -> list[str]:
+    """Why a verified candidate is not kept ([] when it is): it must lower the pooled
+    held-out RMS by more than the noise AND lower it in most folds (more than half), not
+    diverge, and every effect of the joint fit must be an effect (off its bounds, its
+    no-effect value outside its interval, physically sensible)."""
+    why = []
+    if diverged:
+        why.append("diverged: the coupled run stopped at these parameters")
+    if gain <= gain_needed:
+        why.append(f"pooled held-out RMS {100 * gain:+.1f} % lower, "
+                   f"{100 * gain_needed:.1f} % needed")
+    better = sum(a < b for a, b in zip(per_after, per_before))
+    if not better > len(per_before) / 2:
+        why.append(f"lower in {better} of {len(per_before)} folds, most needed")
+    for key, e in unc["effects"].items():
+        why += [f"{key}: {r}" for r in e["reasons"]]
+    return why
+
+
 def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                      say=lambda msg: None) -> dict:
     """The whole selection loop on the time-series runs; returns the pieces of the report."""
+    from orchestrator.workflows.calibration.uncertainty import assess
+    from orchestrator.workflows.calibration.unexplained import unexplained
+
     t0 = time.perf_counter()
     prob = Problem(sim=sim, runs=runs)
     cat = sim.sc.catenary
     span, nd = cat.span_m, len(cat.dropper_x_m)
     al0 = prob.aligned({})
     prob.folds = make_folds(al0)
-    masks = prob.fold_masks([len(a.x_m) for a in al0])
+    n_rows = [len(a.x_m) for a in al0]
+    masks = prob.fold_masks(n_rows)
+    labels = fold_labels(runs)
     diag = diagnose(list(zip(runs, al0)), span, nd)
     gain_needed = noise_gain(runs)
+    n_eff = n_effective(runs)
     rms0 = rms_over(al0)
     ho_cur = rms0  # nothing is fitted yet: the held-out error is the plain model's
+    folds_cur = fold_rms(np.concatenate([a.residual_N for a in al0]), masks)
     say(f"plain model: RMS {rms0:.2f} N over {len(runs)} run(s); an effect must lower the "
-        f"held-out RMS by {100 * gain_needed:.1f} %")
+        f"held-out RMS by {100 * gain_needed:.1f} % and in most of {len(masks)} folds")
     kept: list[Kept] = []
     tried, untried, screens = [], [], []
+    correlations: list[dict] = []
     memo: dict = {}  # candidate -> its screening point, contribution and sensitivities
     specs = library(span, nd, diag["peak_hz"])
+    # a spectral peak that is one wavelength at every speed is tried as a wire height error
+    # of that wavelength, before any frequency reading of it (diagnosis.spatial_peaks)
+    wire = next((sp for sp in specs if sp.name == "wire_irregularity"), None)
+    have = {span, span / max(nd, 1)}
+    for sp in diag.get("spatial_peaks", []):
+        lam = sp["wavelength_m"]
+        if wire is not None and all(abs(lam / w - 1) > 0.05 for w in have):
+            have.add(lam)
+            specs.insert(0, replace(wire, variant=f"wavelength {lam:.4g} m",
+                                    evidence=("spatial_peak",)))
     for spec in specs:
         if spec.name == "frame_friction" and sim.frame_force_problem:
             untried.append({"name": spec.name, "reason": sim.frame_force_problem})
     for _round in range(MAX_EFFECTS):
         names = {k.spec.name for k in kept}
-        cands = [s for s in specs if s.name not in names and not (
-            s.name == "frame_friction" and sim.frame_force_problem)]
+        cands = [sp for sp in specs if sp.name not in names and not (
+            sp.name == "frame_friction" and sim.frame_force_problem)]
         if not cands:
             break
+        say(f"round {_round + 1}: screening {len(cands)} candidates")
         scored = []
         for spec in cands:
             sc = screen(prob, kept, spec, _base(spec, span, nd), masks, memo)
@@ -339,55 +405,75 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                             "predicted_held_out_rms_N": sc["predicted_held_out_rms_N"]})
             say(f"  screen {spec.key}: predicted held-out RMS "
                 f"{sc['predicted_held_out_rms_N']:.2f} N")
-        scored.sort(key=lambda s: s["predicted_held_out_rms_N"])
+        scored.sort(key=lambda q: q["predicted_held_out_rms_N"])
         # verify the surrogate's best few and keep the best that passes: a surrogate is only
         # a linearisation, and a cheap effect (a channel lag) can mimic part of another
         best = None
-        fits: dict = {}
         for sc in scored[:VERIFY_PER_ROUND]:
             if sc["predicted_held_out_rms_N"] > (1 - gain_needed) * ho_cur:
                 break  # the surrogate already says it cannot pass
             spec = sc["spec"]
             items = [(k.spec, k.theta, k.base) for k in kept] + [(spec, sc["theta"],
                                                                   sc["base"])]
+            # refit, then verify, then report: the parameters verified on held-out data are
+            # the ones reported (the polish step comes before the check, not after it)
             stack, u, J = fit_joint(prob, items, memo)
-            fits[spec.key] = J
-            ho, _ = held_out(prob, stack, u, J, masks)
+            u = _polish(prob, stack, u, J)
+            ho, per, diverged = held_out(prob, stack, u, J, masks)
             gain = (ho_cur - ho) / ho_cur
-            rec = {"name": spec.key, "held_out_rms_before_N": ho_cur,
-                   "held_out_rms_after_N": ho, "gain_pct": 100 * gain,
-                   "parameters": stack.active(u)[spec.name], "kept": False}
+            r = prob.residual(stack.active(u))
+            unc = assess(stack, u, J, r, n_eff, n_rows)
+            why = _decide(gain, gain_needed, folds_cur, per, diverged, unc)
+            rec = {"round": _round + 1, "name": spec.key,
+                   "held_out_rms_before_N": ho_cur,
+                   "held_out_rms_after_N": None if diverged else ho,
+                   "gain_pct": None if diverged else 100 * gain, "diverged": diverged,
+                   "folds": [{"held_out": lab, "rms_before_N": b, "rms_after_N": a,
+                              "lower": a < b} for lab, b, a in zip(labels, folds_cur, per)],
+                   "folds_lower": f"{sum(a < b for a, b in zip(per, folds_cur))} of "
+                                  f"{len(per)}",
+                   "parameters": stack.active(u)[spec.name],
+                   "interval": unc["effects"][spec.key]["interval"],
+                   "at_bound": unc["effects"][spec.key]["at_bound"],
+                   "kept": False, "not_kept_because": why}
             tried.append(rec)
-            say(f"  fit {spec.key}: held-out RMS {ho_cur:.2f} -> {ho:.2f} N "
-                f"({100 * gain:+.1f} %)")
-            if gain > gain_needed and (best is None or ho < best[0]):
-                best = (ho, gain, spec, sc, stack, u, rec)
-        accepted = best is not None
-        if accepted:
-            ho, gain, spec, sc, stack, u, rec = best
-            rec["kept"] = True
-            u = _polish(prob, stack, u, fits[spec.key])
-            thetas = stack.split(u)
-            for k, th in zip(kept, thetas):
-                k.theta = th
-            kept.append(Kept(spec=spec, theta=thetas[-1], base=sc["base"],
-                             evidence=evidence_for(spec.evidence, diag),
-                             error_reduction_pct=100 * gain))
-            ho_cur = ho
-            say(f"  kept {spec.key}")
-        if not accepted:
+            change = "diverged" if diverged else f"{100 * gain:+.1f} %"
+            say(f"  fit {spec.key}: held-out RMS {ho_cur:.2f} -> {ho:.2f} N ({change}), "
+                f"lower in {rec['folds_lower']} folds" + (f"; not kept: {'; '.join(why)}"
+                                                          if why else ""))
+            if not why and (best is None or ho < best[0]):
+                best = (ho, gain, spec, sc, stack, u, rec, per, unc)
+        if best is None:
             break
+        ho, gain, spec, sc, stack, u, rec, per, unc = best
+        rec["kept"] = True
+        thetas = stack.split(u)
+        for k, th in zip(kept, thetas):
+            k.theta = th
+            k.uncertainty = unc["effects"][k.spec.key]
+        kept.append(Kept(spec=spec, theta=thetas[-1], base=sc["base"],
+                         evidence=evidence_for(spec.evidence, diag),
+                         error_reduction_pct=100 * gain,
+                         uncertainty=unc["effects"][spec.key]))
+        correlations = unc["correlations"]
+        ho_cur, folds_cur = ho, per
+        say(f"  kept {spec.key}")
     final = _active(kept)
     al1 = prob.aligned(final)
+    left = unexplained(runs, al1, span)
+    say(left["sentence"])
     return {"kept": kept, "tried": tried, "untried": untried, "screening": screens,
             "diagnosis": diag, "runs": runs,
             "aligned_before": al0, "aligned_after": al1, "rms_before_N": rms0,
             "rms_after_N": rms_over(al1), "held_out_before_N": rms0,
-            "held_out_after_N": ho_cur, "gain_needed_pct": 100 * gain_needed,
+            "held_out_after_N": ho_cur, "held_out_folds_after_N": folds_cur,
+            "fold_labels": labels, "gain_needed_pct": 100 * gain_needed,
             "active": final, "errors_before": [errors(a) for a in al0],
-            "errors_after": [errors(a) for a in al1],
+            "errors_after": [errors(a) for a in al1], "correlations": correlations,
+            "unexplained": left,
             "folds": "each run in turn" if len(runs) >= 2 else "each half of the record",
             "wall_s": time.perf_counter() - t0}
 
 
-__all__ = ["calibrate_series", "noise_gain", "make_folds", "MIN_GAIN"]
+__all__ = ["calibrate_series", "noise_gain", "n_effective", "make_folds", "fold_labels",
+           "MIN_GAIN"]

@@ -80,27 +80,66 @@ def write_report_md(path: Path, result: dict, plots: dict[str, str]) -> None:
             pars = ", ".join(f"`{k} = {v:.4g}`" for k, v in e["parameters"].items())
             L.append(f"- **{e['name']}** ({pars}): held-out error "
                      f"-{e['error_reduction_pct']:.1f} %. Evidence: {e['evidence']}")
-    else:
-        L.append("None: no candidate lowered the held-out error by more than the noise.")
-    L.append("")
-    if result.get("tried"):
-        L.append("Candidates fitted and tested on held-out data:")
+            for k, iv in (e.get("interval") or {}).items():
+                ij = (e.get("interval_jacobian") or {}).get(k)
+                ib = (e.get("interval_bootstrap") or {}).get(k)
+                L.append(f"  - `{k}` 95 % interval [{iv[0]:.4g}, {iv[1]:.4g}]"
+                         + (f" (Jacobian [{ij[0]:.4g}, {ij[1]:.4g}]" if ij else "")
+                         + (f", bootstrap [{ib[0]:.4g}, {ib[1]:.4g}])" if ib else
+                            ")" if ij else ""))
         L.append("")
-        L.append("| candidate | held-out RMS before (N) | after (N) | change | kept |")
-        L.append("|---|---|---|---|---|")
+        L.append("The parameters are those whose held-out error was verified; they are also "
+                 "`scenario_out.toml`'s. Intervals: the Jacobian's (J^T J scaled by the "
+                 "residual variance and the rows' correlation) and a block bootstrap over "
+                 "segments of the runs; the wider is given.")
+    else:
+        L.append("None: no candidate lowered the held-out error by more than the noise in "
+                 "most folds while staying off its bounds and clear of its no-effect value.")
+    L.append("")
+    if result.get("correlations"):
+        L.append("Parameters the data cannot separate (|correlation| > 0.9): " + "; ".join(
+            f"{c['a']} and {c['b']} ({c['corr']:+.2f})" for c in result["correlations"])
+            + ".")
+        L.append("")
+    if result.get("unexplained_signature"):
+        L.append("## What is left")
+        L.append("")
+        L.append(result["unexplained_signature"]["sentence"])
+        L.append("")
+        sig = result["unexplained_signature"]
+        L.append(f"Noise floor (from the residual's top half of the band) "
+                 f"{_f(result.get('noise_floor_N'))} N; unexplained "
+                 f"{_f(result.get('unexplained_rms_N'))} N RMS. Per span (RMS, N): "
+                 + ", ".join(f"{s['span']} ({s['from_m']:g}-{s['to_m']:g} m) "
+                             f"{s['rms_N']:.1f}" for s in sig["spans"]) + ".")
+        L.append("")
+    if result.get("tried"):
+        L.append("Candidates fitted and tested on held-out data (each fold: one held out):")
+        L.append("")
+        L.append("| round | candidate | held-out RMS before (N) | after (N) | change | "
+                 "lower in | per fold before -> after (N) | kept |")
+        L.append("|---|---|---|---|---|---|---|---|")
         for t in result["tried"]:
-            L.append(f"| {t['name']} | {t['held_out_rms_before_N']:.2f} | "
-                     f"{t['held_out_rms_after_N']:.2f} | {-t['gain_pct']:+.1f} % | "
-                     f"{'yes' if t['kept'] else 'no'} |")
+            after = "diverged" if t.get("diverged") else f"{t['held_out_rms_after_N']:.2f}"
+            change = "diverged" if t.get("diverged") else f"{-t['gain_pct']:+.1f} %"
+            folds = "; ".join(f"{f['held_out']}: {f['rms_before_N']:.2f} -> "
+                              f"{f['rms_after_N']:.2f}" for f in t.get("folds", []))
+            kept = "yes" if t["kept"] else "no: " + "; ".join(t.get("not_kept_because", []))
+            L.append(f"| {t.get('round', '-')} | {t['name']} | "
+                     f"{t['held_out_rms_before_N']:.2f} | {after} | {change} | "
+                     f"{t.get('folds_lower', '-')} | {folds} | {kept} |")
         L.append("")
     for u in result.get("cannot_try", []):
         L.append(f"- **{u['name']}** cannot be tried with this FMU: {u['reason']}.")
     if result.get("cannot_try"):
         L.append("")
     if result.get("screening"):
-        L.append("Screening (linear surrogate, predicted held-out RMS in N): " + "; ".join(
-            f"{s['name']} {s['predicted_held_out_rms_N']:.2f}" for s in result["screening"]))
-        L.append("")
+        rounds = sorted({s.get("round", 1) for s in result["screening"]})
+        for rd in rounds:
+            L.append(f"Screening, round {rd} (linear surrogate, predicted held-out RMS in N): "
+                     + "; ".join(f"{s['name']} {s['predicted_held_out_rms_N']:.2f}"
+                                 for s in result["screening"] if s.get("round", 1) == rd))
+            L.append("")
     L.append("## Runs")
     L.append("")
     L.append("| run | km/h | RMS before | after | mean err before | after | std err before | "

@@ -1,0 +1,161 @@
+"""What the fitted model leaves: the noise floor estimated from the data, the residual above
+it (*unexplained*), and its signature: where along the line, at what frequency or
+wavelength, how it grows with speed, in one plain sentence.
+
+**Noise floor.** A sensor's noise is broadband: flat in the record's band, then shaped by
+its low-pass. Model errors concentrate at the low harmonics of the passing spans and
+droppers. So the noise is read in the top half of the band: the residual high-passed at
+half of ``lowpass_hz`` (or of the Nyquist frequency without one), its robust spread
+(1.4826 x the median absolute deviation), divided by the square root of the share of the
+noise's power that passes that high-pass (the noise flat, shaped by the measurement's
+low-pass as calibrate models it: ``lowpass_zero_phase``, Butterworth order 4 forward and
+backward, ``G(f) = 1 / (1 + (f/fc)^8)^2``). A systematic error in the top half of the band
+(a dropper-passing frequency there) counts as noise, so the floor is an upper bound and the
+unexplained part a lower bound.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.signal import welch
+
+from orchestrator.workflows.calibration.measured import MeasuredRun
+from orchestrator.workflows.calibration.residual import Aligned
+
+FILTER_ORDER = 4  # the measurement's low-pass as calibrate models it (one pass)
+AT_FLOOR = 1.2  # a residual within this factor of the floor is "at the noise floor"
+
+
+def _power_response(f: np.ndarray, cutoff_hz: float) -> np.ndarray:
+    if cutoff_hz <= 0:
+        return np.ones_like(f)
+    return 1.0 / (1.0 + (f / cutoff_hz) ** (2 * FILTER_ORDER)) ** 2
+
+
+def noise_floor(run: MeasuredRun, r: np.ndarray) -> float:
+    """RMS of the noise in residual ``r`` of ``run`` (N), from the top half of its band.
+
+    The residual is high-passed at half the band (zero-phase Butterworth, order 4 a pass),
+    which removes the spans' and droppers' low harmonics; the robust spread of what is left
+    (1.4826 x its median absolute deviation, the ends trimmed of the filter's transients)
+    is the noise there, and the noise's whole RMS is that over the share of its power that
+    the high-pass keeps (the noise's spectrum taken flat, shaped by the low-pass)."""
+    from scipy.signal import butter, sosfiltfilt
+
+    fs = run.sampling_hz
+    n = len(r)
+    lp = run.lowpass_hz if 0 < run.lowpass_hz < fs / 2 else 0.0
+    band = lp if lp else fs / 2
+    fh = 0.5 * band
+    if n < 64 or fh >= 0.49 * fs:
+        return float(np.std(r))
+    sos = butter(FILTER_ORDER, fh, btype="highpass", fs=fs, output="sos")
+    h = sosfiltfilt(sos, r - np.mean(r))
+    trim = max(n // 10, int(fs / fh))
+    h = h[trim:n - trim] if n > 4 * trim else h
+    spread = 1.4826 * float(np.median(np.abs(h - np.median(h))))
+    ff = np.linspace(1e-6, fs / 2, 20001)
+    G = _power_response(ff, lp)
+    Hhp = ((ff / fh) ** (2 * FILTER_ORDER) / (1 + (ff / fh) ** (2 * FILTER_ORDER))) ** 2
+    kept = float(np.trapezoid(G * Hhp, ff) / np.trapezoid(G, ff))
+    return spread / math.sqrt(kept)
+
+
+def _peak(run: MeasuredRun, r: np.ndarray) -> tuple[float, float] | None:
+    """(Hz, share of the residual's power within a bin either side) of the PSD maximum."""
+    fs = run.sampling_hz
+    n = len(r)
+    if n < 16:
+        return None
+    f, P = welch(r - np.mean(r), fs=fs, nperseg=min(n, int(4 * fs)))
+    band = run.lowpass_hz if 0 < run.lowpass_hz < fs / 2 else fs / 2
+    sel = np.flatnonzero((f > 0.3) & (f < band))
+    if not len(sel):
+        return None
+    i = sel[int(np.argmax(P[sel]))]
+    return float(f[i]), float(P[max(i - 1, 0):i + 2].sum() / max(P[sel].sum(), 1e-30))
+
+
+def unexplained(runs: list[MeasuredRun], aligned: list[Aligned], span_m: float) -> dict:
+    """The noise floor, the unexplained RMS and its signature, with a sentence."""
+    rows = sum(len(a.x_m) for a in aligned)
+    r_all = np.concatenate([a.residual_N for a in aligned])
+    rms = float(np.sqrt(np.mean(r_all ** 2)))
+    floors = [noise_floor(run, a.residual_N) for run, a in zip(runs, aligned)]
+    floor = math.sqrt(sum(len(a.x_m) * q ** 2 for a, q in zip(aligned, floors)) / rows)
+    left = math.sqrt(max(rms ** 2 - floor ** 2, 0.0))
+    # where: the residual energy above the noise per span (all runs together)
+    idx = np.floor(np.concatenate([a.x_m for a in aligned]) / span_m).astype(int)
+    spans = []
+    for k in np.unique(idx):
+        m = idx == k
+        spans.append({"span": int(k) + 1, "from_m": float(k * span_m),
+                      "to_m": float((k + 1) * span_m), "rows": int(m.sum()),
+                      "rms_N": float(np.sqrt(np.mean(r_all[m] ** 2)))})
+    excess = np.array([max(s["rms_N"] ** 2 - floor ** 2, 0.0) * s["rows"] for s in spans])
+    share = excess / excess.sum() if excess.sum() > 0 else np.zeros(len(spans))
+    full = [s for s in spans if s["rows"] >= 0.5 * max(q["rows"] for q in spans)]
+    top = int(np.argmax(share)) if len(spans) else 0
+    if len(full) >= 3 and share[top] > 2.0 / len(full):
+        s = spans[top]
+        where = (f"concentrated in span {s['span']} ({s['from_m']:g}-{s['to_m']:g} m, "
+                 f"{100 * share[top]:.0f} % of the excess)")
+    else:
+        where = "spread over all spans"
+    # at what frequency, and is it one wavelength at every speed
+    peaks = []
+    for run, a in zip(runs, aligned):
+        p = _peak(run, a.residual_N)
+        if p is not None:
+            peaks.append({"speed_kmh": run.speed_kmh, "frequency_hz": p[0],
+                          "wavelength_m": run.speed_m_s / p[0], "power_share": p[1]})
+    if not peaks:
+        at = "has no spectral peak"
+    elif len({p["speed_kmh"] for p in peaks}) >= 2:
+        lam = [p["wavelength_m"] for p in peaks]
+        fr = [p["frequency_hz"] for p in peaks]
+        if max(lam) / min(lam) < 1.1 and max(fr) / min(fr) > 1.1:
+            at = (f"peaks at one wavelength, {np.mean(lam):.1f} m, at every speed ("
+                  + ", ".join(f"{p['frequency_hz']:.2f} Hz at {p['speed_kmh']:g} km/h"
+                              for p in peaks) + ")")
+        elif max(fr) / min(fr) < 1.1:
+            at = f"peaks at {np.mean(fr):.2f} Hz at every speed"
+        else:
+            at = "peaks at " + ", ".join(f"{p['frequency_hz']:.2f} Hz at "
+                                         f"{p['speed_kmh']:g} km/h" for p in peaks)
+    else:
+        p = peaks[0]
+        at = (f"peaks at {p['frequency_hz']:.2f} Hz (a wavelength of "
+              f"{p['wavelength_m']:.1f} m at {p['speed_kmh']:g} km/h)")
+    # how it grows with speed: the per-run unexplained RMS against speed, as a power law
+    per_run = []
+    for run, a, q in zip(runs, aligned, floors):
+        rr = float(np.sqrt(np.mean(a.residual_N ** 2)))
+        per_run.append({"file": run.label, "speed_kmh": run.speed_kmh, "rms_N": rr,
+                        "noise_floor_N": q,
+                        "unexplained_rms_N": math.sqrt(max(rr ** 2 - q ** 2, 0.0))})
+    v = np.array([p["speed_kmh"] for p in per_run])
+    u = np.array([p["unexplained_rms_N"] for p in per_run])
+    exponent = None
+    if len(np.unique(v)) >= 2 and np.all(u > 0):
+        exponent = float(np.polyfit(np.log(v), np.log(u), 1)[0])
+        growth = ("grows with speed" if exponent > 0.5 else "falls with speed"
+                  if exponent < -0.5 else "is about the same at every speed") + \
+            f" (RMS ~ v^{exponent:.1f})"
+    else:
+        growth = "cannot be traced against speed (one speed)"
+    if rms <= AT_FLOOR * floor:
+        sentence = (f"The residual, {rms:.1f} N RMS, is at the {floor:.1f} N noise floor "
+                    "estimated from the data: nothing is left unexplained.")
+    else:
+        sentence = (f"{left:.1f} N RMS above a {floor:.1f} N noise floor is not explained by "
+                    f"any effect tried; it is {where}, {at} and {growth}.")
+    return {"noise_floor_N": floor, "unexplained_rms_N": left, "rms_N": rms,
+            "sentence": sentence,
+            "signature": {"where": where, "spans": spans, "frequency": at, "peaks": peaks,
+                          "speed": growth, "speed_exponent": exponent, "per_run": per_run}}
+
+
+__all__ = ["unexplained", "noise_floor", "AT_FLOOR"]
