@@ -631,3 +631,228 @@ def test_frame_effects_act_alike_on_an_fmu_in_this_process_and_in_a_child(paper_
     assert all(row[2:] == (0.0, 0.0) for row in plain)
     assert here[-1][2] != 0.0 and here[-1][3] != 0.0  # both frame inputs set
     assert [row[:2] for row in here] != [row[:2] for row in plain]
+
+
+# ---------------------------------------------------------------------------- decisions
+
+def test_an_effect_that_helps_the_pooled_sum_but_not_most_folds_is_not_kept():
+    from orchestrator.workflows.calibration.fit import decide
+
+    ok = {"effects": {"e": {"reasons": []}}}
+    # the fastest run's fold falls a lot, the two others rise: the pooled gain is large
+    why = decide(0.3, 0.05, [48.0, 20.0, 20.0], [10.0, 21.0, 22.0], False, ok)
+    assert why == ["lower in 1 of 3 folds, most needed"]
+    assert decide(0.3, 0.05, [48.0, 20.0, 20.0], [10.0, 19.0, 22.0], False, ok) == []
+    assert decide(0.3, 0.05, [48.0, 20.0], [10.0, 21.0], False, ok)  # 1 of 2 is not most
+    why = decide(0.3, 0.05, [48.0, 20.0], [10.0, 19.0], True,
+                  {"effects": {"head_mode": {"reasons": ["at its bound (mass_kg = 0.05)"]}}})
+    assert why[0].startswith("diverged") and why[1] == "head_mode: at its bound (mass_kg = 0.05)"
+
+
+def test_kept_parameter_has_the_least_squares_interval_of_its_closed_form():
+    """The stand-in's aero uplift adds c v^2: the residual's derivative in c is -v^2, so
+    least squares gives std(c) = sigma / sqrt(sum v^4) (white noise: every row independent).
+    The calibration's Jacobian interval must be that, and the bootstrap must agree."""
+    sim = StandIn()
+    runs = _measured_from(sim, [250.0, 300.0, 350.0],
+                          {"aero_uplift": {"coefficient_N_s2_m2": 0.0025}}, 2.0)
+    out = calibrate_series(sim, runs)
+    (k,) = out["kept"]
+    u = k.uncertainty
+    v = np.concatenate([np.full(len(r.t_s), r.speed_m_s) for r in runs])
+    assert u["std"]["coefficient_N_s2_m2"] == pytest.approx(2.0 / np.sqrt(np.sum(v ** 4)),
+                                                           rel=0.1)
+    lo, hi = u["interval"]["coefficient_N_s2_m2"]
+    assert lo < 0.0025 < hi and not u["at_bound"] and not u["covers_no_effect"]
+    bj, bb = u["interval_jacobian"]["coefficient_N_s2_m2"], \
+        u["interval_bootstrap"]["coefficient_N_s2_m2"]
+    assert 0.5 < (bb[1] - bb[0]) / (bj[1] - bj[0]) < 2.0
+    (rec,) = [t for t in out["tried"] if t["kept"]]
+    assert rec["folds_lower"] == "3 of 3" and len(rec["folds"]) == 3
+    assert all(f["rms_after_N"] < f["rms_before_N"] for f in rec["folds"])
+
+
+def test_a_negative_uplift_and_an_effect_at_its_bound_are_not_kept():
+    sim = StandIn()
+    down = calibrate_series(sim, _measured_from(
+        sim, [250.0, 300.0, 350.0], {"aero_uplift": {"coefficient_N_s2_m2": -0.0025}}, 2.0))
+    assert down["kept"] == []
+    (rec,) = [t for t in down["tried"] if t["name"] == "aero_uplift"]
+    assert rec["gain_pct"] > 50  # it would fit well, but it is not aerodynamic uplift
+    assert any("negative uplift coefficient" in w for w in rec["not_kept_because"]), rec
+    # the truth is beyond the library's bound (0.05): the fit stops at it
+    big = calibrate_series(sim, _measured_from(
+        sim, [250.0, 300.0, 350.0], {"aero_uplift": {"coefficient_N_s2_m2": 0.08}}, 2.0))
+    assert "aero_uplift" not in [k.spec.name for k in big["kept"]]
+    (rec,) = [t for t in big["tried"] if t["name"] == "aero_uplift"]
+    assert rec["at_bound"] and any("at its bound" in w for w in rec["not_kept_because"])
+
+
+def _stack_of(*names):
+    """What assess reads of the fit's parameter stack: the items (spec, theta, fixed
+    parameters), and u's origin, step and bounds (theta = start + u * step)."""
+    from types import SimpleNamespace
+
+    specs = {s.name: s for s in fx.library(50.0, 9)}
+    items = [(specs[n], np.asarray(specs[n].start, float), {}) for n in names]
+    cat = lambda k: np.concatenate([np.asarray(getattr(s, k), float)  # noqa: E731
+                                    for s, _, _ in items])
+    start, step = cat("start"), cat("step")
+    return SimpleNamespace(items=items, start=start, step=step,
+                           lo=(cat("lower") - start) / step, hi=(cat("upper") - start) / step)
+
+
+def test_assess_flags_an_interval_over_zero_and_inseparable_pairs():
+    from orchestrator.workflows.calibration.uncertainty import assess
+
+    rng = np.random.default_rng(0)
+    n = 800
+    stack = _stack_of("aero_uplift", "time_offset")
+    a = rng.standard_normal(n)
+    J = np.column_stack([a, a + 0.05 * rng.standard_normal(n)])  # nearly the same column
+    r = 2.0 * rng.standard_normal(n)
+    u = np.array([0.01, 0.01])  # tiny against its std: 0 is inside the interval
+    out = assess(stack, u, J, r, n_eff=n, run_rows=[n // 2, n // 2])
+    assert out["effects"]["aero_uplift"]["covers_no_effect"]
+    assert any("covers the no-effect value" in w
+               for w in out["effects"]["aero_uplift"]["reasons"])
+    (c,) = out["correlations"]
+    assert {c["a"], c["b"]} == {"aero_uplift.coefficient_N_s2_m2", "time_offset.offset_s"}
+    assert abs(c["corr"]) > 0.9
+    # the rows' correlation widens the interval: N_eff = N/5 gives sqrt(5) times the std
+    s1 = assess(stack, u, J, r, n, [n])["effects"]["aero_uplift"]["std"]
+    s5 = assess(stack, u, J, r, n / 5, [n])["effects"]["aero_uplift"]["std"]
+    key = "coefficient_N_s2_m2"
+    assert s5[key] == pytest.approx(math.sqrt(5) * s1[key], rel=1e-9)
+
+
+def test_a_peak_that_is_one_wavelength_at_every_speed_is_not_read_as_a_frequency():
+    from orchestrator.workflows.calibration.diagnosis import spatial_peaks
+
+    # 25 m (half the 50 m span) at 300 and 250 km/h, plus a 16 Hz mode at both speeds
+    per_run = [{"speed_kmh": 300.0, "spectral_peaks": [
+                   {"frequency_hz": 300 / 3.6 / 25, "ratio": 9.0},
+                   {"frequency_hz": 16.0, "ratio": 4.0}]},
+               {"speed_kmh": 250.0, "spectral_peaks": [
+                   {"frequency_hz": 16.1, "ratio": 3.0},
+                   {"frequency_hz": 250 / 3.6 / 25.3, "ratio": 6.0}]}]
+    groups, used = spatial_peaks(per_run, 50.0, 9)
+    (g,) = groups
+    assert g["wavelength_m"] == pytest.approx(25.15, abs=0.2)
+    assert g["of_span"] == pytest.approx(2.0, rel=0.02)
+    assert used == {(0, 0), (1, 1)}  # the 16 Hz peaks stay frequencies
+
+
+def test_diagnose_reports_the_wavelength_and_keeps_it_from_the_head_mode():
+    from orchestrator.workflows.calibration.diagnosis import diagnose
+
+    pairs = []
+    for v_kmh in (250.0, 300.0):
+        rec, kin = _record(v_kmh, H=2e-3, x_end=300.0)
+        sel = (rec.x_m >= 100) & (rec.x_m <= 250)
+        meas = rec.force_N[sel] + 25.0 * np.cos(2 * np.pi * rec.x_m[sel] / 12.5)
+        run = MeasuredRun(f"v{v_kmh:g}.csv", v_kmh, 0.0, rec.t_s[sel], rec.x_m[sel], meas)
+        pairs.append((run, align(rec, run)))
+    d = diagnose(pairs, 50.0, 9)
+    feats = {f["key"]: f for f in d["features"]}
+    assert feats["spatial_peak"]["value"] == pytest.approx(12.5, rel=0.06)
+    assert "span / 4" in feats["spatial_peak"]["detail"]
+    assert d["peak_hz"] is None or abs(d["peak_hz"] - 300 / 3.6 / 12.5) > 0.5
+
+
+# ---------------------------------------------------------------------------- what is left
+
+def _band_noise(n, fs, rms, seed):
+    from orchestrator.results.stats import lowpass_zero_phase
+
+    z = lowpass_zero_phase(np.random.default_rng(seed).standard_normal(n), fs, 20.0)
+    return z * rms / np.std(z)
+
+
+def test_noise_floor_is_found_under_a_large_span_periodic_residual():
+    from orchestrator.workflows.calibration.unexplained import noise_floor
+
+    fs = 200.0
+    t = np.arange(0, 3.0, 1 / fs)
+    x = 100 + 305 / 3.6 * t
+    model_error = 20 * np.cos(2 * np.pi * x / 50) + 10 * np.cos(4 * np.pi * x / 50 + 1)
+    est = []
+    for seed in range(8):
+        r = _band_noise(len(t), fs, 2.0, seed) + model_error
+        est.append(noise_floor(MeasuredRun("a", 305.0, 20.0, t, x, r), r))
+    assert np.mean(est) == pytest.approx(2.0, rel=0.15), est
+
+
+def test_unexplained_residual_is_located_and_traced_with_speed():
+    from orchestrator.workflows.calibration.residual import Aligned
+    from orchestrator.workflows.calibration.unexplained import unexplained
+
+    fs = 200.0
+    runs, al = [], []
+    for i, v_kmh in enumerate((250.0, 300.0)):
+        v = v_kmh / 3.6
+        t = np.arange(0, 300.0 / v, 1 / fs)
+        x = 20 + v * t  # spans 1..7 of 50 m
+        bump = np.where((x > 160) & (x < 190), 15.0 * (v_kmh / 250) ** 2
+                        * np.sin(2 * np.pi * x / 6.0), 0.0)  # in span 4, 6 m wavelength
+        r = _band_noise(len(t), fs, 2.0, i) + bump
+        run = MeasuredRun(f"v{v_kmh:g}.csv", v_kmh, 20.0, t, x, 145 + r)
+        runs.append(run)
+        al.append(Aligned(x_m=x, t_s=t, measured_N=145 + r, model_N=np.full_like(t, 145.0),
+                          model_head_v_m_s=np.zeros_like(t), rows=np.arange(len(t))))
+    out = unexplained(runs, al, 50.0)
+    assert out["noise_floor_N"] == pytest.approx(2.0, rel=0.2)
+    assert out["unexplained_rms_N"] > 2.0
+    sig = out["signature"]
+    assert "concentrated in span 4 (150-200 m" in sig["where"]
+    assert "one wavelength, 6.0 m" in sig["frequency"], sig["frequency"]
+    assert sig["speed_exponent"] == pytest.approx(2.0, abs=0.5)
+    assert out["sentence"].startswith(f"{out['unexplained_rms_N']:.1f} N RMS above a "
+                                      f"{out['noise_floor_N']:.1f} N noise floor")
+    noise = unexplained(runs[:1], [replace(al[0], measured_N=145 + _band_noise(
+        len(al[0].t_s), fs, 2.0, 7))], 50.0)
+    assert "is at the" in noise["sentence"] and "nothing is left" in noise["sentence"]
+
+
+def test_report_shows_a_diverged_candidate_as_diverged_and_screening_by_round(tmp_path):
+    from orchestrator.workflows.calibration.report import write_report_md
+
+    result = {"scenario": "s.toml", "measured": "m", "simulations": 3, "wall_s": 1.0,
+              "element_length_m": 0.25, "gain_needed_pct": 5.0,
+              "held_out": {"folds": "each run in turn", "rms_before_N": 48.0,
+                           "rms_after_N": 48.0},
+              "error_before": {"rms_N": 48.0}, "error_after": {"rms_N": 48.0},
+              "effects": [], "runs": [],
+              "tried": [{"round": 1, "name": "head_mode", "held_out_rms_before_N": 48.0,
+                         "held_out_rms_after_N": None, "gain_pct": None, "diverged": True,
+                         "folds": [], "folds_lower": "0 of 2", "kept": False,
+                         "not_kept_because": ["diverged: the coupled run stopped"]}],
+              "screening": [{"round": 1, "name": "aero_uplift",
+                             "predicted_held_out_rms_N": 40.0},
+                            {"round": 2, "name": "head_mode",
+                             "predicted_held_out_rms_N": 30.0}]}
+    write_report_md(tmp_path / "r.md", result, {})
+    text = (tmp_path / "r.md").read_text()
+    assert "| 1 | head_mode | 48.00 | diverged | diverged |" in text
+    assert "%" not in text.split("| 1 | head_mode |")[1].split("\n")[0].split("|")[3]
+    assert "Screening, round 1" in text and "Screening, round 2" in text
+
+
+def test_calibrate_progress_goes_to_stderr_with_json(tmp_path, capsys, monkeypatch):
+    import json
+
+    import orchestrator.workflows.calibration.calibrate as cal
+    from orchestrator.cli.app import main
+
+    t, x, F = series()
+    d = write_folder(tmp_path / "m", {"a.csv": (305.0, t, x, F)})
+
+    def fake(data, sc, fmu, out, say):
+        say("round 1: screening")
+        return {"effects": [], "scenario_out": str(out / "s.toml")}
+
+    monkeypatch.setattr(cal, "calibrate", fake)
+    assert main(["calibrate", str(d), "--out", str(tmp_path / "o"), "--json"]) == 0
+    io = capsys.readouterr()
+    assert "round 1: screening" in io.err
+    assert json.loads(io.out)["effects"] == []

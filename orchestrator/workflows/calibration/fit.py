@@ -329,7 +329,7 @@ def _polish(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray) -> np.nd
 
 # ---------------------------------------------------------------------------- the loop
 
-def _decide(gain: float, gain_needed: float, per_before: list[float],
+def decide(gain: float, gain_needed: float, per_before: list[float],
             per_after: list[float], diverged: bool, unc: dict) -> list[str]:
     """Why a verified candidate is not kept ([] when it is): it must lower the pooled
     held-out RMS by more than the noise AND lower it in most folds (more than half), not
@@ -423,7 +423,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
             gain = (ho_cur - ho) / ho_cur
             r = prob.residual(stack.active(u))
             unc = assess(stack, u, J, r, n_eff, n_rows)
-            why = _decide(gain, gain_needed, folds_cur, per, diverged, unc)
+            why = decide(gain, gain_needed, folds_cur, per, diverged, unc)
             rec = {"round": _round + 1, "name": spec.key,
                    "held_out_rms_before_N": ho_cur,
                    "held_out_rms_after_N": None if diverged else ho,
@@ -475,5 +475,5 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
             "wall_s": time.perf_counter() - t0}
 
 
-__all__ = ["calibrate_series", "noise_gain", "n_effective", "make_folds", "fold_labels",
+__all__ = ["calibrate_series", "decide", "noise_gain", "n_effective", "make_folds", "fold_labels",
            "MIN_GAIN"]
