@@ -16,7 +16,11 @@ def register(sub) -> None:
         "align model and measurement by position in the measurement's band, diagnose the "
         "residual, add effects from the library (aero_uplift, time_offset, head_mode, "
         "frame_friction, wire_irregularity, head_stiffness_nonlinear), fit them by "
-        "re-simulation and keep those that lower the held-out error by more than the noise. "
+        "re-simulation and keep those that lower the held-out error by more than the noise "
+        "in most leave-one-run-out folds, with their parameters off the bounds and a 95 % "
+        "interval clear of no effect. Reports the noise floor estimated from the data and "
+        "the residual above it (unexplained) with where and at what frequency it sits. "
+        "Files named in runs.toml must lie inside MEASURED_DIR. Progress goes to stderr. "
         "Writes report.md, PNGs, calibration.json and scenario_out.toml into --out.")
     p.add_argument("measured", metavar="MEASURED_DIR", help="measured-data folder")
     p.add_argument("--scenario", default=None, metavar="S",
@@ -79,8 +83,18 @@ def table_calibrate(r: dict) -> str:
             pars = ", ".join(f"{k} = {v:.4g}" for k, v in e["parameters"].items())
             lines.append(f"  {e['name']}: {pars} (held-out error -{e['error_reduction_pct']:.1f}"
                          f" %)\n    evidence: {e['evidence']}")
+            for k, iv in (e.get("interval") or {}).items():
+                lines.append(f"    {k}: 95 % interval [{iv[0]:.4g}, {iv[1]:.4g}]")
     else:
         lines.append("\neffects added: none")
+    for t in r.get("tried", []):
+        if not t.get("kept"):
+            lines.append(f"  not kept: {t['name']} (round {t.get('round', '-')}): "
+                         + "; ".join(t.get("not_kept_because", [])))
+    for c in r.get("correlations", []):
+        lines.append(f"  cannot separate {c['a']} and {c['b']} (correlation {c['corr']:+.2f})")
+    if r.get("unexplained_signature"):
+        lines.append("\n" + r["unexplained_signature"]["sentence"])
     for u in r.get("cannot_try", []):
         lines.append(f"  cannot try {u['name']}: {u['reason']}")
     rows = []
