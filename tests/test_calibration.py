@@ -668,6 +668,8 @@ def test_kept_parameter_has_the_least_squares_interval_of_its_closed_form():
         u["interval_bootstrap"]["coefficient_N_s2_m2"]
     assert 0.5 < (bb[1] - bb[0]) / (bj[1] - bj[0]) < 2.0
     (rec,) = [t for t in out["tried"] if t["kept"]]
+    # what is reported and written to scenario_out is what the held-out check ran at
+    assert rec["parameters"] == k.spec.params(k.theta, k.base) == out["active"]["aero_uplift"]
     assert rec["folds_lower"] == "3 of 3" and len(rec["folds"]) == 3
     assert all(f["rms_after_N"] < f["rms_before_N"] for f in rec["folds"])
 
