@@ -771,18 +771,26 @@ def _band_noise(n, fs, rms, seed):
     return z * rms / np.std(z)
 
 
-def test_noise_floor_is_found_under_a_large_span_periodic_residual():
+def test_noise_floor_is_found_under_span_and_dropper_periodic_residuals():
+    """2 N of band-limited noise under a 20 N + 10 N span-periodic residual and a 10 N line
+    at the dropper-passing frequency (6.25 m: 11-14 Hz, in the top half of the 20 Hz band
+    where the noise is read), three speeds, 1.8 s each."""
     from orchestrator.workflows.calibration.unexplained import noise_floor
 
     fs = 200.0
-    t = np.arange(0, 3.0, 1 / fs)
-    x = 100 + 305 / 3.6 * t
-    model_error = 20 * np.cos(2 * np.pi * x / 50) + 10 * np.cos(4 * np.pi * x / 50 + 1)
     est = []
     for seed in range(8):
-        r = _band_noise(len(t), fs, 2.0, seed) + model_error
-        est.append(noise_floor(MeasuredRun("a", 305.0, 20.0, t, x, r), r))
-    assert np.mean(est) == pytest.approx(2.0, rel=0.15), est
+        pairs = []
+        for i, v_kmh in enumerate((250.0, 280.0, 305.0)):
+            t = np.arange(0, 1.8, 1 / fs)
+            x = 100 + v_kmh / 3.6 * t
+            err = 20 * np.cos(2 * np.pi * x / 50) + 10 * np.cos(4 * np.pi * x / 50 + 1) \
+                + 10 * np.cos(2 * np.pi * x / 6.25)
+            r = _band_noise(len(t), fs, 2.0, 10 * seed + i) + err
+            pairs.append((MeasuredRun("a", v_kmh, 20.0, t, x, r), r))
+        est.append(noise_floor(pairs)[0])
+    assert np.mean(est) == pytest.approx(2.0, rel=0.25), est
+    assert np.std(r) > 15  # the residual itself is far above the noise
 
 
 def test_unexplained_residual_is_located_and_traced_with_speed():

@@ -3,15 +3,19 @@ it (*unexplained*), and its signature: where along the line, at what frequency o
 wavelength, how it grows with speed, in one plain sentence.
 
 **Noise floor.** A sensor's noise is broadband: flat in the record's band, then shaped by
-its low-pass. Model errors concentrate at the low harmonics of the passing spans and
-droppers. So the noise is read in the top half of the band: the residual high-passed at
-half of ``lowpass_hz`` (or of the Nyquist frequency without one), its robust spread
-(1.4826 x the median absolute deviation), divided by the square root of the share of the
-noise's power that passes that high-pass (the noise flat, shaped by the measurement's
-low-pass as calibrate models it: ``lowpass_zero_phase``, Butterworth order 4 forward and
-backward, ``G(f) = 1 / (1 + (f/fc)^8)^2``). A systematic error in the top half of the band
-(a dropper-passing frequency there) counts as noise, so the floor is an upper bound and the
-unexplained part a lower bound.
+its low-pass. Model errors concentrate at the harmonics of the passing spans and droppers,
+lines in the spectrum. So the noise's spectral level is read in the top half of the band
+(0.5 to 0.95 of ``lowpass_hz``, or of the Nyquist frequency without one) as the median,
+over the bins of every run pooled, of the residual's Welch PSD divided by the low-pass's
+power response (``lowpass_zero_phase`` as the comparison models it, Butterworth order 4
+forward and backward: ``G(f) = 1 / (1 + (f/fc)^8)^2``) and by the median of a chi-square
+estimate; the median passes over the few bins a line takes. The noise's variance is that
+level times the integral of ``G`` over 0 to Nyquist. The same noise is also read in time:
+the residual high-passed at half the band, its robust spread (1.4826 x the median absolute
+deviation) over the root of the share of the noise's power the high-pass keeps, which
+passes over a defect at one place. Each is an upper bound; the lower is the floor. A
+systematic error spread flat over the top of the band, at every place, counts as noise, so
+the floor is an upper bound and the unexplained part a lower bound.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import math
 
 import numpy as np
 from scipy.signal import welch
+from scipy.stats import chi2
 
 from orchestrator.workflows.calibration.measured import MeasuredRun
 from orchestrator.workflows.calibration.residual import Aligned
@@ -34,33 +39,77 @@ def _power_response(f: np.ndarray, cutoff_hz: float) -> np.ndarray:
     return 1.0 / (1.0 + (f / cutoff_hz) ** (2 * FILTER_ORDER)) ** 2
 
 
-def noise_floor(run: MeasuredRun, r: np.ndarray) -> float:
-    """RMS of the noise in residual ``r`` of ``run`` (N), from the top half of its band.
+def _levels(run: MeasuredRun, r: np.ndarray) -> np.ndarray:
+    """The residual's Welch PSD over the top half of the band, divided by the low-pass's
+    power response and by the median of its chi-square estimate: each bin an estimate of
+    the noise's flat spectral level (N^2/Hz)."""
+    fs = run.sampling_hz
+    n = len(r)
+    if n < 64:
+        return np.array([])
+    nper = max(32, n // 2)
+    f, P = welch(r - np.mean(r), fs=fs, nperseg=nper)
+    lp = run.lowpass_hz if 0 < run.lowpass_hz < fs / 2 else 0.0
+    band = lp if lp else fs / 2
+    sel = (f >= 0.5 * band) & (f <= 0.95 * band) & (f > 0)
+    k = max(1, 2 * (n - nper) // nper + 1)  # Welch segments (50 % overlap)
+    return P[sel] / _power_response(f[sel], lp) / (chi2.ppf(0.5, 2 * k) / (2 * k))
 
-    The residual is high-passed at half the band (zero-phase Butterworth, order 4 a pass),
-    which removes the spans' and droppers' low harmonics; the robust spread of what is left
-    (1.4826 x its median absolute deviation, the ends trimmed of the filter's transients)
-    is the noise there, and the noise's whole RMS is that over the share of its power that
-    the high-pass keeps (the noise's spectrum taken flat, shaped by the low-pass)."""
+
+def _rms_of_level(run: MeasuredRun, level: float) -> float:
+    fs = run.sampling_hz
+    lp = run.lowpass_hz if 0 < run.lowpass_hz < fs / 2 else 0.0
+    ff = np.linspace(0.0, fs / 2, 4001)
+    return math.sqrt(max(level * float(np.trapezoid(_power_response(ff, lp), ff)), 0.0))
+
+
+def _mad_floor(run: MeasuredRun, r: np.ndarray) -> float:
+    """The noise RMS from the residual high-passed at half the band: its robust spread
+    (1.4826 x the median absolute deviation, the ends trimmed of the filter's transients)
+    over the root of the share of the noise's power that the high-pass keeps."""
     from scipy.signal import butter, sosfiltfilt
 
     fs = run.sampling_hz
     n = len(r)
     lp = run.lowpass_hz if 0 < run.lowpass_hz < fs / 2 else 0.0
-    band = lp if lp else fs / 2
-    fh = 0.5 * band
+    fh = 0.5 * (lp if lp else fs / 2)
     if n < 64 or fh >= 0.49 * fs:
         return float(np.std(r))
-    sos = butter(FILTER_ORDER, fh, btype="highpass", fs=fs, output="sos")
-    h = sosfiltfilt(sos, r - np.mean(r))
+    h = sosfiltfilt(butter(FILTER_ORDER, fh, btype="highpass", fs=fs, output="sos"),
+                    r - np.mean(r))
     trim = max(n // 10, int(fs / fh))
     h = h[trim:n - trim] if n > 4 * trim else h
     spread = 1.4826 * float(np.median(np.abs(h - np.median(h))))
     ff = np.linspace(1e-6, fs / 2, 20001)
     G = _power_response(ff, lp)
     Hhp = ((ff / fh) ** (2 * FILTER_ORDER) / (1 + (ff / fh) ** (2 * FILTER_ORDER))) ** 2
-    kept = float(np.trapezoid(G * Hhp, ff) / np.trapezoid(G, ff))
-    return spread / math.sqrt(kept)
+    return spread / math.sqrt(float(np.trapezoid(G * Hhp, ff) / np.trapezoid(G, ff)))
+
+
+def noise_floor(pairs: list[tuple[MeasuredRun, np.ndarray]]) -> tuple[float, list[float]]:
+    """(pooled noise RMS, each run's) of the residuals ``(run, r)`` (N): the median of the
+    spectral levels of every run's top half of the band, pooled (the sensor's noise is
+    taken as the same in every run), then integrated over each run's band; or, if lower,
+    the same from the residual high-passed at half the band (:func:`_mad_floor`). A run too
+    short for a spectrum gives its residual's std."""
+    levels = [_levels(run, r) for run, r in pairs]
+    pooled = np.concatenate(levels) if levels else np.array([])
+    if len(pooled) < 3:
+        per = [float(np.std(r)) for _, r in pairs]
+    else:
+        med = float(np.median(pooled))
+        per = [_rms_of_level(run, med) if len(lv) or len(r) >= 64 else float(np.std(r))
+               for (run, r), lv in zip(pairs, levels)]
+    # the same noise read in time: robust to a defect at one place, where the spectrum's
+    # median is robust to a line; each is an upper bound, so the lower is taken
+    mad = [_mad_floor(run, r) for run, r in pairs]
+    n = [len(r) for _, r in pairs]
+
+    def pooled_rms(q):
+        return math.sqrt(sum(k * x ** 2 for k, x in zip(n, q)) / max(sum(n), 1))
+
+    return (pooled_rms(per), per) if pooled_rms(per) <= pooled_rms(mad) else \
+        (pooled_rms(mad), mad)
 
 
 def _peak(run: MeasuredRun, r: np.ndarray) -> tuple[float, float] | None:
@@ -80,11 +129,9 @@ def _peak(run: MeasuredRun, r: np.ndarray) -> tuple[float, float] | None:
 
 def unexplained(runs: list[MeasuredRun], aligned: list[Aligned], span_m: float) -> dict:
     """The noise floor, the unexplained RMS and its signature, with a sentence."""
-    rows = sum(len(a.x_m) for a in aligned)
     r_all = np.concatenate([a.residual_N for a in aligned])
     rms = float(np.sqrt(np.mean(r_all ** 2)))
-    floors = [noise_floor(run, a.residual_N) for run, a in zip(runs, aligned)]
-    floor = math.sqrt(sum(len(a.x_m) * q ** 2 for a, q in zip(aligned, floors)) / rows)
+    floor, floors = noise_floor([(run, a.residual_N) for run, a in zip(runs, aligned)])
     left = math.sqrt(max(rms ** 2 - floor ** 2, 0.0))
     # where: the residual energy above the noise per span (all runs together)
     idx = np.floor(np.concatenate([a.x_m for a in aligned]) / span_m).astype(int)
