@@ -819,6 +819,18 @@ def test_unexplained_residual_is_located_and_traced_with_speed():
     assert sig["speed_exponent"] == pytest.approx(2.0, abs=0.5)
     assert out["sentence"].startswith(f"{out['unexplained_rms_N']:.1f} N RMS above a "
                                       f"{out['noise_floor_N']:.1f} N noise floor")
+    # a model error spread over the whole top half of the band (6 N RMS, 10-19 Hz, every
+    # place) reads as noise; another fit's residual (noise alone) bounds it lower, and wins
+    fr = np.arange(10.0, 19.0, 0.25)
+    ph = np.random.default_rng(5).uniform(0, 2 * np.pi, len(fr))
+    line = [sum(6 * np.sqrt(2 / len(fr)) * np.cos(2 * np.pi * f * a.t_s + q)
+                for f, q in zip(fr, ph)) for a in al]
+    hi = unexplained(runs, [replace(a, measured_N=a.measured_N + q) for a, q in zip(al, line)],
+                     50.0)
+    lo = unexplained(runs, [replace(a, measured_N=a.measured_N + q) for a, q in zip(al, line)],
+                     50.0, others=[[_band_noise(len(a.t_s), fs, 2.0, 9) for a in al]])
+    assert lo["noise_floor_N"] == pytest.approx(2.0, rel=0.2)
+    assert hi["noise_floor_N"] > 4.0
     noise = unexplained(runs[:1], [replace(al[0], measured_N=145 + _band_noise(
         len(al[0].t_s), fs, 2.0, 7))], 50.0)
     assert "is at the" in noise["sentence"] and "nothing is left" in noise["sentence"]

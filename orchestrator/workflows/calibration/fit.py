@@ -375,6 +375,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
     kept: list[Kept] = []
     tried, untried, screens = [], [], []
     correlations: list[dict] = []
+    tried_residuals: list[list[np.ndarray]] = []  # each verified fit's, for the noise floor
     memo: dict = {}  # candidate -> its screening point, contribution and sensitivities
     specs = library(span, nd, diag["peak_hz"])
     # a spectral peak that is one wavelength at every speed is tried as a wire height error
@@ -422,6 +423,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
             ho, per, diverged = held_out(prob, stack, u, J, masks)
             gain = (ho_cur - ho) / ho_cur
             r = prob.residual(stack.active(u))
+            tried_residuals.append(np.split(r, np.cumsum(n_rows)[:-1]))
             unc = assess(stack, u, J, r, n_eff, n_rows)
             why = decide(gain, gain_needed, folds_cur, per, diverged, unc)
             rec = {"round": _round + 1, "name": spec.key,
@@ -460,7 +462,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
         say(f"  kept {spec.key}")
     final = _active(kept)
     al1 = prob.aligned(final)
-    left = unexplained(runs, al1, span)
+    left = unexplained(runs, al1, span, tried_residuals)
     say(left["sentence"])
     return {"kept": kept, "tried": tried, "untried": untried, "screening": screens,
             "diagnosis": diag, "runs": runs,

@@ -127,11 +127,20 @@ def _peak(run: MeasuredRun, r: np.ndarray) -> tuple[float, float] | None:
     return float(f[i]), float(P[max(i - 1, 0):i + 2].sum() / max(P[sel].sum(), 1e-30))
 
 
-def unexplained(runs: list[MeasuredRun], aligned: list[Aligned], span_m: float) -> dict:
-    """The noise floor, the unexplained RMS and its signature, with a sentence."""
+def unexplained(runs: list[MeasuredRun], aligned: list[Aligned], span_m: float,
+                others: list[list[np.ndarray]] = ()) -> dict:
+    """The noise floor, the unexplained RMS and its signature, with a sentence.
+
+    ``others``: residuals (one array per run) of other models fitted to the same data (the
+    candidates tried). Each residual is noise plus some model error, so each floor is an
+    upper bound of the noise: the lowest is taken."""
     r_all = np.concatenate([a.residual_N for a in aligned])
     rms = float(np.sqrt(np.mean(r_all ** 2)))
     floor, floors = noise_floor([(run, a.residual_N) for run, a in zip(runs, aligned)])
+    for res in others:
+        f2, per2 = noise_floor(list(zip(runs, res)))
+        if f2 < floor:
+            floor, floors = f2, per2
     left = math.sqrt(max(rms ** 2 - floor ** 2, 0.0))
     # where: the residual energy above the noise per span (all runs together)
     idx = np.floor(np.concatenate([a.x_m for a in aligned]) / span_m).astype(int)
