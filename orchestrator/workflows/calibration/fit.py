@@ -1,5 +1,5 @@
 """The selection loop: screen the library's candidates, fit the best, keep it only if it
-lowers the held-out error by clearly more than the noise, repeat.
+lowers the held-out error by clearly more than the noise in most folds, repeat.
 
 Held-out data are the other runs (leave one run out) when there are two or more time-series
 runs, else the two halves of the one record. Each round:
@@ -14,16 +14,22 @@ runs, else the two halves of the one record. Each round:
    ``scipy.optimize.least_squares`` on the re-simulated residual, in coordinates scaled by
    each parameter's typical step, with the surrogate's Jacobian corrected by Broyden
    updates (no re-simulation for derivatives);
-3. **verify**: for each fold, the fitted parameters moved by one Gauss-Newton step on the
-   training folds only (the Jacobian of step 2), then the held-out fold re-simulated; the
-   effect stays if this held-out RMS is lower than before by more than
-   ``max(MIN_GAIN, 2 / sqrt(2 N_eff))`` (N_eff: the independent samples of the records,
-   2 x band x duration; 1/sqrt(2 N_eff) is the relative standard error of an RMS).
+3. **polish, then verify**: one more Gauss-Newton step on all rows (kept if it lowers the
+   residual), THEN for each fold the parameters moved by one Gauss-Newton step on the
+   training folds only (the Jacobian of step 2) and the held-out fold re-simulated; so the
+   parameters reported are the ones verified;
+4. **decide** (:func:`decide`): the effect stays only if the pooled held-out RMS is lower
+   than before by more than ``max(MIN_GAIN, 2 / sqrt(2 N_eff))`` (N_eff: the independent
+   samples of the records, 2 x band x duration; 1/sqrt(2 N_eff) is the relative standard
+   error of an RMS), it is lower in most folds (more than half), no run diverged, and every
+   effect of the joint fit is an effect (:func:`orchestrator.workflows.calibration.
+   uncertainty.assess`: off its bounds, its 95 % interval clear of no effect, physical).
 
-The surrogate's best two are fitted and verified, and the better one that passes is kept,
-its parameters polished by one more Gauss-Newton step on all rows
+The surrogate's best two are fitted and verified, and the better one that passes is kept
 (a linearisation can rank a cheap look-alike first: a channel lag mimics part of a head
-mode); the loop ends when none passes.
+mode); the loop ends when none passes. A spectral peak that is one wavelength at every
+speed (:func:`orchestrator.workflows.calibration.diagnosis.spatial_peaks`) is screened as a
+wire height error of that wavelength, first.
 """
 
 from __future__ import annotations
@@ -40,6 +46,8 @@ from orchestrator.workflows.calibration.diagnosis import diagnose, evidence_for
 from orchestrator.workflows.calibration.measured import MeasuredRun
 from orchestrator.workflows.calibration.residual import Aligned, align, errors, rms_over, x_end_for
 from orchestrator.workflows.calibration.simulate import Simulator
+from orchestrator.workflows.calibration.uncertainty import assess
+from orchestrator.workflows.calibration.unexplained import unexplained
 
 MIN_GAIN = 0.05  # smallest relative held-out RMS reduction that keeps an effect
 MAX_EFFECTS = 3
@@ -352,9 +360,6 @@ def decide(gain: float, gain_needed: float, per_before: list[float],
 def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                      say=lambda msg: None) -> dict:
     """The whole selection loop on the time-series runs; returns the pieces of the report."""
-    from orchestrator.workflows.calibration.uncertainty import assess
-    from orchestrator.workflows.calibration.unexplained import unexplained
-
     t0 = time.perf_counter()
     prob = Problem(sim=sim, runs=runs)
     cat = sim.sc.catenary
