@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 from scipy.optimize import minimize_scalar
-from scipy.signal import welch
+from scipy.signal import correlate, welch
 
 from orchestrator.workflows.calibration.measured import MeasuredRun
 from orchestrator.workflows.calibration.residual import Aligned
@@ -31,6 +31,18 @@ def _feature(key: str, name: str, value, unit: str, points_to: str, detail: str 
             "detail": detail}
 
 
+def cross_correlation(m: np.ndarray, s: np.ndarray, max_lag: int
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """(lags k = -max_lag..max_lag, c_k) with ``c_k = sum_i m[i + k] s[i] / (n - |k|)``,
+    the mean product of ``m`` shifted by k samples against ``s``. By FFT
+    (``scipy.signal.correlate(method="fft")``): O(n log n) for every lag at once, where one
+    dot product per lag costs O(n * max_lag), hours on a record of millions of rows."""
+    n = len(m)
+    full = correlate(m, s, mode="full", method="fft")  # full[k + n - 1] = sum m[i+k] s[i]
+    lags = np.arange(-max_lag, max_lag + 1)
+    return lags, full[lags + n - 1] / (n - np.abs(lags))
+
+
 def lag_s(a: Aligned, max_lag_s: float = 0.2) -> float:
     """Lag of the measurement behind the model (s): the sample where their
     cross-correlation peaks, refined to the shift that matches best in least squares
@@ -38,11 +50,7 @@ def lag_s(a: Aligned, max_lag_s: float = 0.2) -> float:
     dt = float(np.median(np.diff(a.t_s)))
     m = a.measured_N - np.mean(a.measured_N)
     s = a.model_N - np.mean(a.model_N)
-    n = len(m)
-    L = min(int(max_lag_s / dt), n // 4)
-    lags = np.arange(-L, L + 1)
-    c = np.array([np.dot(m[max(k, 0):n + min(k, 0)], s[max(-k, 0):n - max(k, 0)]) /
-                  (n - abs(k)) for k in lags])
+    lags, c = cross_correlation(m, s, min(int(max_lag_s / dt), len(m) // 4))
     i = int(np.argmax(c))
     # refine between samples: the shift of the model that best matches in least squares
     # (the correlation peak of a few low-frequency components is too broad to interpolate)
@@ -89,6 +97,49 @@ def spectral_peaks(a: Aligned, band_hz: float, n: int = 3) -> list[tuple[float, 
                 out.append((float(f[i]), ratio))
     out.sort(key=lambda p: -p[1])
     return out[:n]
+
+
+def spatial_peaks(per_run: list[dict], span_m: float, n_droppers: int,
+                  tol: float = 0.06) -> tuple[list[dict], set[tuple[int, int]]]:
+    """Spectral peaks that are one wavelength, not one frequency: a peak at f1 at speed v1
+    and at f2 at v2 with v1/f1 = v2/f2 (within ``tol``) while f1 and f2 themselves differ by
+    more than ``tol``, so a fixed frequency cannot explain both. A feature of the line (a
+    height error, a dropper pattern) sits at the same place at every speed; a pantograph
+    mode at the same frequency.
+
+    ``per_run``: diagnose's rows (``speed_kmh``, ``spectral_peaks``). Returns the wavelength
+    groups (``wavelength_m``, ``peaks`` as (speed, Hz), ``of_span``: the span over it) and
+    the (run, peak) indices they take, which are then not read as frequencies."""
+    pts = [(i, j, p["speed_kmh"] / 3.6, q["frequency_hz"], q["ratio"])
+           for i, p in enumerate(per_run) for j, q in enumerate(p["spectral_peaks"])]
+    groups, used = [], set()
+    for i, j, v, f, q in sorted(pts, key=lambda t: -t[4]):
+        if (i, j) in used:
+            continue
+        lam = v / f
+        members = [(i, j, v, f)]
+        for i2, j2, v2, f2, _ in pts:
+            if i2 == i or (i2, j2) in used or any(m[0] == i2 for m in members):
+                continue
+            if abs((v2 / f2) / lam - 1) < tol and abs(f2 / f - 1) > tol:
+                members.append((i2, j2, v2, f2))
+        if len(members) >= 2:
+            lam_m = float(np.mean([m[2] / m[3] for m in members]))
+            used |= {(m[0], m[1]) for m in members}
+            groups.append({"wavelength_m": lam_m, "of_span": span_m / lam_m,
+                           "peaks": [(m[2] * 3.6, m[3]) for m in members]})
+    return groups, used
+
+
+def _lambda_name(lam: float, span_m: float, n_droppers: int) -> str:
+    """'span / 2', 'the dropper spacing', ... when lam is a simple fraction of the span."""
+    k = span_m / lam
+    if abs(k - round(k)) < 0.06 * k and round(k) >= 1:
+        n = int(round(k))
+        return "the span" if n == 1 else f"span / {n}"
+    if abs(lam / (span_m / max(n_droppers, 1)) - 1) < 0.06:
+        return "the dropper spacing"
+    return f"{k:.2f} per span"
 
 
 def diagnose(pairs: list[tuple[MeasuredRun, Aligned]], span_m: float,
@@ -148,11 +199,31 @@ def diagnose(pairs: list[tuple[MeasuredRun, Aligned]], span_m: float,
                           "wire_irregularity",
         f"{lam_d:g} m; share of residual variance " + ", ".join(
             f"{p['dropper_share_pct']:.0f} %" for p in per_run)))
-    best = max(all_peaks, key=lambda p: p[1]) if all_peaks else None
+    # a peak is first tested as a wavelength (the same at every speed), and only the peaks
+    # that are not one are read as frequencies (a mode)
+    groups, used = spatial_peaks(per_run, span_m, n_droppers)
+    for g in groups:
+        g["what"] = _lambda_name(g["wavelength_m"], span_m, n_droppers)
+    temporal = [(q["frequency_hz"], q["ratio"]) for i, p in enumerate(per_run)
+                for j, q in enumerate(p["spectral_peaks"]) if (i, j) not in used]
+    if groups:
+        g = groups[0]
+        feats.append(_feature(
+            "spatial_peak", "spectral peak that is one wavelength at every speed",
+            g["wavelength_m"], "m", "wire_irregularity",
+            ", ".join(f"{f:.2f} Hz at {v:g} km/h" for v, f in g["peaks"])
+            + f": one wavelength {g['wavelength_m']:.1f} m ({g['what']}), a feature of the "
+            "line, not a frequency"))
+    elif len(per_run) < 2 and all_peaks:
+        feats.append(_feature("spatial_peak", "spectral peak that is one wavelength at "
+                              "every speed", None, "m", "wire_irregularity",
+                              "one speed: a wavelength cannot be told from a frequency"))
+    best = max(temporal, key=lambda p: p[1]) if temporal else None
     feats.append(_feature("spectral_peak", "spectral peak the model lacks",
                           best[0] if best else None, "Hz", "head_mode",
                           f"measured/model PSD ratio {best[1]:.1f}" if best
-                          else "none above twice the model's PSD"))
+                          else ("none but the wavelength(s) above" if groups
+                                else "none above twice the model's PSD")))
     feats.append(_feature("velocity_sign", "dependence on the sign of the head velocity",
                           float(np.mean([p["velocity_sign_difference_N"] for p in per_run])),
                           "N", "frame_friction",
@@ -163,7 +234,8 @@ def diagnose(pairs: list[tuple[MeasuredRun, Aligned]], span_m: float,
     feats.append(_feature("magnitude", "dependence on amplitude (magnitude)", float(np.mean(
         [p["magnitude_slope"] for p in per_run])), "-", "head_stiffness_nonlinear",
         "slope of the residual against the magnitude of that deviation"))
-    return {"features": feats, "per_run": per_run, "peak_hz": best[0] if best else None}
+    return {"features": feats, "per_run": per_run, "peak_hz": best[0] if best else None,
+            "spatial_peaks": groups}
 
 
 def evidence_for(keys: tuple[str, ...], diag: dict) -> str:
@@ -177,4 +249,5 @@ def evidence_for(keys: tuple[str, ...], diag: dict) -> str:
     return "; ".join(out)
 
 
-__all__ = ["diagnose", "lag_s", "periodic_amplitude", "spectral_peaks", "evidence_for"]
+__all__ = ["diagnose", "lag_s", "cross_correlation", "periodic_amplitude", "spectral_peaks",
+           "spatial_peaks", "evidence_for"]
