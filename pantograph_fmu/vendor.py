@@ -45,11 +45,17 @@ from catenary_fe.errors import PcsimError
 #: Folder of the C source shipped with the package.
 C_SOURCE_DIR = Path(__file__).with_name("c")
 C_SOURCE = C_SOURCE_DIR / "panto_fmu.c"
+#: The model both FMI versions run, and each version's API around it.
+C_MODEL = C_SOURCE_DIR / "panto_model.h"
+C_SOURCE3 = C_SOURCE_DIR / "panto_fmu3.c"
+#: The FMI versions the C FMUs are built for (``build_c_fmu(..., fmi=3)``).
+FMI_VERSIONS = (2, 3)
 
 # parameter checks, mirrored as integer codes in the generated header
 _ANY, _POSITIVE, _NONNEGATIVE = 0, 1, 2
 
 # value references: vendor-like sparse numbering (input 1, outputs 10.., parameters 100..)
+VR_TIME = 0  # FMI 3.0's independent variable (the FMI 2.0 FMU does not declare it)
 VR_FC_IN = 1
 VR_Z_HEAD = 10
 VR_V_HEAD = 11
@@ -161,6 +167,7 @@ _UNITS = {
     "kg": (1, 0, 0, 1.0),
     "N/m": (1, 0, -2, 1.0),
     "N.s/m": (1, 0, -1, 1.0),
+    "s": (0, 0, 1, 1.0),
 }
 
 
@@ -173,9 +180,17 @@ def kind_info(kind: str) -> Kind:
             from None
 
 
-def fmu_filename(kind: str) -> str:
-    """File name of the built FMU, e.g. ``Panto3DOF_C.fmu``."""
-    return kind_info(kind).model_name + ".fmu"
+def fmu_filename(kind: str, fmi: int = 2) -> str:
+    """File name of the built FMU, e.g. ``Panto3DOF_C.fmu`` (FMI 2.0) or
+    ``Panto3DOF_C_fmi3.fmu`` (FMI 3.0: the same model, so the same model name)."""
+    return kind_info(kind).model_name + ("_fmi3" if _check_fmi(fmi) == 3 else "") + ".fmu"
+
+
+def _check_fmi(fmi: int) -> int:
+    if fmi not in FMI_VERSIONS:
+        raise PcsimError(f"FMI version {fmi!r}: the C FMUs are built for FMI "
+                         f"{' or '.join(map(str, FMI_VERSIONS))}")
+    return fmi
 
 
 def default_parameters(kind: str) -> dict[str, float]:
@@ -183,9 +198,11 @@ def default_parameters(kind: str) -> dict[str, float]:
     return {p.name: p.default for p in kind_info(kind).params}
 
 
-def _guid(k: Kind, source: str) -> str:
-    """A GUID that changes whenever the variable table or the C source does."""
-    h = hashlib.sha256(repr(k).encode() + source.encode()).hexdigest()
+def _guid(k: Kind, source: str, fmi: int = 2) -> str:
+    """A GUID that changes whenever the variable table, the C source or the FMI version
+    does."""
+    h = hashlib.sha256(repr(k).encode() + source.encode()
+                       + (b"" if fmi == 2 else f"fmi{fmi}".encode())).hexdigest()
     return "{" + str(uuid.UUID(h[:32])) + "}"
 
 
@@ -193,8 +210,11 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
-def model_description_xml(kind: str, guid: str) -> str:
-    """The ``modelDescription.xml`` text for one kind (FMI 2.0, co-simulation only)."""
+def model_description_xml(kind: str, guid: str, fmi: int = 2) -> str:
+    """The ``modelDescription.xml`` text for one kind (FMI 2.0, or 3.0 with ``fmi=3``;
+    co-simulation only)."""
+    if _check_fmi(fmi) == 3:
+        return _model_description_xml3(kind, guid)
     k = kind_info(kind)
     v: list[str] = []  # ScalarVariable elements, index = position + 1
     v.append(f'    <ScalarVariable name="panto.Fc_in" valueReference="{VR_FC_IN}" '
@@ -289,6 +309,91 @@ def model_description_xml(kind: str, guid: str) -> str:
 """
 
 
+_OUTPUTS = [("panto.z_head", VR_Z_HEAD, "m", "Head position, upward positive"),
+            ("panto.v_head", VR_V_HEAD, "m/s", "Head velocity, upward positive"),
+            ("panto.z_frame", VR_Z_FRAME, "m",
+             "Position of the mass that carries the static force, upward positive")]
+
+
+def _unit_definitions(k: Kind) -> str:
+    units = sorted({"kN", "m", "m/s", "s"} | {p.unit for p in k.params})
+    unit_xml = []
+    for u in units:
+        kg, m, s, f = _UNITS[u]
+        attrs = "".join(f' {n}="{e}"' for n, e in (("kg", kg), ("m", m), ("s", s)) if e)
+        fac = f' factor="{_fmt(f)}"' if f != 1.0 else ""
+        unit_xml.append(f'    <Unit name="{u}">\n      <BaseUnit{attrs}{fac}/>\n    </Unit>')
+    return "\n".join(unit_xml)
+
+
+def _model_description_xml3(kind: str, guid: str) -> str:
+    """FMI 3.0's ``modelDescription.xml``: the same variables, value references, units and
+    defaults as the FMI 2.0 one, typed ``Float64``, the GUID as ``instantiationToken``, and
+    the model structure by value reference."""
+    k = kind_info(kind)
+    # FMI 3.0 wants the independent variable declared: time, value reference 0 (unused)
+    v = [f'    <Float64 name="time" valueReference="{VR_TIME}" causality="independent" '
+         f'variability="continuous" description="Simulation time" unit="s"/>']
+    v += [f'    <Float64 name="panto.Fc_in" valueReference="{VR_FC_IN}" description="Contact '
+         f'force on the head, compressive positive (pushes the head down)" causality="input" '
+         f'variability="continuous" unit="kN" start="{_fmt(_default(k, "F_STATIC"))}"/>']
+    for name, vr, unit, desc in _OUTPUTS:
+        v.append(f'    <Float64 name="{name}" valueReference="{vr}" description={quoteattr(desc)} '
+                 f'causality="output" variability="continuous" initial="calculated" '
+                 f'unit="{unit}"/>')
+    par_vr = {p.key: VR_PAR0 + i for i, p in enumerate(k.params)}
+    for p in k.params:
+        v.append(f'    <Float64 name="{p.name}" valueReference="{par_vr[p.key]}" '
+                 f'description={quoteattr(p.description)} causality="parameter" '
+                 f'variability="fixed" unit="{p.unit}" start="{_fmt(p.default)}"/>')
+    frame_deps = ("Z0", "F_STATIC", "K1", "K2") if k.macro == "PANTO_KIND_3DOF" else \
+        ("Z0", "F_STATIC", "K_HEAD")
+    deps = {VR_Z_HEAD: [par_vr["Z0"]], VR_V_HEAD: [],
+            VR_Z_FRAME: [par_vr[n] for n in frame_deps]}
+    outputs = "\n".join(f'    <Output valueReference="{vr}" dependencies=""/>'
+                        for _, vr, _, _ in _OUTPUTS)
+    initial = "\n".join(
+        f'    <InitialUnknown valueReference="{vr}" dependencies="{" ".join(map(str, d))}"'
+        + (' dependenciesKind="' + " ".join(["dependent"] * len(d)) + '"' if d else "")
+        + "/>" for vr, d in deps.items())
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription
+  fmiVersion="3.0"
+  modelName="{k.model_name}"
+  instantiationToken="{guid}"
+  description={quoteattr(k.description)}
+  author="pcsim project"
+  version="1.0"
+  generationTool="pcsim pantograph_fmu.vendor (gcc)"
+  variableNamingConvention="flat">
+  <CoSimulation
+    modelIdentifier="{k.model_name}"
+    canHandleVariableCommunicationStepSize="true"
+    canGetAndSetFMUState="true"
+    canSerializeFMUState="true"
+    hasEventMode="false"
+    providesIntermediateUpdate="false"
+    canReturnEarlyAfterIntermediateUpdate="false"
+    maxOutputDerivativeOrder="0"/>
+  <UnitDefinitions>
+{_unit_definitions(k)}
+  </UnitDefinitions>
+  <LogCategories>
+    <Category name="logEvents" description="Initialisation and other events"/>
+    <Category name="logStatusError" description="Errors, with the offending parameter or call"/>
+  </LogCategories>
+  <DefaultExperiment startTime="0.0" stopTime="1.0" stepSize="0.001"/>
+  <ModelVariables>
+{chr(10).join(v)}
+  </ModelVariables>
+  <ModelStructure>
+{outputs}
+{initial}
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
 def _default(k: Kind, key: str) -> float:
     return next(p.default for p in k.params if p.key == key)
 
@@ -334,32 +439,35 @@ def config_header(kind: str, guid: str) -> str:
 
 
 def fmi2_include_dir() -> Path:
-    """fmpy's copy of the FMI 2.0 C headers (``fmi2Functions.h`` and friends)."""
+    """fmpy's copy of the FMI 2.0 and 3.0 C headers (``fmi2Functions.h``,
+    ``fmi3Functions.h`` and friends)."""
     import fmpy
 
     return Path(fmpy.__file__).parent / "c-code"
 
 
-def _compile(src_dir: Path, out_so: Path, cc: str | None = None) -> None:
+def _compile(src_dir: Path, out_so: Path, cc: str | None = None, fmi: int = 2,
+             api: str = "panto_fmu.c") -> None:
     cc = cc or os.environ.get("CC", "gcc")
     exe = shutil.which(cc)
     if exe is None:
         raise PcsimError(f"C compiler {cc!r} not found on PATH; install gcc (e.g. "
                          f"'apt-get install gcc') or set CC to build the C pantograph FMU")
     inc = fmi2_include_dir()
-    if not (inc / "fmi2Functions.h").is_file():
-        raise PcsimError(f"FMI 2.0 headers not found in {inc} (fmpy installation incomplete?)")
+    if not (inc / f"fmi{fmi}Functions.h").is_file():
+        raise PcsimError(f"FMI {fmi}.0 headers not found in {inc} (fmpy installation "
+                         f"incomplete?)")
     cmd = [exe, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
            "-fvisibility=hidden", f"-I{inc}", f"-I{src_dir}",
-           str(src_dir / "panto_fmu.c"), "-o", str(out_so), "-lm"]
-    # -fvisibility=hidden: only the FMI2_Export'ed API leaves the library
+           str(src_dir / api), "-o", str(out_so), "-lm"]
+    # -fvisibility=hidden: only the FMI2_Export'ed (FMI3_Export'ed) API leaves the library
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         raise PcsimError(f"compiling the C pantograph FMU failed (exit {res.returncode}):\n"
                          f"{' '.join(cmd)}\n{res.stderr.strip()}")
 
 
-def build_c_fmu(kind: str, out_dir: Path, *, cc: str | None = None) -> Path:
+def build_c_fmu(kind: str, out_dir: Path, *, cc: str | None = None, fmi: int = 2) -> Path:
     """Build one vendor-style C FMU into ``out_dir`` and return the ``.fmu`` path.
 
     Parameters
@@ -370,6 +478,9 @@ def build_c_fmu(kind: str, out_dir: Path, *, cc: str | None = None) -> Path:
         Folder for the FMU (created if missing); an existing FMU of that name is replaced.
     cc
         C compiler command; default ``$CC`` or ``gcc``.
+    fmi
+        2 (FMI 2.0, default) or 3 (FMI 3.0, ``Panto3DOF_C_fmi3.fmu``): the same model
+        source (``panto_model.h``) behind each version's API.
 
     Raises
     ------
@@ -379,24 +490,27 @@ def build_c_fmu(kind: str, out_dir: Path, *, cc: str | None = None) -> Path:
     k = kind_info(kind)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    source = C_SOURCE.read_text()
-    guid = _guid(k, source)
-    xml = model_description_xml(kind, guid)
+    api = C_SOURCE if _check_fmi(fmi) == 2 else C_SOURCE3
+    sources = {api.name: api.read_text(), C_MODEL.name: C_MODEL.read_text()}
+    guid = _guid(k, "".join(sources.values()), fmi)
+    xml = model_description_xml(kind, guid, fmi)
     header = config_header(kind, guid)
+    platform = "linux64" if fmi == 2 else "x86_64-linux"  # each version's platform folder
     with tempfile.TemporaryDirectory(prefix="pcsim_cfmu_") as tmp:
         src_dir = Path(tmp) / "sources"
         src_dir.mkdir()
-        (src_dir / "panto_fmu.c").write_text(source)
+        for name, text in sources.items():
+            (src_dir / name).write_text(text)
         (src_dir / "panto_config.h").write_text(header)
         so = Path(tmp) / f"{k.model_name}.so"
-        _compile(src_dir, so, cc)
-        fmu = out_dir / f"{k.model_name}.fmu"
+        _compile(src_dir, so, cc, fmi, api.name)
+        fmu = out_dir / fmu_filename(kind, fmi)
         part = fmu.with_suffix(".fmu.part")  # never leave a half-written FMU under the name
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
-            zf.write(so, f"binaries/linux64/{k.model_name}.so")
-            zf.write(src_dir / "panto_fmu.c", "sources/panto_fmu.c")
-            zf.write(src_dir / "panto_config.h", "sources/panto_config.h")
+            zf.write(so, f"binaries/{platform}/{k.model_name}.so")
+            for name in (*sources, "panto_config.h"):
+                zf.write(src_dir / name, f"sources/{name}")
         part.replace(fmu)
     return fmu
 

@@ -47,6 +47,14 @@ def c3dof_fmu(c_fmu_dir) -> Path:
 
 
 @pytest.fixture(scope="session")
+def c3dof_fmi3_fmu(c_fmu_dir) -> Path:
+    """The same C pantograph as c3dof_fmu, built as FMI 3.0."""
+    from pantograph_fmu.vendor import build_c_fmu
+
+    return build_c_fmu("c3dof", c_fmu_dir, fmi=3)
+
+
+@pytest.fixture(scope="session")
 def c2mass_fmu(c_fmu_dir) -> Path:
     from pantograph_fmu.vendor import build_c_fmu
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import support.fmu_factory as ff
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.fmi.checked import CoSimFMU
@@ -31,8 +32,9 @@ def no_fmu_code(monkeypatch):
         calls.append("instantiate")
         raise AssertionError("FMU instantiated although the checks should have failed")
 
-    monkeypatch.setattr(FMU2Slave, "__init__", spy_init)
-    monkeypatch.setattr(FMU2Slave, "instantiate", spy_instantiate)
+    for cls in (FMU2Slave, FMU3Slave):
+        monkeypatch.setattr(cls, "__init__", spy_init)
+        monkeypatch.setattr(cls, "instantiate", spy_instantiate)
     yield calls
     assert calls == [], f"FMU code ran before the checks failed: {calls}"
 
@@ -165,11 +167,22 @@ def test_model_exchange_only(c3dof_fmu, vendor_mapping, tmp_path, no_fmu_code):
     assert no_fmu_code == []
 
 
-@pytest.mark.parametrize("version", ["1.0", "3.0"])
+@pytest.mark.parametrize("version", ["1.0", "3.1", "2.0-beta"])
 def test_wrong_fmi_version(version, c3dof_fmu, vendor_mapping, tmp_path, no_fmu_code):
     p = _problems(ff.with_fmi_version(c3dof_fmu, tmp_path, version), vendor_mapping)
-    assert len(p) == 1 and f"fmiVersion is '{version}'" in p[0] and "2.0" in p[0]
+    assert len(p) == 1 and f"fmiVersion is '{version}'" in p[0]
+    assert "FMI 2.0 or 3.0" in p[0]
     assert no_fmu_code == []
+
+
+def test_fmi2_description_labelled_3_0_is_refused_cleanly(c3dof_fmu, vendor_mapping, tmp_path,
+                                                          no_fmu_code):
+    """An FMI 2.0 description relabelled 3.0: one problem, naming the element FMI 3.0 does
+    not have."""
+    fmu = ff.with_fmi_version(c3dof_fmu, tmp_path, "3.0")
+    p = _problems(fmu, vendor_mapping)
+    assert len(p) == 1 and str(fmu) in p[0] and "not valid FMI 3.0" in p[0]
+    assert "'ScalarVariable'" in p[0]
 
 
 def test_missing_variable_lists_available(c3dof_fmu, vendor_mapping, tmp_path, no_fmu_code):
@@ -281,3 +294,93 @@ def test_the_spy_sees_loading(c3dof_fmu, vendor_mapping, monkeypatch):
     with pytest.raises(InputError, match="cannot load"):
         CoSimFMU.open(c3dof_fmu, vendor_mapping, {})
     assert len(seen) == 1
+
+
+# --------------------------------------------------------------------------- FMI 3.0
+
+def _run_port(fmu, steps: int = 400, rollback_at: int | None = None) -> np.ndarray:
+    """Head (z, v) after each step under a swept contact force, through the master's port
+    (set up with 145 N at z = 0.01 m); with ``rollback_at``, that step is taken, rolled back
+    and taken again with the force set again (as the iterative master does)."""
+    fmu.setup(0.0, 145.0, 0.01)
+    out, h = [], 1e-3
+    for k in range(steps):
+        t = k * h
+        F = 145.0 + 40.0 * np.sin(2 * np.pi * (2.0 + 20.0 * t) * t)
+        if k == rollback_at:
+            s = fmu.get_state()
+            fmu.set_contact_force(F + 50.0)
+            fmu.do_step(t, h)
+            fmu.set_state(s)
+            fmu.free_state(s)
+        fmu.set_contact_force(F)
+        fmu.do_step(t, h)
+        out.append(fmu.head())
+    fmu.close()
+    return np.array(out)
+
+
+@pytest.mark.parametrize("process", ["in", "child"])
+def test_fmi3_c_fmu_equals_fmi2_through_the_master_port(process, c3dof_fmu, c3dof_fmi3_fmu,
+                                                        vendor_mapping):
+    """The same C model behind the FMI 3.0 API (Float64 calls, fmi3DoStep) gives the FMI 2.0
+    FMU's head motion to round-off, in this process and in a child process, and a rolled-back
+    step replays exactly."""
+    from orchestrator.fmi.child import open_fmu
+
+    ref = _run_port(CoSimFMU.open(c3dof_fmu, vendor_mapping, {}))
+    assert np.ptp(ref[:, 0]) > 1e-3  # the force sweep really moves the head
+    f3 = open_fmu(c3dof_fmi3_fmu, vendor_mapping, {}, process=process, need_state=True)
+    with f3:
+        assert f3.guid != CoSimFMU.open(c3dof_fmu, vendor_mapping, {}).guid
+    got = _run_port(open_fmu(c3dof_fmi3_fmu, vendor_mapping, {}, process=process,
+                             need_state=True), rollback_at=123)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-15)
+
+
+def test_fmi3_variables_in_fmu_units(c3dof_fmi3_fmu, vendor_mapping):
+    with CoSimFMU.open(c3dof_fmi3_fmu, vendor_mapping, {"panto.m1": 6.5}) as f:
+        desc = {d["name"]: d for d in f.describe_variables()}
+        assert desc["panto.Fc_in"]["type"] == "Float64" and desc["panto.Fc_in"]["unit"] == "kN"
+        f.setup(0.0, static_force_N=175.0, initial_position_m=0.12)
+        assert f.head() == (0.12, 0.0)
+        vr = f.value_reference("panto.F_static")
+        assert f.get_real([vr]) == [0.175]  # 175 N went in as kN
+        f.set_contact_force(200.0)
+        assert f.get_real([f.value_reference("panto.Fc_in")]) == [0.2]
+
+
+def test_fmi3_same_checks_as_fmi2(c3dof_fmi3_fmu, vendor_mapping, tmp_path, no_fmu_code):
+    """Causality, unit against scale, a missing variable, a wrong type, the state capability
+    and the binary: each refused before any FMU code runs, naming the variable or element."""
+    fmu = ff.with_causality(c3dof_fmi3_fmu, tmp_path / "c", "panto.Fc_in", "output")
+    p = _problems(fmu, vendor_mapping)
+    assert len(p) == 1 and "pantograph.mapping.contact_force" in p[0]
+    assert "causality 'output'" in p[0]
+    p = _problems(c3dof_fmi3_fmu, replace(vendor_mapping, contact_force_scale=1.0))
+    assert len(p) == 1 and "set pantograph.mapping.contact_force_scale = 1000" in p[0]
+    fmu = ff.renamed_variable(c3dof_fmi3_fmu, tmp_path / "r", "panto.v_head", "panto.vel_head")
+    p = _problems(fmu, vendor_mapping)
+    assert len(p) == 1 and "did you mean 'panto.vel_head'" in p[0]
+
+    def as_float32(root):
+        ff._var(root, "panto.z_head").tag = "Float32"
+    fmu = ff.alter_fmu(c3dof_fmi3_fmu, tmp_path / "f32.fmu", as_float32)
+    p = _problems(fmu, vendor_mapping)
+    assert len(p) == 1 and "'panto.z_head' is of type Float32; it must be Float64" in p[0]
+    p = _problems(ff.without_state(c3dof_fmi3_fmu, tmp_path / "s"), vendor_mapping,
+                  need_state=True)
+    assert len(p) == 1 and "canGetAndSetFMUState" in p[0] and "iterative" in p[0]
+    p = _problems(ff.without_binary(c3dof_fmi3_fmu, tmp_path / "b"), vendor_mapping)
+    assert len(p) == 1 and "binaries/x86_64-linux/Panto3DOF_C.so is missing" in p[0]
+    assert no_fmu_code == []
+
+
+def test_fmi3_failed_call_names_the_fmi3_function(c3dof_fmi3_fmu, vendor_mapping):
+    with CoSimFMU.open(c3dof_fmi3_fmu, vendor_mapping, {}) as f:
+        f.setup(0.0, 145.0, 0.0)
+        with pytest.raises(FmuError) as exc:
+            f.do_step(0.5, 1e-3)  # not the FMU's time
+        e = exc.value
+        assert e.function == "fmi3DoStep" and e.status == 3
+        assert any("does not match the FMU time" in m for m in e.fmu_log)

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import fmpy
-from fmpy import fmi2
+from fmpy import fmi2, fmi3
 from fmpy.fmi1 import FMICallException
 
 from catenary_fe.errors import InputError, PcsimError
@@ -66,6 +66,19 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
 _dispatch_cb = fmi2.fmi2CallbackLoggerTYPE(_dispatch_log)
 
 
+def _dispatch_log3(env, status, category, message) -> None:
+    """FMI 3.0's logger: the message comes formatted, and the instance environment is the id."""
+    text = message.decode("utf-8", "replace") if message else ""
+    obj = _instances.get(env or 0)
+    if obj is None:
+        fmi3.printLogMessage(env, status, category or b"", message or b"")
+        return
+    obj._on_log(status, category.decode("utf-8", "replace") if category else "", text)
+
+
+_dispatch_cb3 = fmi3.fmi3LogMessageCallback(_dispatch_log3)
+
+
 def _make_callbacks(env_id: int) -> fmi2.fmi2CallbackFunctions:
     cb = fmi2.fmi2CallbackFunctions()
     cb.logger = _dispatch_cb
@@ -79,8 +92,152 @@ def _make_callbacks(env_id: int) -> fmi2.fmi2CallbackFunctions:
     return cb
 
 
+# ---------------------------------------------------------------------- the FMI backends
+#
+# CoSimFMU is one interface over two FMI versions. What differs is kept here: the function
+# names (in every error message), how an instance is made, how initialisation starts, and
+# the arguments of the value and step functions. The hot-path functions are normalised to
+# FMI 2.0's signatures, (instance, vr, n, values) and (instance, t, h, noSetFMUStatePrior).
+
+class _Fmi2Api:
+    """FMI 2.0 co-simulation through fmpy's ``FMU2Slave``."""
+
+    version = "2.0"
+    names = {"instantiate": "fmi2Instantiate", "set_real": "fmi2SetReal",
+             "get_real": "fmi2GetReal", "set_integer": "fmi2SetInteger",
+             "enter_init": "fmi2EnterInitializationMode",
+             "exit_init": "fmi2ExitInitializationMode", "do_step": "fmi2DoStep",
+             "get_state": "fmi2GetFMUstate", "set_state": "fmi2SetFMUstate",
+             "free_state": "fmi2FreeFMUstate", "terminate": "fmi2Terminate",
+             "free_instance": "fmi2FreeInstance", "reset": "fmi2Reset"}
+    vref, real, integer, state = (fmi2.fmi2ValueReference, fmi2.fmi2Real, fmi2.fmi2Integer,
+                                  fmi2.fmi2FMUstate)
+    true, false = fmi2.fmi2True, fmi2.fmi2False
+    stop_requested = False  # FMI 2.0's doStep cannot ask the master to stop
+
+    @staticmethod
+    def slave(md, unzip: Path, instance_name: str):
+        return fmi2.FMU2Slave(guid=md.guid, unzipDirectory=str(unzip),
+                              modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=instance_name)
+
+    def instantiate(self, owner: "CoSimFMU") -> None:
+        """Instantiate ``owner._fmu``; raises Exception if the FMU returns no instance."""
+        owner._cb = _make_callbacks(owner._env_id)
+        # loggingOn: pythonfmu forwards nothing, not even the text of the exception behind a
+        # Fatal status, unless debug logging is on; with no category filter, since it logs
+        # that text under the empty category. OK-status messages are only logged at DEBUG
+        # level here.
+        owner._fmu.instantiate(callbacks=owner._cb, loggingOn=True)
+
+    @staticmethod
+    def before_values(call, comp, t0: float) -> None:
+        call("fmi2SetupExperiment", t0, comp, fmi2.fmi2False, 0.0, float(t0), fmi2.fmi2False,
+             0.0)
+
+    @staticmethod
+    def after_values(call, comp, t0: float) -> None:
+        call("fmi2EnterInitializationMode", t0, comp)
+        call("fmi2ExitInitializationMode", t0, comp)
+
+    @staticmethod
+    def value_args(comp, vr, n: int, val) -> tuple:
+        return comp, vr, n, val
+
+    def hot_functions(self, fmu) -> tuple:
+        """The raw ctypes set-real, get-real and do-step functions. Bound once: fmpy's
+        wrapper adds ~10 us a call (its logging hook), a third of a coarse FE step; the
+        status is checked by the caller instead."""
+        fns = getattr(fmu, "_functions", {})
+        return (fns.get("fmi2SetReal", fmu.fmi2SetReal), fns.get("fmi2GetReal", fmu.fmi2GetReal),
+                fns.get("fmi2DoStep", fmu.fmi2DoStep))
+
+
+class _Fmi3Api:
+    """FMI 3.0 co-simulation through fmpy's ``FMU3Slave``: typed ``Float64`` variables,
+    ``fmi3InstantiateCoSimulation``, the start time given to
+    ``fmi3EnterInitializationMode``, and a ``fmi3DoStep`` that reports back (its request
+    to terminate is an error here: a pantograph that stops cannot carry a run on)."""
+
+    version = "3.0"
+    names = {"instantiate": "fmi3InstantiateCoSimulation", "set_real": "fmi3SetFloat64",
+             "get_real": "fmi3GetFloat64", "set_integer": "fmi3SetInt32",
+             "enter_init": "fmi3EnterInitializationMode",
+             "exit_init": "fmi3ExitInitializationMode", "do_step": "fmi3DoStep",
+             "get_state": "fmi3GetFMUState", "set_state": "fmi3SetFMUState",
+             "free_state": "fmi3FreeFMUState", "terminate": "fmi3Terminate",
+             "free_instance": "fmi3FreeInstance", "reset": "fmi3Reset"}
+    vref, real, integer, state = (fmi3.fmi3ValueReference, fmi3.fmi3Float64, fmi3.fmi3Int32,
+                                  fmi3.fmi3FMUState)
+    true, false = fmi3.fmi3True, fmi3.fmi3False
+
+    def __init__(self):
+        self.stop_requested = False
+        self._event = fmi3.fmi3Boolean()
+        self._terminate = fmi3.fmi3Boolean()
+        self._early = fmi3.fmi3Boolean()
+        self._last_t = fmi3.fmi3Float64()
+
+    @staticmethod
+    def slave(md, unzip: Path, instance_name: str):
+        return fmi3.FMU3Slave(guid=md.guid, unzipDirectory=str(unzip),
+                              modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=instance_name)
+
+    def instantiate(self, owner: "CoSimFMU") -> None:
+        fmu = owner._fmu
+        resources = str(Path(fmu.unzipDirectory) / "resources") + "/"
+        no_vars = (fmi3.fmi3ValueReference * 0)()
+        owner._cb = (no_vars, _dispatch_cb3)  # kept alive as long as the instance
+        fmu.component = fmu.fmi3InstantiateCoSimulation(
+            fmu.instanceName.encode("utf-8"), fmu.guid.encode("utf-8"),
+            resources.encode("utf-8"), fmi3.fmi3False, fmi3.fmi3True, fmi3.fmi3False,
+            fmi3.fmi3False, no_vars, 0, fmi3.fmi3InstanceEnvironment(owner._env_id),
+            _dispatch_cb3, fmi3.fmi3IntermediateUpdateCallback())
+        if not fmu.component:
+            raise RuntimeError("no instance")
+
+    @staticmethod
+    def before_values(call, comp, t0: float) -> None:
+        pass  # the start time goes with fmi3EnterInitializationMode
+
+    @staticmethod
+    def after_values(call, comp, t0: float) -> None:
+        call("fmi3EnterInitializationMode", t0, comp, fmi3.fmi3False, 0.0, float(t0),
+             fmi3.fmi3False, 0.0)
+        call("fmi3ExitInitializationMode", t0, comp)
+
+    @staticmethod
+    def value_args(comp, vr, n: int, val) -> tuple:
+        return comp, vr, n, val, n
+
+    def hot_functions(self, fmu) -> tuple:
+        fns = getattr(fmu, "_functions", {})
+        set_f = fns.get("fmi3SetFloat64", fmu.fmi3SetFloat64)
+        get_f = fns.get("fmi3GetFloat64", fmu.fmi3GetFloat64)
+        step_f = fns.get("fmi3DoStep", fmu.fmi3DoStep)
+        refs = tuple(ctypes.byref(x) for x in (self._event, self._terminate, self._early,
+                                               self._last_t))
+
+        def set_real(comp, vr, n, val):
+            return set_f(comp, vr, n, val, n)
+
+        def get_real(comp, vr, n, val):
+            return get_f(comp, vr, n, val, n)
+
+        def do_step(comp, t, h, no_set_prior):
+            st = step_f(comp, t, h, no_set_prior, *refs)
+            self.stop_requested = bool(self._terminate.value)
+            return st
+
+        return set_real, get_real, do_step
+
+
+_APIS = {"2.0": _Fmi2Api, "3.0": _Fmi3Api}
+
+
 class CoSimFMU(CheckedFile):
-    """One instance of an FMI 2.0 co-simulation pantograph FMU, in SI units.
+    """One instance of an FMI 2.0 or 3.0 co-simulation pantograph FMU, in SI units.
 
     Create with :meth:`open` (checks, loads the library, runs nothing), then :meth:`setup`
     (instantiate and initialise), then per macro step :meth:`set_contact_force`,
@@ -131,11 +288,12 @@ class CoSimFMU(CheckedFile):
         self._fc_per_N = 1.0 / mapping.contact_force_scale
         self._z_scale = mapping.head_displacement_scale
         self._v_scale = mapping.head_velocity_scale
-        self._vr_in = (fmi2.fmi2ValueReference * 1)(self._vr[mapping.contact_force])
-        self._val_in = (fmi2.fmi2Real * 1)()
-        self._vr_out = (fmi2.fmi2ValueReference * 2)(self._vr[mapping.head_displacement],
-                                                    self._vr[mapping.head_velocity])
-        self._val_out = (fmi2.fmi2Real * 2)()
+        api = self._api
+        self._vr_in = (api.vref * 1)(self._vr[mapping.contact_force])
+        self._val_in = (api.real * 1)()
+        self._vr_out = (api.vref * 2)(self._vr[mapping.head_displacement],
+                                      self._vr[mapping.head_velocity])
+        self._val_out = (api.real * 2)()
         return self
 
     @classmethod
@@ -156,9 +314,11 @@ class CoSimFMU(CheckedFile):
         self = cls.identified(path, md)
         path = self.path
         self._md = md
+        self._api = api = _APIS[md.fmiVersion]()
+        self._fn = api.names
         self._need_state = need_state
         # a master that may roll a step back must tell the FMU so (docs/references/fmi_notes.md)
-        self._no_set_prior = fmi2.fmi2False if need_state else fmi2.fmi2True
+        self._no_set_prior = api.false if need_state else api.true
         self._instance_name = instance_name
         self._log: collections.deque[str] = collections.deque(maxlen=20)
         self._fmu = None
@@ -178,9 +338,7 @@ class CoSimFMU(CheckedFile):
         try:
             if self._own_unzip:
                 extract_fmu(path, self._unzip)
-            self._fmu = fmi2.FMU2Slave(guid=md.guid, unzipDirectory=str(self._unzip),
-                                       modelIdentifier=md.coSimulation.modelIdentifier,
-                                       instanceName=instance_name)
+            self._fmu = api.slave(md, self._unzip, instance_name)
         except InputError:
             self._remove_unzip()
             raise
@@ -199,14 +357,14 @@ class CoSimFMU(CheckedFile):
         # Discard and worse reach the user inside the FmuError that follows, so they are not
         # printed twice; a warning may have no error after it
         level = logging.DEBUG if status == fmi2.fmi2OK else \
-            logging.WARNING if status == fmi2.fmi2Warning else logging.INFO
+            logging.WARNING if status == fmi2.fmi2Warning else logging.INFO  # same in FMI 3.0
         log.log(level, "%s [%s] %s", self.path.name, category, text)
         if status != fmi2.fmi2OK:
             self._log.append(text)
 
     def _error(self, function: str, status: int, t: float, detail: str = "") -> FmuError:
         if status == fmi2.fmi2Fatal:
-            self._fatal = True  # FMI 2.0: after Fatal no further call is allowed
+            self._fatal = True  # after Fatal no further call is allowed (FMI 2.0 and 3.0)
         msgs = list(self._log)
         self._log.clear()
         return FmuError(self.path, function, status, t, msgs, detail)
@@ -252,39 +410,28 @@ class CoSimFMU(CheckedFile):
             raise PcsimError(f"{self.path.name}: setup() after close()")
         if self._initialised:
             raise PcsimError(f"{self.path.name}: setup() called twice (reset() first)")
+        api, fn = self._api, self._fn
         if self._component is None:  # not after reset(): the instance is still there
-            self._cb = _make_callbacks(self._env_id)
             _instances[self._env_id] = self
             try:
-                # loggingOn: pythonfmu forwards nothing, not even the text of the exception
-                # behind a Fatal status, unless debug logging is on; with no category filter,
-                # since it logs that text under the empty category. OK-status messages are
-                # only logged at DEBUG level here.
                 with fmu_call:
-                    self._fmu.instantiate(callbacks=self._cb, loggingOn=True)
+                    api.instantiate(self)
             except Exception:
-                raise self._error("fmi2Instantiate", -1, t0_s,
+                raise self._error(fn["instantiate"], -1, t0_s,
                                   "the FMU returned no instance") from None
             self._component = self._fmu.component
-        self._call("fmi2SetupExperiment", t0_s, self._component, fmi2.fmi2False, 0.0,
-                   float(t0_s), fmi2.fmi2False, 0.0)
-        for function, ctype, values in (("fmi2SetReal", fmi2.fmi2Real, reals),
-                                        ("fmi2SetInteger", fmi2.fmi2Integer, integers or {})):
+        api.before_values(self._call, self._component, t0_s)
+        for function, ctype, values in ((fn["set_real"], api.real, reals),
+                                        (fn["set_integer"], api.integer, integers or {})):
             if values:
                 n = len(values)
-                vr = (fmi2.fmi2ValueReference * n)(*[self._vr[k] for k in values])
+                vr = (api.vref * n)(*[self._vr[k] for k in values])
                 val = (ctype * n)(*values.values())
-                self._call(function, t0_s, self._component, vr, n, val)
-        self._call("fmi2EnterInitializationMode", t0_s, self._component)
-        self._call("fmi2ExitInitializationMode", t0_s, self._component)
+                self._call(function, t0_s, *api.value_args(self._component, vr, n, val))
+        api.after_values(self._call, self._component, t0_s)
         self._initialised = True
         self._t = float(t0_s)
-        # Bound once to the raw ctypes functions: fmpy's wrapper adds ~10 us a call (its
-        # logging hook), a third of a coarse FE step; the status is checked here instead.
-        fns = getattr(self._fmu, "_functions", {})
-        self._c_set_real = fns.get("fmi2SetReal", self._fmu.fmi2SetReal)
-        self._c_get_real = fns.get("fmi2GetReal", self._fmu.fmi2GetReal)
-        self._c_do_step = fns.get("fmi2DoStep", self._fmu.fmi2DoStep)
+        self._c_set_real, self._c_get_real, self._c_do_step = api.hot_functions(self._fmu)
 
     def _unbind(self) -> None:
         """Point the hot-path calls at a stub: calling into an unloaded library would crash
@@ -298,7 +445,7 @@ class CoSimFMU(CheckedFile):
     def set_contact_force(self, F_N: float) -> None:
         """Set the contact force (N, compressive positive) for the next step."""
         self._val_in[0] = F_N * self._fc_per_N
-        self._real_call("fmi2SetReal", self._c_set_real, self._vr_in, 1, self._val_in)
+        self._real_call(self._fn["set_real"], self._c_set_real, self._vr_in, 1, self._val_in)
 
     def do_step(self, t_s: float, h_s: float) -> None:
         """Advance the FMU from ``t_s`` by ``h_s`` (s)."""
@@ -307,9 +454,13 @@ class CoSimFMU(CheckedFile):
             with fmu_call:
                 st = self._c_do_step(self._component, t_s, h_s, self._no_set_prior)
         except FMICallException as exc:
-            raise self._error("fmi2DoStep", exc.status, t_s, f"step h = {h_s:g} s") from None
+            raise self._error(self._fn["do_step"], exc.status, t_s,
+                              f"step h = {h_s:g} s") from None
         if st:
-            self._nonzero_status(st, "fmi2DoStep", t_s, f"step h = {h_s:g} s")
+            self._nonzero_status(st, self._fn["do_step"], t_s, f"step h = {h_s:g} s")
+        if self._api.stop_requested:
+            raise self._error(self._fn["do_step"], st, t_s, f"step h = {h_s:g} s: the FMU "
+                              f"set terminateSimulation, so it cannot step on")
         self._t = t_s + h_s  # the FMU's time now: what head() reads belongs to it
 
     def head(self) -> tuple[float, float]:
@@ -321,7 +472,7 @@ class CoSimFMU(CheckedFile):
             If the call fails, or if either value is NaN or infinite (a NaN position would
             otherwise read as "no contact"); ``variable`` and ``role`` name the output.
         """
-        self._real_call("fmi2GetReal", self._c_get_real, self._vr_out, 2, self._val_out)
+        self._real_call(self._fn["get_real"], self._c_get_real, self._vr_out, 2, self._val_out)
         v = self._val_out
         z, w = v[0], v[1]
         if not (math.isfinite(z) and math.isfinite(w)):
@@ -339,23 +490,24 @@ class CoSimFMU(CheckedFile):
 
     def set_real(self, refs: Sequence[int], values: Sequence[float]) -> None:
         """Set Real variables (an input between steps, say) by value reference, in the
-        FMU's own units (``fmi2SetReal``)."""
+        FMU's own units (``fmi2SetReal``; ``fmi3SetFloat64`` for FMI 3.0)."""
         n = len(refs)
-        self._real_call("fmi2SetReal", self._c_set_real, (fmi2.fmi2ValueReference * n)(*refs),
-                        n, (fmi2.fmi2Real * n)(*values))
+        api = self._api
+        self._real_call(self._fn["set_real"], self._c_set_real, (api.vref * n)(*refs), n,
+                        (api.real * n)(*values))
 
     def get_real(self, refs: Sequence[int]) -> list[float]:
         """The values of Real variables by value reference, in the FMU's own units
-        (``fmi2GetReal``)."""
+        (``fmi2GetReal``; ``fmi3GetFloat64`` for FMI 3.0)."""
         n = len(refs)
-        val = (fmi2.fmi2Real * n)()
-        self._real_call("fmi2GetReal", self._c_get_real, (fmi2.fmi2ValueReference * n)(*refs),
-                        n, val)
+        val = (self._api.real * n)()
+        self._real_call(self._fn["get_real"], self._c_get_real, (self._api.vref * n)(*refs), n,
+                        val)
         return list(val)
 
     def _real_call(self, function: str, c_function, vr, n: int, val) -> None:
-        """``fmi2SetReal`` or ``fmi2GetReal`` through its raw ctypes function: Discard and
-        worse raise, Warning is logged."""
+        """``fmi2SetReal`` or ``fmi2GetReal`` (or their FMI 3.0 Float64 forms) through its
+        raw function: Discard and worse raise, Warning is logged."""
         try:
             with fmu_call:
                 st = c_function(self._component, vr, n, val)
@@ -392,12 +544,13 @@ class CoSimFMU(CheckedFile):
     def get_state(self) -> object:
         """Save the FMU's state (an opaque handle; release it with :meth:`free_state`)."""
         self._require_state()
-        state = fmi2.fmi2FMUstate()
+        state = self._api.state()
+        fn = self._fn["get_state"]
         try:
             with fmu_call:
-                self._fmu.fmi2GetFMUstate(self._component, ctypes.byref(state))
+                getattr(self._fmu, fn)(self._component, ctypes.byref(state))
         except FMICallException as exc:
-            raise self._error("fmi2GetFMUstate", exc.status, self._t) from None
+            raise self._error(fn, exc.status, self._t) from None
         self._states.append(state)
         self._state_t[id(state)] = self._t
         return state
@@ -405,11 +558,12 @@ class CoSimFMU(CheckedFile):
     def set_state(self, s: object) -> None:
         """Restore a state saved by :meth:`get_state`."""
         self._require_state()
+        fn = self._fn["set_state"]
         try:
             with fmu_call:
-                self._fmu.fmi2SetFMUstate(self._component, s)
+                getattr(self._fmu, fn)(self._component, s)
         except FMICallException as exc:
-            raise self._error("fmi2SetFMUstate", exc.status, self._t) from None
+            raise self._error(fn, exc.status, self._t) from None
         self._t = self._state_t.get(id(s), self._t)
 
     def free_state(self, s: object) -> None:
@@ -418,11 +572,12 @@ class CoSimFMU(CheckedFile):
             return  # already freed (or freed by close)
         self._states.remove(s)
         self._state_t.pop(id(s), None)
+        fn = self._fn["free_state"]
         try:
             with fmu_call:
-                self._fmu.fmi2FreeFMUstate(self._component, ctypes.byref(s))
+                getattr(self._fmu, fn)(self._component, ctypes.byref(s))
         except FMICallException as exc:
-            raise self._error("fmi2FreeFMUstate", exc.status, self._t) from None
+            raise self._error(fn, exc.status, self._t) from None
 
     # ---------------------------------------------------------------- info and teardown
     def describe_variables(self) -> list[dict]:
@@ -447,22 +602,23 @@ class CoSimFMU(CheckedFile):
             self._remove_unzip()
 
     def _teardown(self, fmu) -> None:
-        """fmi2FreeFMUstate, fmi2Terminate and fmi2FreeInstance as far as allowed, then
-        unload the library."""
+        """fmi2FreeFMUstate, fmi2Terminate and fmi2FreeInstance (or their FMI 3.0 forms) as
+        far as allowed, then unload the library."""
+        fn = self._fn
         if self._component is not None and not self._fatal:
             for s in self._states:
                 try:
-                    fmu.fmi2FreeFMUstate(self._component, ctypes.byref(s))
+                    getattr(fmu, fn["free_state"])(self._component, ctypes.byref(s))
                 except FMICallException:
                     pass
             self._states.clear()
             if self._initialised:
                 try:
-                    fmu.fmi2Terminate(self._component)
+                    getattr(fmu, fn["terminate"])(self._component)
                 except FMICallException as exc:
-                    log.warning("%s: fmi2Terminate failed with status %d", self.path.name,
-                                exc.status)
-            fmu.fmi2FreeInstance(self._component)
+                    log.warning("%s: %s failed with status %d", self.path.name,
+                                fn["terminate"], exc.status)
+            getattr(fmu, fn["free_instance"])(self._component)
         self._component = None
         fmu.freeLibrary()
 
@@ -487,7 +643,7 @@ class CoSimFMU(CheckedFile):
 
     # ---------------------------------------------------------------- reuse
     def reset(self, parameters: dict[str, float] | None = None) -> None:
-        """Back to the state right after instantiation (``fmi2Reset``), so that
+        """Back to the state right after instantiation (``fmi2Reset``, ``fmi3Reset``), so that
         :meth:`setup` starts a new run without extracting or loading the FMU again (a worker
         running many points reuses one instance: docs/references/fmi_notes.md, fmpy #30).
 
@@ -503,13 +659,14 @@ class CoSimFMU(CheckedFile):
         if self._component is not None:
             for s in self._states:
                 try:
-                    self._fmu.fmi2FreeFMUstate(self._component, ctypes.byref(s))
+                    getattr(self._fmu, self._fn["free_state"])(self._component,
+                                                               ctypes.byref(s))
                 except FMICallException:
                     pass
             self._states.clear()
             self._unbind()
             self._initialised = False
-            self._call("fmi2Reset", self._t, self._component)
+            self._call(self._fn["reset"], self._t, self._component)
         if parameters is not None:
             self._parameters = dict(parameters)
         self._t = float("nan")

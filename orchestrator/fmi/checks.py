@@ -1,7 +1,7 @@
 """What an FMU file must be before any of its code runs, every problem at once.
 
 :func:`check_description` reads the archive and ``modelDescription.xml`` only (archive
-safety, FMI 2.0, co-simulation, a binary for this platform, state save/restore when
+safety, FMI 2.0 or 3.0, co-simulation, a binary for this platform, state save/restore when
 needed); :func:`check_fmu` adds what the master needs of a pantograph FMU: each mapped
 variable's existence, type, causality and unit, and each scenario parameter. Each problem
 names the FMU file and the scenario key to change.
@@ -49,6 +49,19 @@ _ROLES: dict[str, tuple[tuple[str, ...], str, bool, str]] = {
     "initial_position": (("parameter",), "length", False,
                          "the parameter that receives the head's initial position"),
 }
+
+
+#: The FMI versions the master drives, and what each calls a 64-bit real variable.
+FMI_VERSIONS = ("2.0", "3.0")
+_REAL_TYPE = {"2.0": "Real", "3.0": "Float64"}
+# where each version keeps its binaries: binaries/<platform>/ (fmpy's names for this machine)
+_PLATFORM_DIR = {"2.0": fmpy.platform, "3.0": fmpy.platform_tuple}
+
+
+def real_type(md) -> str:
+    """The type name of a 64-bit real variable in ``md``'s FMI version: ``Real`` (2.0) or
+    ``Float64`` (3.0)."""
+    return _REAL_TYPE[md.fmiVersion]
 
 
 def _scenario_param_key(name: str) -> str:
@@ -127,7 +140,7 @@ def _read_raw_version(path: Path) -> tuple[str | None, list[str], list[str]]:
 
 
 def check_description(path: Path, *, need_state: bool = False) -> tuple[Any, list[str]]:
-    """All problems of the FMU file itself: an unsafe archive, not FMI 2.0, no
+    """All problems of the FMU file itself: an unsafe archive, not FMI 2.0 or 3.0, no
     co-simulation, no binary for this platform, no state save/restore when ``need_state``.
 
     Nothing of the FMU is loaded or run. Returns (model description or None, problems): the
@@ -137,14 +150,17 @@ def check_description(path: Path, *, need_state: bool = False) -> tuple[Any, lis
     version, names, problems = _read_raw_version(path)
     if problems:
         return None, problems
-    if version != "2.0":
-        hint = " (FMI 3.0 is not supported yet)" if str(version).startswith("3") else ""
-        return None, [f"{path}: fmiVersion is {version!r}; pcsim needs an FMI 2.0 "
-                      f"co-simulation FMU{hint}"]
+    if version not in FMI_VERSIONS:
+        return None, [f"{path}: fmiVersion is {version!r}; pcsim needs an FMI 2.0 or 3.0 "
+                      f"co-simulation FMU"]
     try:
         md = fmpy.read_model_description(str(path), validate=False)
+    except KeyError as exc:  # fmpy's parser meets an element the version does not have
+        return None, [f"{path}: modelDescription.xml is not valid FMI {version}: unexpected "
+                      f"element or attribute {exc} (a description of another FMI version?)"]
     except Exception as exc:  # fmpy raises plain Exception for malformed descriptions
-        return None, [f"{path}: modelDescription.xml is not valid FMI 2.0: {exc}"]
+        return None, [f"{path}: modelDescription.xml is not valid FMI {version}: {exc}"]
+    md.fmiVersion = version  # fmpy keeps the text; the backends key on exactly these
 
     p: list[str] = []
     cs = md.coSimulation
@@ -155,7 +171,8 @@ def check_description(path: Path, *, need_state: bool = False) -> tuple[Any, lis
         else:
             p.append(f"{path}: declares neither CoSimulation nor ModelExchange")
     else:
-        lib = f"binaries/{fmpy.platform}/{cs.modelIdentifier}{fmpy.sharedLibraryExtension}"
+        lib = (f"binaries/{_PLATFORM_DIR[version]}/{cs.modelIdentifier}"
+               f"{fmpy.sharedLibraryExtension}")
         if lib not in names:
             have = sorted({n.split("/")[1] for n in names
                            if n.startswith("binaries/") and n.count("/") >= 2 and
@@ -163,7 +180,8 @@ def check_description(path: Path, *, need_state: bool = False) -> tuple[Any, lis
             p.append(f"{path}: no binary for this platform: {lib} is missing (binaries in the "
                      f"FMU: {', '.join(have) or 'none'})")
         if need_state and not cs.canGetAndSetFMUstate:
-            p.append(f"{path}: does not declare canGetAndSetFMUstate, which "
+            flag = "canGetAndSetFMUState" if version == "3.0" else "canGetAndSetFMUstate"
+            p.append(f"{path}: does not declare {flag}, which "
                      f"simulation.scheme = 'iterative' needs to repeat a step; use "
                      f"'gauss-seidel' or 'jacobi', or an FMU that can save its state")
     return md, p
@@ -182,6 +200,7 @@ def check_fmu(path: Path, mapping: FmuMapping, parameters: dict[str, float], *,
     if md is None:
         return None, p
     by_name = {v.name: v for v in md.modelVariables}
+    real = real_type(md)
     missing_reported = False
     for fld, (causalities, quantity, required, purpose) in _ROLES.items():
         name = getattr(mapping, fld)
@@ -199,8 +218,9 @@ def check_fmu(path: Path, mapping: FmuMapping, parameters: dict[str, float], *,
             p.append(f"{path}: {key} = '{name}': no such variable in the FMU ({purpose})"
                      f"{hint}{avail}")
             continue
-        if v.type != "Real":
-            p.append(f"{path}: {key} = '{name}' is of type {v.type}; it must be Real")
+        if v.type != real:
+            p.append(f"{path}: {key} = '{name}' is of type {v.type}; it must be {real} "
+                     f"(FMI {md.fmiVersion})")
         if v.causality not in causalities:
             p.append(f"{path}: {key} = '{name}' has causality '{v.causality}'; {purpose} must "
                      f"have causality '{causalities[0]}'")
@@ -239,9 +259,9 @@ def check_fmu(path: Path, mapping: FmuMapping, parameters: dict[str, float], *,
         elif v.variability not in ("fixed", "tunable"):
             p.append(f"{path}: {key}: '{name}' has variability '{v.variability}' and cannot "
                      f"be set")
-        if v.type != "Real":
-            p.append(f"{path}: {key}: '{name}' is of type {v.type}; only Real parameters can "
-                     f"be set")
+        if v.type != real:
+            p.append(f"{path}: {key}: '{name}' is of type {v.type}; only {real} parameters "
+                     f"can be set (FMI {md.fmiVersion})")
         if name in master_set:
             p.append(f"{path}: {key}: '{name}' is set by the master through "
                      f"pantograph.mapping.{master_set[name]}; remove it from "

@@ -32,7 +32,9 @@ def alter_fmu(src: Path, dst: Path, edit: Callable[[ET.Element], None] | None = 
 
 
 def _var(root: ET.Element, name: str) -> ET.Element:
-    for sv in root.iter("ScalarVariable"):
+    """A variable's element: ``ScalarVariable`` (FMI 2.0) or the typed one (FMI 3.0)."""
+    mv = root.find("ModelVariables")
+    for sv in (mv if mv is not None else []):
         if sv.get("name") == name:
             return sv
     raise KeyError(name)
@@ -71,11 +73,12 @@ def with_causality(src: Path, out_dir: Path, name: str, causality: str) -> Path:
 
 
 def without_state(src: Path, out_dir: Path) -> Path:
-    """canGetAndSetFMUstate and canSerializeFMUstate set to false."""
+    """canGetAndSetFMUstate and canSerializeFMUstate (FMI 3.0: ...FMUState) set to false."""
     def edit(root: ET.Element) -> None:
         cs = root.find("CoSimulation")
-        cs.set("canGetAndSetFMUstate", "false")
-        cs.set("canSerializeFMUstate", "false")
+        s = "State" if root.get("fmiVersion") == "3.0" else "state"
+        cs.set(f"canGetAndSetFMU{s}", "false")
+        cs.set(f"canSerializeFMU{s}", "false")
     return alter_fmu(src, out_dir / "no_state.fmu", edit)
 
 

@@ -67,6 +67,7 @@ class ChildFMU(CheckedFile):
         if problems:
             raise InputError(problems)
         self = cls.identified(path, md)
+        self._op_names = P.OP_NAMES3 if md.fmiVersion == "3.0" else P.OP_NAMES
         self._variables = [describe_variable(v) for v in md.modelVariables]
         # absolute: the child runs in its own folder
         self._cfg = {"path": str(path.resolve()), "mapping": dataclasses.asdict(mapping),
@@ -200,11 +201,11 @@ class ChildFMU(CheckedFile):
         try:
             P.write_all(self._w, P.REQ.pack(op, a, b, c))
         except BrokenPipeError:
-            raise self._died(P.OP_NAMES[op], self._t) from None
+            raise self._died(self._op_names[op], self._t) from None
         except BaseException:
             self._broken = True
             raise
-        return self._wait_reply(P.OP_NAMES[op], self._timeout)
+        return self._wait_reply(self._op_names[op], self._timeout)
 
     # ---------------------------------------------------------------- set-up
     def setup(self, t0_s: float, static_force_N: float, initial_position_m: float) -> None:
@@ -220,7 +221,7 @@ class ChildFMU(CheckedFile):
         except BrokenPipeError:
             raise self._died("set-up", self._t) from None
         timeout = None if self._timeout is None else max(self._timeout, STARTUP_TIMEOUT_S)
-        z, v, _ = self._wait_reply(P.OP_NAMES[P.SETUP], timeout)
+        z, v, _ = self._wait_reply(self._op_names[P.SETUP], timeout)
         self._head = (z, v)
 
     # ---------------------------------------------------------------- PantographPort

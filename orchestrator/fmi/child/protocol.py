@@ -50,6 +50,11 @@ OP_NAMES = {STEP: "fmi2DoStep", STEP_F: "fmi2DoStep", HEAD: "fmi2GetReal",
             FREE_STATE: "fmi2FreeFMUstate", CLOSE: "fmi2Terminate",
             SETUP: "fmi2Instantiate/initialisation", FORCE: "fmi2SetReal",
             SET_REAL: "fmi2SetReal", GET_REAL: "fmi2GetReal"}
+#: The same for an FMI 3.0 FMU: the names its errors carry.
+OP_NAMES3 = {op: name.replace("fmi2", "fmi3").replace("SetReal", "SetFloat64")
+             .replace("GetReal", "GetFloat64").replace("FMUstate", "FMUState")
+             .replace("Instantiate/", "InstantiateCoSimulation/")
+             for op, name in OP_NAMES.items()}
 # replies
 OK, ERR, READY = 0, 1, 2
 
