@@ -1,4 +1,5 @@
-"""Build the built-in pantograph FMU (``Pantograph3DOF.fmu``) with PythonFMU.
+"""Build the built-in pantograph FMU (``Pantograph3DOF.fmu``) with PythonFMU, or its FMI 3.0
+twin (``Pantograph3DOF_fmi3.fmu``) with pythonfmu3: the same slave logic and model either way.
 
 The build runs PythonFMU's CLI in a subprocess: the builder imports the slave script to read
 its variables, and a slave module left in this process's ``sys.modules`` would later shadow
@@ -20,63 +21,82 @@ from catenary_fe.errors import ModelError
 
 HERE = Path(__file__).resolve().parent
 SLAVE_SCRIPT = HERE / "pcsim_pantograph3dof_slave.py"
+SLAVE_SCRIPT3 = HERE / "pcsim_pantograph3dof_slave3.py"  # FMI 3.0, pythonfmu3
+SLAVE_CORE = HERE / "slave_core.py"
 MODEL_SOURCE = HERE / "model.py"
-# The name the model is bundled under inside the FMU: unique, so no host module shadows it.
+# The names the model and the slave logic are bundled under inside the FMU: unique, so no
+# host module shadows them.
 BUNDLED_MODEL_NAME = "pcsim_pantograph3dof_model.py"
+BUNDLED_CORE_NAME = "pcsim_pantograph3dof_slavecore.py"
 FMU_NAME = "Pantograph3DOF.fmu"
+FMU_NAME3 = "Pantograph3DOF_fmi3.fmu"  # the same model, so the same model name inside
+FMI_VERSIONS = (2, 3)
 
 
-def source_hash() -> str:
-    """SHA-256 over everything that goes into the FMU (sources and the PythonFMU version)."""
-    import pythonfmu
+def _builder(fmi: int) -> tuple[Path, str, str]:
+    """(slave script, builder module, FMU file name) of an FMI version."""
+    if fmi not in FMI_VERSIONS:
+        raise ModelError(f"FMI version {fmi!r}: the pantograph FMU is built for FMI 2 or 3")
+    return (SLAVE_SCRIPT, "pythonfmu", FMU_NAME) if fmi == 2 else \
+        (SLAVE_SCRIPT3, "pythonfmu3", FMU_NAME3)
 
+
+def source_hash(fmi: int = 2) -> str:
+    """SHA-256 over everything that goes into the FMU (sources and the builder's version)."""
+    import importlib
+
+    script, tool, _ = _builder(fmi)
     h = hashlib.sha256()
-    for f in (SLAVE_SCRIPT, MODEL_SOURCE):
+    for f in (script, SLAVE_CORE, MODEL_SOURCE):
         h.update(f.name.encode())
         h.update(f.read_bytes())
-    h.update(f"pythonfmu {pythonfmu.__version__}".encode())
+    h.update(f"{tool} {importlib.import_module(tool).__version__}".encode())
     return h.hexdigest()
 
 
-def build_fmu(out_dir: Path) -> Path:
-    """Build ``Pantograph3DOF.fmu`` into ``out_dir`` (created if needed).
+def build_fmu(out_dir: Path, fmi: int = 2) -> Path:
+    """Build ``Pantograph3DOF.fmu`` (FMI 2.0, pythonfmu) or with ``fmi=3``
+    ``Pantograph3DOF_fmi3.fmu`` (FMI 3.0, pythonfmu3) into ``out_dir`` (created if needed).
 
     The FMU declares ``canGetAndSetFMUstate`` and ``canSerializeFMUstate`` and bundles the
-    model module, so it needs only NumPy and SciPy from the loading Python.
+    model and slave-logic modules, so it needs only NumPy and SciPy from the loading Python.
 
     Returns
     -------
     pathlib.Path
-        The FMU file. A stamp ``Pantograph3DOF.fmu.sha256`` next to it records the source hash.
+        The FMU file. A stamp ``<FMU file>.sha256`` next to it records the source hash.
 
     Raises
     ------
     ModelError
-        If PythonFMU fails (its output is in the message).
+        If PythonFMU (pythonfmu3) fails (its output is in the message).
     """
+    slave, tool, fmu_name = _builder(fmi)
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
-    digest = source_hash()
+    digest = source_hash(fmi)
     with tempfile.TemporaryDirectory(prefix="pcsim_fmu_") as tmp:
         stage = Path(tmp)
-        script = stage / SLAVE_SCRIPT.name
-        shutil.copy2(SLAVE_SCRIPT, script)
+        script = stage / slave.name
+        shutil.copy2(slave, script)
         shutil.copy2(MODEL_SOURCE, stage / BUNDLED_MODEL_NAME)
+        shutil.copy2(SLAVE_CORE, stage / BUNDLED_CORE_NAME)
         dest = stage / "out"
         dest.mkdir()
-        cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest),
-               "--handle-state", "--serialize-state", str(stage / BUNDLED_MODEL_NAME)]
+        cmd = [sys.executable, "-m", tool, "build", "-f", str(script), "-d", str(dest),
+               "--handle-state", "--serialize-state", str(stage / BUNDLED_MODEL_NAME),
+               str(stage / BUNDLED_CORE_NAME)]
         # Run from the staging folder with a clean PYTHONPATH so that the builder imports the
         # staged copies, not whatever a source checkout would put first.
         env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
         res = subprocess.run(cmd, cwd=stage, env=env, capture_output=True, text=True)
         built = dest / FMU_NAME
         if res.returncode != 0 or not built.exists():
-            raise ModelError(f"pythonfmu build failed (exit {res.returncode}):\n"
+            raise ModelError(f"{tool} build failed (exit {res.returncode}):\n"
                              f"{res.stdout}{res.stderr}")
-        target = out_dir / FMU_NAME
+        target = out_dir / fmu_name
         shutil.move(str(built), target)
-    (out_dir / (FMU_NAME + ".sha256")).write_text(digest + "\n")
+    (out_dir / (fmu_name + ".sha256")).write_text(digest + "\n")
     return target
 
 
@@ -120,8 +140,8 @@ def builtin_fmu_path() -> Path:
 def is_up_to_date(path: Path) -> bool:
     """True if ``path`` exists and its stamp matches the current sources."""
     stamp = path.with_name(path.name + ".sha256")
-    return (path.is_file() and stamp.is_file()
-            and stamp.read_text().strip() == source_hash())
+    digest = source_hash(3) if path.name == FMU_NAME3 else source_hash()
+    return path.is_file() and stamp.is_file() and stamp.read_text().strip() == digest
 
 
 def ensure_builtin_fmu() -> Path:

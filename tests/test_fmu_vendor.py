@@ -403,3 +403,50 @@ def test_c_expm_against_scipy(c3dof_fmu, tmp_path):
     assert worst < 1e-10
     assert f(9, a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
              e.ctypes.data_as(ctypes.POINTER(ctypes.c_double))) == -2  # larger than NA
+
+
+@pytest.mark.slow
+def test_fmi3_c_fmu_run_equals_fmi2(c3dof_fmu, c3dof_fmi3_fmu):
+    """`build-fmu --kind c3dof --fmi 3` in a run of the shipped vendor scenario: the contact
+    force series equals the FMI 2.0 C FMU's to round-off (the same panto_model.h behind
+    both APIs; measured 0 N)."""
+    from dataclasses import replace
+
+    from support.cosim import cosim
+    from support.paths import ROOT
+
+    from orchestrator.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "scenarios" / "vendor_c3dof.toml").with_overrides(
+        element_length_m=0.25)
+    sc = replace(sc, simulation=replace(sc.simulation, eval_last_span=4),
+                 output=replace(sc.output, plots=False))
+    F2 = cosim(sc, fmu_path=c3dof_fmu)[1].col("contact_force_N")
+    F3 = cosim(sc, fmu_path=c3dof_fmi3_fmu)[1].col("contact_force_N")
+    assert F2.size > 1000 and np.ptp(F2) > 10.0
+    np.testing.assert_allclose(F3, F2, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", vendor.KINDS)
+def test_fmi3_c_fmu_validates_and_keeps_the_fmi2_interface(kind, tmp_path):
+    """The FMI 3.0 build: valid, its own file name, the same model name, variables, value
+    references, units and defaults as the FMI 2.0 one, plus FMI 3.0's independent time."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    f2, f3 = (vendor.build_c_fmu(kind, tmp_path, fmi=v) for v in (2, 3))
+    assert f3.name == vendor.fmu_filename(kind, 3) != f2.name
+    assert validate_fmu(str(f3)) == []
+    m2, m3 = (read_model_description(str(f)) for f in (f2, f3))
+    assert (m2.fmiVersion, m3.fmiVersion) == ("2.0", "3.0")
+    assert m3.modelName == m2.modelName and m3.guid != m2.guid
+    assert m3.coSimulation.canGetAndSetFMUstate
+
+    def table(md):
+        return {v.name: (v.valueReference, v.causality, v.variability, v.unit, v.start)
+                for v in md.modelVariables if v.name != "time"}
+    assert table(m3) == table(m2)
+    t = next(v for v in m3.modelVariables if v.name == "time")
+    assert t.causality == "independent" and t.type == "Float64"
+    with pytest.raises(PcsimError, match="FMI version 4"):
+        vendor.build_c_fmu(kind, tmp_path, fmi=4)

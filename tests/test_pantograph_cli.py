@@ -57,6 +57,20 @@ def test_build_fmu_out_dir_and_c_kind(capsys, tmp_path):
     assert {v.name for v in md.modelVariables} >= {"panto.Fc_in", "panto.z_head"}
 
 
+def test_build_fmu_fmi3(capsys, tmp_path):
+    from fmpy import read_model_description
+
+    rc, out, err = run(capsys, "build-fmu", "--kind", "c3dof", "--fmi", "3", "--out",
+                       str(tmp_path), "--json")
+    r = json.loads(out)
+    assert rc == 0 and r["validation_problems"] == [] and r["fmi"] == "3.0", err
+    assert Path(r["fmu"]).name == "Panto3DOF_C_fmi3.fmu"
+    assert read_model_description(r["fmu"]).fmiVersion == "3.0"
+    rc, out, err = run(capsys, "build-fmu", "--kind", "catenary", "--fmi", "3", "--out",
+                       str(tmp_path))
+    assert rc == 2 and "--fmi 3" in err and "FMI 2.0 only" in err
+
+
 def test_build_fmu_without_a_c_compiler_is_one_clear_line(capsys, tmp_path, monkeypatch):
     """A machine without the C compiler that CC names: build-fmu --kind c3dof says which
     compiler is missing and how to get one, in one line, and writes nothing."""

@@ -238,3 +238,33 @@ def test_builtin_path_in_source_checkout(monkeypatch):
     monkeypatch.delenv(build.FMU_DIR_ENV, raising=False)
     monkeypatch.chdir(root / "tests")  # inside the checkout: a developer's build, on purpose
     assert build.builtin_fmu_path() == root / "fmus" / build.FMU_NAME
+
+
+def _quick_run_force(scenario: str, fmu: Path) -> np.ndarray:
+    """The contact force series (N) of a coarse, short co-simulation of ``scenario`` with
+    ``fmu`` as its pantograph."""
+    from dataclasses import replace
+
+    from support.cosim import cosim
+    from support.paths import ROOT
+
+    from orchestrator.scenario import load_scenario
+
+    sc = load_scenario(ROOT / "scenarios" / scenario).with_overrides(element_length_m=0.25)
+    sc = replace(sc, simulation=replace(sc.simulation, eval_last_span=4),
+                 output=replace(sc.output, plots=False))
+    _, r = cosim(sc, fmu_path=fmu)
+    return r.col("contact_force_N")
+
+
+@pytest.mark.slow
+def test_fmi3_pantograph_run_equals_fmi2(fmu_path, tmp_path):
+    """`build-fmu --fmi 3` (pythonfmu3, the same slave logic and model) in a run: the contact
+    force series equals the FMI 2.0 FMU's to round-off. Both FMUs run the same NumPy model on
+    the same inputs, so any difference is the FMI layer's; measured 0 N."""
+    f3 = build.build_fmu(tmp_path, fmi=3)
+    assert read_model_description(str(f3)).fmiVersion == "3.0" and validate_fmu(str(f3)) == []
+    F2 = _quick_run_force("paper.toml", fmu_path)
+    F3 = _quick_run_force("paper.toml", f3)
+    assert F2.size > 1000 and np.ptp(F2) > 10.0  # a real run, the force varies
+    np.testing.assert_allclose(F3, F2, rtol=0, atol=1e-9)

@@ -19,7 +19,9 @@ def register(sub) -> None:
                        description="Build the pantograph FMU: 'pythonfmu' (the built-in "
                        "Pantograph3DOF, default) or the C FMUs 'c3dof' / 'c2mass'; or, with "
                        "'catenary', the FE catenary of SCENARIO with its contact inside "
-                       "(Catenary_<name>.fmu).")
+                       "(Catenary_<name>.fmu). --fmi 3 builds the pantograph FMUs as FMI 3.0 "
+                       "(pythonfmu3; the C FMUs with fmpy's FMI 3.0 headers): the same model, "
+                       "in <name>_fmi3.fmu.")
     p.add_argument("scenario", nargs="?", default=None, metavar="SCENARIO",
                    help="--kind catenary: the scenario whose catenary to build (default: the "
                    "built-in paper scenario)")
@@ -31,6 +33,9 @@ def register(sub) -> None:
                    "~/.cache/pcsim/fmus)")
     p.add_argument("--kind", choices=FMU_KINDS, default="pythonfmu",
                    help="which FMU to build (default: pythonfmu)")
+    p.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                   help="FMI version of a pantograph FMU: 2 (default) or 3 (FMI 3.0, "
+                   "<name>_fmi3.fmu; not for --kind catenary)")
     add_json_arg(p)
     p.set_defaults(func=cmd_build_fmu, table=table_build_fmu)
 
@@ -74,24 +79,28 @@ def cmd_build_fmu(args) -> dict:
     if args.kind == "catenary":
         from orchestrator.interop.catenary_fmu import build_catenary_fmu
 
+        if args.fmi != 2:
+            raise InputError(f"build-fmu: --fmi {args.fmi}: the catenary FMU is built as FMI "
+                             f"2.0 only; --fmi 3 is for the pantograph FMUs")
         path = build_catenary_fmu(scenario_from_args(args), out)
     elif args.scenario is not None or args.set_values:
         raise InputError(f"build-fmu: SCENARIO and --set are only used with --kind catenary, "
                          f"not --kind {args.kind}")
     elif args.kind == "pythonfmu":
-        path = build.build_fmu(out)
+        path = build.build_fmu(out, fmi=args.fmi)
     else:
         from pantograph_fmu.vendor import build_c_fmu
 
-        path = Path(build_c_fmu(args.kind, out))
+        path = Path(build_c_fmu(args.kind, out, fmi=args.fmi))
     problems = validate_fmu(str(path))
-    return {"kind": args.kind, "fmu": str(path), "validation_problems": list(problems)}
+    return {"kind": args.kind, "fmi": f"{args.fmi}.0", "fmu": str(path),
+            "validation_problems": list(problems)}
 
 
 def table_build_fmu(r: dict) -> str:
     v = "valid (fmpy validate: no problems)" if not r["validation_problems"] else \
         "validation problems:\n  " + "\n  ".join(r["validation_problems"])
-    return f"built {r['kind']} FMU: {r['fmu']}\n{v}"
+    return f"built {r['kind']} FMU (FMI {r.get('fmi', '2.0')}): {r['fmu']}\n{v}"
 
 
 # --------------------------------------------------------------------------- receptance
