@@ -140,7 +140,7 @@ def builtin_fmu_path() -> Path:
 def is_up_to_date(path: Path) -> bool:
     """True if ``path`` exists and its stamp matches the current sources."""
     stamp = path.with_name(path.name + ".sha256")
-    digest = source_hash(3) if path.name == FMU_NAME3 else source_hash()
+    digest = source_hash(3 if path.name == FMU_NAME3 else 2)
     return path.is_file() and stamp.is_file() and stamp.read_text().strip() == digest
 
 

@@ -193,8 +193,9 @@ def _archive_cases(c3dof: Path, d: Path) -> dict[str, tuple[Path, list[str]]]:
         "model exchange only": (model_exchange_only(c3dof, d),
                                 ["is a model exchange only FMU; pcsim needs co-simulation"]),
         "FMI 1.0": (with_fmi_version(c3dof, d, "1.0"), ["fmiVersion is '1.0'"]),
-        "FMI 3.0": (with_fmi_version(c3dof, d, "3.0"), ["fmiVersion is '3.0'",
-                                                         "FMI 3.0 is not supported"]),
+        # an FMI 2.0 description relabelled 3.0 (FMI 3.0 itself is supported)
+        "FMI 3.0": (with_fmi_version(c3dof, d, "3.0"), ["not valid FMI 3.0",
+                                                         "'ScalarVariable'"]),
         "absolute member": (_copy_with(c3dof, d / "abs.fmu", [
             (zipfile.ZipInfo(str(d / "escaped_abs.txt")), b"x")]),
             ["refused: member '", "escaped_abs.txt' has an absolute path"]),

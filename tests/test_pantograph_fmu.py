@@ -227,7 +227,7 @@ def test_ensure_builtin_fmu_rebuilds_on_source_change(tmp_path, monkeypatch):
     mtime = p.stat().st_mtime_ns
     build.ensure_builtin_fmu()
     assert p.stat().st_mtime_ns == mtime  # up to date: not rebuilt
-    monkeypatch.setattr(build, "source_hash", lambda: "changed")
+    monkeypatch.setattr(build, "source_hash", lambda fmi=2: "changed")
     assert not build.is_up_to_date(p)
     build.ensure_builtin_fmu()
     assert p.with_name(p.name + ".sha256").read_text().strip() == "changed"

@@ -154,15 +154,15 @@ def _crashing_c_fmu(tmp_path, monkeypatch) -> Path:
     is 0.05 s in: a vendor binary that takes its host process down."""
     from pantograph_fmu import vendor
 
-    src = vendor.C_SOURCE.read_text()
+    src = vendor.C_MODEL.read_text()  # the step is in the model both FMI APIs share
     anchor = "    inst->s.time = currentCommunicationPoint + h;\n"
     assert anchor in src
     src = src.replace(anchor, "    if (inst->s.p[P_F_STATIC] > 0.15 && inst->s.time > 0.05) "
                       "abort();\n" + anchor)
-    patched = tmp_path / "c" / "panto_fmu.c"
+    patched = tmp_path / "c" / vendor.C_MODEL.name
     patched.parent.mkdir()
     patched.write_text(src)
-    monkeypatch.setattr(vendor, "C_SOURCE", patched)
+    monkeypatch.setattr(vendor, "C_MODEL", patched)
     return vendor.build_c_fmu("c3dof", tmp_path / "fmu")
 
 

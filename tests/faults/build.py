@@ -1,8 +1,9 @@
 """Build the fault-injection FMUs of ``tests/test_faults*.py`` into a folder.
 
 C FMUs: ``panto_fault.c`` includes the project's own ``pantograph_fmu/c/panto_fmu.c``
-(unchanged) with the description and header that :mod:`pantograph_fmu.vendor` generates for
-``c3dof``, so until the fault strikes the FMU is ``Panto3DOF_C`` exactly.
+(unchanged, with the ``panto_model.h`` it includes) with the description and header that
+:mod:`pantograph_fmu.vendor` generates for ``c3dof``, so until the fault strikes the FMU is
+``Panto3DOF_C`` exactly.
 
 pythonfmu FMUs: ``pythonfmu_fault_slave.py`` subclasses our real slave, bundled with it.
 """
@@ -40,6 +41,7 @@ def build_c_fault_fmu(fault: str, out_dir: Path, after_steps: int = 200) -> Path
     with tempfile.TemporaryDirectory(prefix="pcsim_faultfmu_") as tmp:
         src = Path(tmp)
         shutil.copy2(vendor.C_SOURCE, src / "panto_fmu.c")
+        shutil.copy2(vendor.C_MODEL, src / vendor.C_MODEL.name)
         shutil.copy2(HERE / "panto_fault.c", src / "panto_fault.c")
         (src / "panto_config.h").write_text(vendor.config_header(kind, guid))
         so = src / f"{model_id}.so"
@@ -78,11 +80,13 @@ def build_py_fault_fmu(fault: str, out_dir: Path, after_steps: int = 200) -> Pat
         pkg = ROOT / "pantograph_fmu"
         shutil.copy2(pkg / "pcsim_pantograph3dof_slave.py", stage)
         shutil.copy2(pkg / "model.py", stage / "pcsim_pantograph3dof_model.py")
+        shutil.copy2(pkg / "slave_core.py", stage / "pcsim_pantograph3dof_slavecore.py")
         dest = stage / "out"
         # a subprocess, as pantograph_fmu/build.py does: the builder imports the slave
         cmd = [sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", str(dest),
                "--handle-state", "--serialize-state", str(stage / "pcsim_pantograph3dof_slave.py"),
-               str(stage / "pcsim_pantograph3dof_model.py")]
+               str(stage / "pcsim_pantograph3dof_model.py"),
+               str(stage / "pcsim_pantograph3dof_slavecore.py")]
         env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
         res = subprocess.run(cmd, cwd=stage, env=env, capture_output=True, text=True)
         built = dest / f"{cls}.fmu"
