@@ -84,6 +84,7 @@ class ChildFMU(CheckedFile):
         ``cfg`` goes to the child with the set-up message."""
         path = self.path
         self._variables = [describe_variable(v) for v in md.modelVariables]
+        self._op_names = P.OP_NAMES3 if md.fmiVersion == "3.0" else P.OP_NAMES
         self._cfg = cfg
         self._timeout = call_timeout_s if math.isfinite(call_timeout_s) else None
         self._proc: subprocess.Popen | None = None
@@ -213,11 +214,11 @@ class ChildFMU(CheckedFile):
         try:
             P.write_all(self._w, P.REQ.pack(op, a, b, c))
         except BrokenPipeError:
-            raise self._died(P.OP_NAMES[op], self._t) from None
+            raise self._died(self._op_names[op], self._t) from None
         except BaseException:
             self._broken = True
             raise
-        return self._wait_reply(P.OP_NAMES[op], self._timeout)
+        return self._wait_reply(self._op_names[op], self._timeout)
 
     # ---------------------------------------------------------------- set-up
     def setup(self, t0_s: float, static_force_N: float, initial_position_m: float) -> None:
@@ -236,7 +237,7 @@ class ChildFMU(CheckedFile):
         except BrokenPipeError:
             raise self._died("set-up", self._t) from None
         timeout = None if self._timeout is None else max(self._timeout, STARTUP_TIMEOUT_S)
-        z, v, _ = self._wait_reply(P.OP_NAMES[P.SETUP], timeout)
+        z, v, _ = self._wait_reply(self._op_names[P.SETUP], timeout)
         return z, v
 
     # ---------------------------------------------------------------- PantographPort
