@@ -77,8 +77,13 @@ def design_droppers(cat: CatenaryParams) -> DropperDesign:
     w_c = cat.contact_wire.mass_per_length_kg_m * g
     w_m = cat.messenger.mass_per_length_kg_m * g
     d = contact_wire_presag(x, cat.presag_design_m)
-    F = dropper_loads(x, cat.span_m, w_c, cat.contact_wire.tension_N, d, cat.dropper_weight_N)
-    c, R_A = messenger_sag(x, cat.span_m, w_m, cat.messenger.tension_N, F)
+    # the contact-wire clamp hangs on the dropper (its load); the messenger clamp loads the
+    # messenger at the dropper point but not the dropper
+    w_clamp_c = cat.dropper_clamp_mass_contact_kg * g
+    w_clamp_m = cat.dropper_clamp_mass_messenger_kg * g
+    F = dropper_loads(x, cat.span_m, w_c, cat.contact_wire.tension_N, d,
+                      cat.dropper_weight_N + w_clamp_c)
+    c, R_A = messenger_sag(x, cat.span_m, w_m, cat.messenger.tension_N, F + w_clamp_m)
     length = cat.encumbrance_m - c + d
     return DropperDesign(x_m=x, presag_m=d, load_N=F, messenger_sag_m=c, length_m=length,
                          reaction_A_N=R_A, encumbrance_m=cat.encumbrance_m,

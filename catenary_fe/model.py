@@ -178,6 +178,12 @@ def build_model(cat: CatenaryParams, dropper_lengths_m: np.ndarray | None = None
     M_parts.append(_diag(n, dc, m_d / 2))
     np.add.at(f, dm, -cat.dropper_weight_N / 2)
     np.add.at(f, dc, -cat.dropper_weight_N / 2)
+    # Dropper clamps: each its own mass and weight on its own wire's node.
+    for dofs, m_clamp in ((dm, cat.dropper_clamp_mass_messenger_kg),
+                          (dc, cat.dropper_clamp_mass_contact_kg)):
+        if m_clamp > 0:
+            M_parts.append(_diag(n, dofs, m_clamp))
+            np.add.at(f, dofs, -m_clamp * g)
     # Registration arms: mass on the contact wire's vertical DOF at each support, no weight
     # (the hinge carries it). Like the dropper masses it takes that DOF's alpha damping,
     # since the damping is formed from M.

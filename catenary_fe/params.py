@@ -79,6 +79,18 @@ class CatenaryParams:
     dropper_weight_N: float = field_spec(0.0, unit="N", doc="Weight of one dropper (the paper's "
                                          "w_d); added to each dropper's load and, as mass, half to "
                                          "each wire.", check="nonnegative", required=True)
+    dropper_clamp_mass_messenger_kg: float = field_spec(0.0, unit="kg", doc="Mass of each "
+                                                        "dropper's clamp on the messenger, "
+                                                        "lumped on its messenger node with its "
+                                                        "weight (the messenger carries it; on top "
+                                                        "of dropper_weight_N).",
+                                                        check="nonnegative")
+    dropper_clamp_mass_contact_kg: float = field_spec(0.0, unit="kg", doc="Mass of each dropper's "
+                                                      "clamp on the contact wire, lumped on its "
+                                                      "contact-wire node with its weight (the "
+                                                      "dropper carries it: it adds to the "
+                                                      "dropper's design load).",
+                                                      check="nonnegative")
     dropper_stiffness_N_m: float = field_spec(50_000.0, unit="N/m", doc="Axial stiffness of a "
                                               "dropper (tension only).", check="positive",
                                               required=True)

@@ -39,10 +39,12 @@ def stiffness_with(model: CatenaryModel, active: np.ndarray) -> sp.csr_matrix:
 
 
 def solve_static(model: CatenaryModel, f_ext: np.ndarray | None = None,
-                 extra_stiffness: sp.spmatrix | None = None, max_iter: int = 100
-                 ) -> StaticState:
-    """Static equilibrium under gravity plus ``f_ext`` (N), optional added stiffness."""
-    active = np.ones(model.n_droppers, dtype=bool)
+                 extra_stiffness: sp.spmatrix | None = None, max_iter: int = 100,
+                 initial_active: np.ndarray | None = None) -> StaticState:
+    """Static equilibrium under gravity plus ``f_ext`` (N), optional added stiffness; the
+    active-set iteration starts from ``initial_active`` (default: every dropper taut)."""
+    active = (np.ones(model.n_droppers, dtype=bool) if initial_active is None
+              else np.array(initial_active, dtype=bool))
     f0 = model.f_gravity if f_ext is None else model.f_gravity + f_ext
     for it in range(1, max_iter + 1):
         K = stiffness_with(model, active)

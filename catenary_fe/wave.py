@@ -100,4 +100,5 @@ def wire_only(cat: CatenaryParams) -> CatenaryParams:
     cw = replace(cat.contact_wire, bending_stiffness_N_m2=1e-6, damping_mass_1_s=0.0,
                  damping_stiffness_s=0.0)
     return replace(cat, contact_wire=cw, dropper_stiffness_N_m=1e-9,
-                   registration_arm_stiffness_N_m=0.0, dropper_weight_N=0.0)
+                   registration_arm_stiffness_N_m=0.0, dropper_weight_N=0.0,
+                   dropper_clamp_mass_messenger_kg=0.0, dropper_clamp_mass_contact_kg=0.0)

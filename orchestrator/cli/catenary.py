@@ -1,4 +1,4 @@
-"""Catenary subcommands: droppers, static, wave-speed."""
+"""Catenary subcommands: droppers, static, wave-speed, elasticity."""
 
 from __future__ import annotations
 
@@ -16,6 +16,7 @@ def register(sub) -> None:
 
     register_static(sub)
     register_wave(sub)
+    register_elasticity(sub)
 
 
 def cmd_droppers(args) -> dict:
@@ -184,4 +185,80 @@ def table_wave(r: dict) -> str:
         w = r["wire_only"]
         s += (f"\ncontact wire alone: {w['fe_kmh']:.1f} km/h against sqrt(T/rho) "
               f"{w['theory_kmh']:.1f} km/h ({w['error_pct']:+.2f} %)")
+    return s
+
+
+def register_elasticity(sub) -> None:
+    from pathlib import Path
+
+    p = sub.add_parser("elasticity", help="static elasticity (mm/N) of the contact wire along "
+                       "the line",
+                       description="Static elasticity: the uplift of the contact wire under an "
+                       "upward point force F at each position, divided by F, on the static "
+                       "state under gravity with tension-only droppers. Prints the maximum, "
+                       "the minimum and the non-uniformity (e_max - e_min)/(e_max + e_min) of "
+                       "each span (its supports included). The droppers are tension-only, so "
+                       "the elasticity depends on F: a force above the loads of the droppers "
+                       "near it slackens them. F defaults to the scenario's pantograph static "
+                       "force (pantograph.static_force_N), the force the line carries in "
+                       "service. See docs/elasticity.md.")
+    add_scenario_args(p)
+    p.add_argument("--span", type=int, nargs="+", default=None, metavar="N",
+                   help="span(s) to evaluate, 1-based (default: the middle span, as "
+                   "`pcsim static`)")
+    p.add_argument("--force", type=float, default=None, metavar="N",
+                   help="upward test force (N), default pantograph.static_force_N")
+    p.add_argument("--step", type=float, default=0.25, metavar="M",
+                   help="spacing of the positions (m), a multiple of the element length; "
+                   "default 0.25")
+    p.add_argument("--plot", type=Path, default=None, metavar="PNG",
+                   help="write the elasticity against position to this PNG")
+    p.set_defaults(func=cmd_elasticity, table=table_elasticity)
+
+
+def cmd_elasticity(args) -> dict:
+    from pathlib import Path
+
+    from catenary_fe.elasticity import elasticity, positions_in_spans, span_summary
+    from catenary_fe.errors import InputError
+    from catenary_fe.static import static_catenary
+
+    sc = scenario_from_args(args)
+    cat = sc.catenary
+    force = sc.pantograph.static_force_N if args.force is None else args.force
+    source = "pantograph.static_force_N" if args.force is None else "--force"
+    spans = [cat.n_spans // 2] if args.span is None else [s - 1 for s in args.span]
+    model, st, _ = static_catenary(cat)
+    nodes = positions_in_spans(model, spans, args.step)
+    r = elasticity(model, nodes, force, st)
+    out = {"force_N": force, "force_from": source, "step_m": args.step,
+           "element_length_m": cat.element_length_m, "n_dof": model.n_dof,
+           "spans": [span_summary(r, s, cat.span_m) for s in sorted(set(spans))],
+           "positions": len(nodes), "nonlinear_positions": int(r.nonlinear.sum()),
+           "time_s": r.time_s, "x_m": r.x_m.tolist(),
+           "elasticity_mm_N": (r.elasticity_m_N * 1e3).tolist()}
+    if args.plot is not None:
+        from orchestrator.results.plots import plot_elasticity
+
+        try:
+            out["plot"] = str(plot_elasticity(args.plot, r.x_m, r.elasticity_m_N * 1e3,
+                                              cat.span_m, force,
+                                              title=f"Static elasticity, {sc.name}"))
+        except OSError as exc:
+            raise InputError(f"--plot: cannot write {Path(args.plot)} ({exc.strerror})"
+                             ) from None
+    return out
+
+
+def table_elasticity(r: dict) -> str:
+    rows = [[s["span"], s["e_max_mm_N"], s["x_max_m"], s["e_min_mm_N"], s["x_min_m"],
+             s["non_uniformity"], s["nonlinear_positions"]] for s in r["spans"]]
+    t = format_table(["span", "e_max mm/N", "at x m", "e_min mm/N", "at x m",
+                      "non-uniformity", "slackened at"], rows)
+    s = (f"{t}\nupward force {r['force_N']:g} N ({r['force_from']}); {r['positions']} "
+         f"positions every {r['step_m']:g} m, {r['nonlinear_positions']} with droppers "
+         f"slackened (tension-only statics re-solved); {r['n_dof']} DOF, "
+         f"{r['time_s']:.2f} s")
+    if "plot" in r:
+        s += f"\nplot: {r['plot']}"
     return s

@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 __all__ = ["plot_contact_force", "plot_contact_forces", "plot_uplift", "plot_force_histogram",
            "write_plots", "plot_sweep", "plot_range_positions", "plot_calibration_series",
            "plot_residual_spectrum", "plot_mean_force_against_speed", "plot_receptance",
+           "plot_elasticity",
            "save_figure", "file_safe"]
 
 _DPI = 150
@@ -575,3 +576,41 @@ def plot_receptance(path: Path, p, peaks) -> Path:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     return save_figure(fig, path, dpi=120, bbox_inches="tight")
+
+
+def plot_elasticity(path: Path, x_m: np.ndarray, elasticity_mm_N: np.ndarray,
+                    span_m: float, force_N: float, title: str = "Static elasticity") -> Path:
+    """Static elasticity of the contact wire (mm/N) against position, the supports marked.
+
+    Parameters
+    ----------
+    path : Path
+        PNG file to write.
+    x_m, elasticity_mm_N : np.ndarray
+        Positions (m) and the elasticity there (mm/N), shape (n,).
+    span_m : float
+        Span length: a dotted line at every support in the plotted range.
+    force_N : float
+        The upward test force, for the legend (the droppers are tension-only, so the
+        elasticity depends on it).
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    x_m = np.asarray(x_m, dtype=float)
+    e = np.asarray(elasticity_mm_N, dtype=float)
+    fig = _figure(figsize=(10, 4.5), layout="constrained")
+    ax = fig.subplots()
+    ax.plot(x_m, e, color="tab:blue", linewidth=1.4, label=f"upward point force {force_N:g} N")
+    for xs in _span_boundaries(span_m, x_m.min(), x_m.max()):
+        ax.axvline(xs, color="k", linestyle=":", linewidth=0.8)
+    ax.set_xlim(x_m.min(), x_m.max())
+    ax.set_ylim(0.0, float(np.nanmax(e)) * 1.15)
+    ax.set_xlabel("position along the line x (m); dotted: supports")
+    ax.set_ylabel("elasticity (mm/N)")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    return save_figure(fig, path)

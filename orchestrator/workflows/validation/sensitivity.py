@@ -38,6 +38,18 @@ VARIANTS: dict[str, tuple[str, dict]] = {
                                                            "simulation.ramp_s": 0.0}),
     "design dropper lengths": ("dropper lengths from the design formulas only",
                                {"catenary.dropper_length_correction": "none"}),
+    # line hardware (issue 20, item 5): masses the 2002 definition gives as 0, set as the
+    # later EN 50318 reference catenary's implementations carry them; sensitivities only
+    "dropper 0.36 kg, arm 1 kg": ("0.36 kg per dropper, half to each wire, and a 1 kg "
+                                  "registration arm",
+                                  {"catenary.dropper_weight_N": 3.5316,
+                                   "catenary.registration_arm_mass_kg": 1.0}),
+    "clamps 0.195/0.165 kg, arm 1 kg": ("dropper clamps of 0.195 kg on the messenger and "
+                                        "0.165 kg on the contact wire, a 1 kg registration "
+                                        "arm",
+                                        {"catenary.dropper_clamp_mass_messenger_kg": 0.195,
+                                         "catenary.dropper_clamp_mass_contact_kg": 0.165,
+                                         "catenary.registration_arm_mass_kg": 1.0}),
 }
 FRAME_ZERO = "frame spring zero at running height"
 BRICKWALL = "ideal 20 Hz filter"
