@@ -219,3 +219,26 @@ def test_ecos_runs_the_kn_package_with_its_parameters(kn_package, libcosim_kn):
         "contact_force_N"]
     assert np.max(np.abs(a - b)) <= round_off_bound("libcosim_force_N")
     assert np.ptp(b) > 50.0
+
+
+@pytest.mark.slow
+def test_a_package_mixing_fmi3_and_fmi2_runs_as_the_fmi2_one(tmp_path):
+    """The FMI 3.0 pantograph (`build-fmu --fmi 3`) beside the FMI 2.0 catenary FMU: the
+    package validates and `pcsim run F.ssp` gives the statistics of the all-FMI 2.0 package
+    (the same model behind both FMI versions; measured identical)."""
+    from orchestrator.interop.ssp import run_ssp
+    from orchestrator.scenario import apply_overrides, load_scenario
+    from pantograph_fmu import build
+
+    short = {"catenary.element_length_m": 0.25, "catenary.n_spans": 5,
+             "simulation.eval_last_span": 4}
+    sc2 = apply_overrides(load_scenario("builtin:paper"), short)
+    f3 = build.build_fmu(tmp_path / "fmu3", fmi=3)
+    sc3 = replace(sc2, pantograph=replace(sc2.pantograph, fmu=str(f3)))
+    p2 = export_valid(sc2, tmp_path / "fmi2.ssp")
+    p3 = export_valid(sc3, tmp_path / "fmi3.ssp")
+    with zipfile.ZipFile(p3) as z:
+        assert f"resources/{f3.name}" in z.namelist()
+    r2, r3 = run_ssp(p2, process="in"), run_ssp(p3, process="in")
+    for k in ("mean_N", "std_N", "max_N", "min_N"):
+        assert r3[k] == pytest.approx(r2[k], rel=1e-12, abs=1e-9), k

@@ -187,11 +187,22 @@ def check_description(path: Path, *, need_state: bool = False) -> tuple[Any, lis
     return md, p
 
 
+# FMI 3.0's types as the FMI 2.0 ones pcsim moves them as (fmi3SetFloat64 / fmi3SetInt32)
+_AS_FMI2 = {"Float64": "Real", "Int32": "Integer"}
+
+
+def value_type(v) -> str:
+    """A variable's type as pcsim sets and connects it: ``Real`` or ``Integer`` for FMI 2.0's
+    types and FMI 3.0's ``Float64`` and ``Int32`` (SSP 1.0's connector types are FMI 2.0's);
+    any other type as the FMU names it."""
+    return _AS_FMI2.get(v.type, v.type)
+
+
 def parameter_problems(path: Path, md, parameters: dict) -> list[str]:
     """What is wrong with the start values ``parameters`` (variable name -> value) of the FMU
     ``path`` with model description ``md``: unknown names, a non-integral value for an
-    Integer variable, a variable that is neither Real nor Integer."""
-    types = {v.name: v.type for v in md.modelVariables}
+    Integer variable, a variable that is neither Real nor Integer (:func:`value_type`)."""
+    types = {v.name: value_type(v) for v in md.modelVariables}
     p = []
     for k, val in parameters.items():
         if k not in types:

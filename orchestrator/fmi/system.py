@@ -29,7 +29,7 @@ import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.fmi.checked import CoSimFMU
-from orchestrator.fmi.checks import check_description, parameter_problems
+from orchestrator.fmi.checks import check_description, parameter_problems, value_type
 
 SCHEMES = ("gauss-seidel", "jacobi-held")
 
@@ -84,7 +84,7 @@ class SystemFMU(CoSimFMU):
         params = dict(parameters or {})
         md, problems = check_description(path)
         if md is not None:
-            types = {v.name: v.type for v in md.modelVariables}
+            types = {v.name: value_type(v) for v in md.modelVariables}
             problems += parameter_problems(path, md, params)
         if problems:
             raise InputError(problems)

@@ -517,7 +517,7 @@ def read_ssp(path: Path, workdir: Path) -> SspSystem:
     import zipfile
 
     from orchestrator.fmi.archive import archive_problems, extract_fmu
-    from orchestrator.fmi.checks import check_description, parameter_problems
+    from orchestrator.fmi.checks import check_description, parameter_problems, value_type
     from orchestrator.fmi.system import Connection
 
     path, workdir = Path(path), Path(workdir)
@@ -676,7 +676,7 @@ def read_ssp(path: Path, workdir: Path) -> SspSystem:
                 p.append(f"{what}: connector '{el}.{cn}' is not a variable of its FMU")
                 continue
             kind, ctype, cunit = connectors[cn]
-            if ctype is not None and ctype != var.type:
+            if ctype is not None and ctype != value_type(var):
                 p.append(f"{what}: connector '{el}.{cn}' is declared {ctype}, its FMU "
                          f"variable is {var.type}")
                 continue
@@ -696,7 +696,7 @@ def read_ssp(path: Path, workdir: Path) -> SspSystem:
                      "to an input")
             continue
         (oe, oc, ov, ou, omd), (ie, ic, iv, iu, imd) = outs[0], ins[0]
-        if ov.type != iv.type:
+        if value_type(ov) != value_type(iv):
             p.append(f"{what}: connects a {ov.type} output to a {iv.type} input")
             continue
         if (ie, ic) in driven:
@@ -704,7 +704,7 @@ def read_ssp(path: Path, workdir: Path) -> SspSystem:
             continue
         driven[ie, ic] = f"{oe}.{oc}"
         factor, offset = 1.0, 0.0
-        if ov.type != "Real":
+        if value_type(ov) != "Real":
             p.append(f"{what}: connects {ov.type} variables; pcsim's master connects Real "
                      "variables only")
             continue
