@@ -38,9 +38,21 @@ def register(sub) -> None:
                    "('child': a crash or hang of the FMU becomes a clean error); default: "
                    "pantograph.process ('auto': in-process for the built-in FMUs only)")
     p.add_argument("--check-convergence", action="store_true",
-                   help="rerun at half the time step and half the macro step (a second run "
-                   "folder) and report each statistic's change and whether it is within "
-                   "the tolerance (summary.json: \"convergence\")")
+                   help="a discretisation check (time step and macro step only, not the "
+                   "model or its tolerances): rerun at half the time step and half the macro "
+                   "step (a second run folder) and report each statistic's change and "
+                   "whether it is within the tolerance (summary.json: \"convergence\"); "
+                   "for the verdict's margin against the line's tolerances use --band")
+    p.add_argument("--band", action="store_true",
+                   help="the verdict with its margin: after the run, a seeded ensemble of "
+                   "band.members runs around it (speed, wire tensions, dropper lengths, "
+                   "static force within the scenario's [band] tolerances; docs/band.md) on "
+                   "Dask, each an ordinary run folder under <run folder>/members/; every "
+                   "statistic with its band [low, high] and every check pass, fail or "
+                   "marginal (band.json, band.png, summary.json: \"band\")")
+    from orchestrator.distributed import add_cluster_args
+
+    add_cluster_args(p, default_help="a local cluster, one worker per core; --band only")
     p.set_defaults(func=cmd_run, table=table_run)
 
 
@@ -79,6 +91,19 @@ def cmd_run(args) -> dict:
         except InputError as more:
             problems += [q for q in more.problems if q not in problems]
         raise InputError(problems) from None
+    band = getattr(args, "band", False)
+    if band:
+        from orchestrator.distributed import check_scheduler_address, check_workers
+        from orchestrator.workflows.sweep.band import check_band_inputs, member_scenarios
+
+        check_band_inputs(sc, reference=args.reference)
+        check_workers(args.workers)
+        if args.scheduler:
+            check_scheduler_address(args.scheduler)
+        member_scenarios(sc, args.speed)  # every member checked before anything runs
+    elif args.workers is not None or args.scheduler is not None:
+        raise InputError("--workers/--scheduler: only used with --band (a single run is "
+                         "one process)")
     fine_sc = None
     if getattr(args, "check_convergence", False):
         from orchestrator.results.convergence import halved_step
@@ -90,6 +115,14 @@ def cmd_run(args) -> dict:
     summary = execute_run(sc, **run)
     if fine_sc is not None:
         summary = _add_convergence(summary, execute_run(fine_sc, **run))
+    if band:
+        from orchestrator.workflows.sweep import progress_printer
+        from orchestrator.workflows.sweep.band import run_band
+
+        run_band(sc, summary, speed_kmh=args.speed, fmu_override=args.fmu,
+                 scheduler=args.scheduler, workers=args.workers,
+                 argv=["pcsim", *sys.argv[1:]],
+                 progress=None if args.json else progress_printer())
     return summary
 
 
@@ -142,6 +175,34 @@ def table_run(r: dict) -> str:
         lines += _table_checks(r["criteria"])
     if "convergence" in r:
         lines.append("\n" + table_convergence(r["convergence"]))
+    if "band" in r:
+        lines.append("\n" + table_band(r["band"]))
+    return "\n".join(lines)
+
+
+def _fmt_band(s: dict) -> str:
+    if s.get("low") is None:
+        return "-"
+    return f"[{_fmt(float(s['low']))}, {_fmt(float(s['high']))}]"
+
+
+def table_band(b: dict) -> str:
+    """The --band section: each statistic as value [low, high], each check's verdict."""
+    st = b["settings"]
+    head = (f"band: {b['members_in_band']} of {st['members']} members (seed {st['seed']}; "
+            f"speed +-{st['speed_kmh']:g} km/h, tensions +-{st['tension_pct']:g} %, "
+            f"droppers +-{st['dropper_mm']:g} mm, static force +-{st['static_force_pct']:g} "
+            f"%), {b['status']}; verdict {b['verdict']}")
+    if b.get("members_missing"):
+        head += f"\n  {b['members_missing']} members did not complete (band.json says why)"
+    rows = [[k, _fmt(s["value"]), _fmt_band(s)] for k, s in b["statistics"].items()]
+    lines = [head, format_table(["statistic", "value", "band"], rows), "band checks:"]
+    for c in b["checks"]:
+        mark = {"pass": "pass", "fail": "FAIL", "marginal": "MARGINAL", None: "n/a"}[
+            c["verdict"]]
+        lines.append(f"  {mark:8}  {c['name']} ({c['standard']}): {_fmt(c['value'])} "
+                     f"{_fmt_band(c)} {c['unit']}, limit {_fmt(c['limit'])}")
+    lines.append(f"members: {Path(b['nominal_run_dir']) / 'members'}")
     return "\n".join(lines)
 
 
@@ -203,7 +264,7 @@ def table_convergence(c: dict) -> str:
     when the run has several)."""
     dt0, dt1 = c["time_step_s"]
     verdict = {True: "converged", False: "NOT converged", None: "cannot be judged"}
-    head = (f"time-step convergence: dt {_fmt_s(dt0)} -> {_fmt_s(dt1)} "
+    head = (f"discretisation check (time-step convergence): dt {_fmt_s(dt0)} -> {_fmt_s(dt1)} "
             f"({verdict[c['converged']]}; tolerance {c['tolerance_pct']:g} %, loss of "
             f"contact {c['loss_tolerance_pct']:g} points); half-step run: "
             f"{c.get('fine_run_dir')}")

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 __all__ = ["plot_contact_force", "plot_contact_forces", "plot_uplift", "plot_force_histogram",
            "write_plots", "plot_sweep", "plot_range_positions", "plot_calibration_series",
            "plot_residual_spectrum", "plot_mean_force_against_speed", "plot_receptance",
-           "save_figure", "file_safe"]
+           "plot_band", "save_figure", "file_safe"]
 
 _DPI = 150
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
@@ -575,3 +575,56 @@ def plot_receptance(path: Path, p, peaks) -> Path:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     return save_figure(fig, path, dpi=120, bbox_inches="tight")
+
+
+_BAND_PANELS = (("mean_N", "mean (N)", EN50119_MEAN_MAX_N),
+                ("stat_max_N", "statistical max, mean + 3σ (N)", EN50119_STAT_MAX_N),
+                ("stat_min_N", "statistical min, mean − 3σ (N)", EN50119_STAT_MIN_N),
+                ("std_N", "standard deviation (N)", None),
+                ("loss_of_contact_pct", "loss of contact (% of samples)", 0.0),
+                ("uplift_support_max_mm", "uplift at the registration arms (mm)",
+                 UIC799_UPLIFT_MAX_MM))
+
+
+def plot_band(path: Path, band: dict, nominal: dict, members: list[dict], title: str) -> Path:
+    """A band (:func:`orchestrator.workflows.sweep.band.combine`): each statistic of the
+    nominal run (a star) and of every member (dots) against the member's speed, the band
+    (min..max) shaded, the EN 50119 / UIC 799 limit dashed, each panel titled with its
+    check's verdict (pass, marginal, fail).
+
+    ``nominal`` and ``members`` are summaries as ``summary.json`` holds them (members that
+    did not complete are skipped)."""
+    verdict = {}
+    for c in band.get("checks", []):
+        for key, word in (("mean_N", "mean"), ("stat_max_N", "maximum"),
+                          ("stat_min_N", "minimum"), ("loss_of_contact_pct", "loss"),
+                          ("uplift_support_max_mm", "uplift")):
+            if word in c["name"]:
+                verdict[key] = c["verdict"]
+    ok = [m for m in members if m.get("status") == "completed" and "mean_N" in m]
+    fig = _figure(figsize=(12, 7))
+    axs = fig.subplots(2, 3, sharex=True)
+    for ax, (key, label, limit) in zip(axs.flat, _BAND_PANELS):
+        st = band["statistics"].get(key, {})
+        if st.get("low") is not None:
+            ax.axhspan(st["low"], st["high"], color="tab:blue", alpha=0.12, lw=0,
+                       label="band")
+        ax.plot([m["speed_kmh"] for m in ok], [m[key] for m in ok], "o", color="tab:blue",
+                ms=5, label="members")
+        ax.plot([nominal["speed_kmh"]], [nominal[key]], "*", color="black", ms=12,
+                label="nominal")
+        applies = limit is not None and not (key == "mean_N" and
+                                             nominal["speed_kmh"] <= EN50119_MEAN_LIMIT_ABOVE_KMH)
+        if applies:
+            ax.axhline(limit, **_LIMIT_STYLE, label="limit")
+        v = verdict.get(key)
+        ax.set_title(label + (f": {v}" if v else ""), fontsize=9,
+                     color={"fail": "tab:red", "marginal": "tab:orange"}.get(v, "black"))
+        ax.grid(True, alpha=0.3)
+    axs[0][0].legend(fontsize=7, loc="best")
+    for ax in axs[1]:
+        ax.set_xlabel("member speed (km/h)")
+    fig.suptitle(f"{title}: band of {band.get('members_in_band', len(ok))} members around "
+                 f"{nominal['speed_kmh']:g} km/h, verdict {band.get('verdict')}", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)

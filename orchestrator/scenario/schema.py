@@ -222,6 +222,30 @@ class OutputSection:
 
 
 @dataclass(frozen=True)
+class BandSection:
+    """The ensemble of ``pcsim run --band`` / ``pcsim sweep --band``: members drawn around
+    the run within the tolerances below (a Latin hypercube, seeded), each run like the
+    nominal one; every statistic is reported with its band (min..max) and every check reads
+    pass, fail or marginal. The defaults and where each comes from: docs/band.md."""
+
+    members: int = field_spec(8, unit="-", doc="Members besides the nominal run (the band is "
+                              "min..max over them and the nominal run).", check="positive")
+    seed: int = field_spec(0, unit="-", doc="Seed of the draw: the same seed gives the same "
+                           "members.", check="nonnegative")
+    speed_kmh: float = field_spec(1.0, unit="km/h", doc="Half-width of the running speed's "
+                                  "range (+-).", check="nonnegative")
+    tension_pct: float = field_spec(2.0, unit="%", doc="Half-width of each wire's tension "
+                                    "(contact wire and messenger, drawn independently, as "
+                                    "effects.tension factors: the dropper lengths stay as "
+                                    "built).", check="nonnegative")
+    static_force_pct: float = field_spec(5.0, unit="%", doc="Half-width of the pantograph's "
+                                         "static force.", check="nonnegative")
+    dropper_mm: float = field_spec(2.0, unit="mm", doc="Half-width of each dropper position's "
+                                   "length error (effects.dropper_pattern, the same in every "
+                                   "span).", check="nonnegative")
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One study. ``source`` is the file it came from (for messages and relative paths)."""
 
@@ -235,6 +259,8 @@ class Scenario:
     output: OutputSection = field_spec(OutputSection(), doc="Output settings.")
     effects: EffectsSection = field_spec(EffectsSection(), doc="Effects the plain model lacks "
                                          "(calibration).")
+    band: BandSection = field_spec(BandSection(), doc="Tolerances of the band (pcsim run "
+                                   "--band).")
     name: str = field_spec("scenario", unit="-", doc="Short name of the study (used in run "
                            "folders); not inherited through extends. Not given: the file's name "
                            "without .toml.")

@@ -292,7 +292,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
 
     one_pantograph(base, "pcsim sweep")  # each point's worker opens one FMU
     swept = [k for k, _ in axes]
-    fmus = _resolve_fmus(points, fmu_override, reference)
+    fmus = resolve_fmus(points, fmu_override, reference)
     out_dir = Path(out_dir).resolve()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -363,7 +363,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     return result
 
 
-def _resolve_fmus(points: list[Point], fmu_override: str | None,
+def resolve_fmus(points: list[Point], fmu_override: str | None,
                   reference: bool) -> dict[int, tuple[str, str]]:
     """Point index -> (FMU path, sha256). FMUs are resolved (built-in ones built) and checked
     against each point's mapping and parameter names here, once: workers never build at the
