@@ -56,7 +56,13 @@ def register(sub) -> None:
                    help="sweep the monolithic reference instead of the co-simulation")
     p.add_argument("--check-convergence", action="store_true",
                    help="also run every point at half the time step and report whether "
-                   "its statistics are converged (column 'converged')")
+                   "its statistics are converged (column 'converged'; a discretisation "
+                   "check, docs/results.md section 7)")
+    p.add_argument("--band", action="store_true",
+                   help="a band per point (docs/band.md): its [band] members run one after "
+                   "another on the point's worker, into <point run folder>/members/; the "
+                   "table shows each statistic as value [low, high] and the band's verdict "
+                   "(pass, fail, marginal; column 'band')")
     p.set_defaults(func=cmd_sweep, table=table_sweep)
 
 
@@ -101,7 +107,7 @@ def cmd_sweep(args) -> dict:
     out = Path(args.out) if args.out else Path(sc.output.directory) / f"sweep_{sc.name}"
     return run_sweep(sc, ax, out_dir=out, scheduler=args.scheduler, workers=args.workers,
                      fmu_override=args.fmu, reference=args.reference,
-                     check_convergence=args.check_convergence,
+                     check_convergence=args.check_convergence, band=args.band,
                      argv=["pcsim", *sys.argv[1:]],
                      progress=None if args.json else progress_printer())
 
@@ -109,6 +115,13 @@ def cmd_sweep(args) -> dict:
 def _cell(x: dict, k: str) -> str:
     v = x.get(k)
     return "-" if v is None else f"{v:.1f}"
+
+
+def _band_cell(x: dict, k: str) -> str:
+    b = x["band"]["statistics"].get(k, {})
+    if b.get("low") is None:
+        return _cell(x, k)
+    return f"{_cell(x, k)} [{b['low']:.1f}, {b['high']:.1f}]"
 
 
 def table_sweep(r: dict) -> str:
@@ -120,6 +133,9 @@ def table_sweep(r: dict) -> str:
                                           "max N", "min N", "loss %", "uplift mm", "checks"]
     if conv:
         head.append("converged")
+    band = any("band" in x for x in r["runs"])
+    if band:
+        head.append("band")
     rows = []
     for x in r["runs"]:
         vals = [format_value(x["values"].get(k)) for k in others] + [f"{x['speed_kmh']:g}"]
@@ -127,9 +143,14 @@ def table_sweep(r: dict) -> str:
             rows.append(vals + ["failed"] + [""] * (len(head) - len(vals) - 1))
             continue
         row = vals + [_cell(x, k) for k in STAT_KEYS]
+        if "band" in x:
+            row[len(vals):] = [_band_cell(x, k) for k in STAT_KEYS]
         row.append("pass" if x["passed"] else "FAIL")
         if conv:
             row.append({True: "yes", False: "NO"}.get(x.get("converged"), "-"))
+        if band:
+            row.append({"fail": "FAIL", "marginal": "MARGINAL"}.get(
+                x.get("band_verdict"), x.get("band_verdict") or "-"))
         rows.append(row)
     lines = [format_table(head, rows)]
     for x in r["runs"]:

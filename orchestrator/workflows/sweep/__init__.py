@@ -194,13 +194,18 @@ def build_points(base: Scenario, axes: list[tuple[str, list[Any]]]) -> list[Poin
 
 
 def sweep_identity(base: Scenario, *, reference: bool, fmu_override: str | None,
-                   check_convergence: bool) -> str:
+                   check_convergence: bool, band: bool = False) -> str:
     """A hash of what makes two sweeps' points comparable: the base scenario (without the
     output folder and plot switch) and the run options."""
     table = scenario_table(base)
     table["output"] = {k: v for k, v in table["output"].items() if k not in _NOT_IDENTITY}
-    blob = json.dumps({"scenario": table, "reference": reference, "fmu": fmu_override,
-                       "check_convergence": check_convergence}, sort_keys=True, default=str)
+    ident = {"scenario": table, "reference": reference, "fmu": fmu_override,
+             "check_convergence": check_convergence}
+    if band:  # only then: the identity of a sweep without a band is unchanged
+        ident["band"] = True
+    else:
+        table.pop("band", None)
+    blob = json.dumps(ident, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -249,6 +254,16 @@ def run_point(item: dict[str, Any]) -> dict[str, Any]:
         row["converged"] = bool(cmp.get("converged"))
         row["convergence"] = cmp
         row["fine_run_dir"] = fine["run_dir"]
+    if item.get("band") and row["status"] == "completed":
+        # the point's band: its members one after another on this worker, through this
+        # same function (iter_points with workers=0), into <point run folder>/members/
+        from orchestrator.workflows.sweep.band import run_band
+
+        b = run_band(sc, r, fmu_override=item["fmu"], workers=0, argv=item["argv"])
+        row["band_verdict"] = b["verdict"]
+        row["band"] = {"statistics": b["statistics"], "status": b["status"],
+                       "members_in_band": b["members_in_band"],
+                       "checks": {c["name"]: c["verdict"] for c in b["checks"]}}
     return jsonable(row)
 
 
@@ -274,7 +289,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
               scheduler: str | None = None, workers: int | None = None,
               fmu_override: str | None = None, reference: bool = False,
               check_convergence: bool = False, argv: list[str] | None = None,
-              progress=None) -> dict[str, Any]:
+              progress=None, band: bool = False) -> dict[str, Any]:
     """Run every point of ``base`` x ``axes`` not already finished in ``out_dir``.
 
     Returns the sweep's result (also in ``sweep.json``): ``runs`` (one row per point of
@@ -282,6 +297,11 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     an earlier run into the same folder), ``failed``, ``plot``. ``progress`` is an
     ``on_progress`` callback of :func:`~orchestrator.distributed.iter_points`. Ctrl-C stops
     the sweep with every finished point on disk (KeyboardInterrupt is re-raised).
+
+    With ``band`` each point also runs its band (:mod:`orchestrator.workflows.sweep.band`):
+    the members one after another on the point's worker, into ``<point run
+    folder>/members/``; the row gains ``band_verdict`` and ``band`` (each statistic's low
+    and high, each check's verdict).
     """
     from orchestrator.distributed import iter_points
 
@@ -291,6 +311,12 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     from orchestrator.scenario import is_builtin, one_pantograph
 
     one_pantograph(base, "pcsim sweep")  # each point's worker opens one FMU
+    if band:
+        from orchestrator.workflows.sweep.band import check_band_inputs, member_scenarios
+
+        check_band_inputs(base, reference=reference)
+        for p in points:  # every member of every point checked before anything runs
+            member_scenarios(p.scenario)
     swept = [k for k, _ in axes]
     fmus = resolve_fmus(points, fmu_override, reference)
     out_dir = Path(out_dir).resolve()
@@ -299,7 +325,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     except OSError as exc:
         raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
     identity = sweep_identity(base, reference=reference, fmu_override=fmu_override,
-                              check_convergence=check_convergence)
+                              check_convergence=check_convergence, band=band)
     previous = _load_previous(out_dir, identity)
 
     items, rows = [], {}
@@ -317,7 +343,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
                       "scenario": scenario_table(sc), "source": source, "fmu": fmu,
                       "fmu_sha256": sha, "reference": reference, "out": str(out_dir),
                       "argv": list(argv or ["pcsim", "sweep"]),
-                      "check_convergence": check_convergence})
+                      "check_convergence": check_convergence, "band": band})
     meta = {"scenario": base.source, "identity": identity, "swept": swept,
             "fixed": _fixed_of(base),
             "fmu": sorted({f for f, _ in fmus.values()}) or ["monolithic reference (no FMU)"],
@@ -407,7 +433,8 @@ def _fixed_of(base: Scenario) -> dict[str, Any]:
 
 # --------------------------------------------------------------------------- files
 
-CSV_TAIL = ("status", *STAT_KEYS, "passed", "failed_criteria", "converged", "wall_s",
+CSV_TAIL = ("status", *STAT_KEYS, "passed", "failed_criteria", "converged", "band_verdict",
+            "wall_s",
             "worker", "fmu_reused", "run_dir", "error")
 
 
