@@ -16,6 +16,7 @@ from orchestrator.results.stats import STAT_KEYS, criteria
 from orchestrator.results.store import read_timeseries
 from orchestrator.run import execute_run
 from orchestrator.scenario import apply_overrides
+from orchestrator.workflows.sweep import run_band
 from orchestrator.workflows.sweep.band import (
     BAND_JSON,
     CONTACT_TENSION_KEY,
@@ -30,7 +31,6 @@ from orchestrator.workflows.sweep.band import (
     combine,
     latin_hypercube,
     member_scenarios,
-    run_band,
 )
 
 TINY_SET = {"catenary.element_length_m": 0.25, "simulation.settle_s": 0.2,

@@ -116,8 +116,7 @@ def cmd_run(args) -> dict:
     if fine_sc is not None:
         summary = _add_convergence(summary, execute_run(fine_sc, **run))
     if band:
-        from orchestrator.workflows.sweep import progress_printer
-        from orchestrator.workflows.sweep.band import run_band
+        from orchestrator.workflows.sweep import progress_printer, run_band
 
         run_band(sc, summary, speed_kmh=args.speed, fmu_override=args.fmu,
                  scheduler=args.scheduler, workers=args.workers,
@@ -264,7 +263,7 @@ def table_convergence(c: dict) -> str:
     when the run has several)."""
     dt0, dt1 = c["time_step_s"]
     verdict = {True: "converged", False: "NOT converged", None: "cannot be judged"}
-    head = (f"discretisation check (time-step convergence): dt {_fmt_s(dt0)} -> {_fmt_s(dt1)} "
+    head = (f"discretisation check, time-step convergence: dt {_fmt_s(dt0)} -> {_fmt_s(dt1)} "
             f"({verdict[c['converged']]}; tolerance {c['tolerance_pct']:g} %, loss of "
             f"contact {c['loss_tolerance_pct']:g} points); half-step run: "
             f"{c.get('fine_run_dir')}")

@@ -257,8 +257,6 @@ def run_point(item: dict[str, Any]) -> dict[str, Any]:
     if item.get("band") and row["status"] == "completed":
         # the point's band: its members one after another on this worker, through this
         # same function (iter_points with workers=0), into <point run folder>/members/
-        from orchestrator.workflows.sweep.band import run_band
-
         b = run_band(sc, r, fmu_override=item["fmu"], workers=0, argv=item["argv"])
         row["band_verdict"] = b["verdict"]
         row["band"] = {"statistics": b["statistics"], "status": b["status"],
@@ -429,6 +427,114 @@ def _fixed_of(base: Scenario) -> dict[str, Any]:
         return scenario_overrides(base)
     except (InputError, OSError):
         return {}
+
+
+# --------------------------------------------------------------------------- a band
+
+def run_band(sc: Scenario, nominal: dict, *, speed_kmh: float | None = None,
+             fmu_override: str | None = None, scheduler: str | None = None,
+             workers: int | None = None, argv: list[str] | None = None,
+             progress=None) -> dict[str, Any]:
+    """Run the members of ``sc``'s band around the finished ``nominal`` run (its summary)
+    into ``<run folder>/members/`` on Dask, write ``band.json`` (and ``band.png``) into
+    the run folder and add the band to its summary (``"band"``, also in summary.json).
+    Returns the band. Ctrl-C writes ``band.json`` with ``"status": "interrupted"`` and the
+    members finished, then re-raises."""
+    from orchestrator.distributed import iter_points
+    from orchestrator.results.store import jsonable, write_json
+    from orchestrator.scenario import is_builtin
+    from orchestrator.workflows.sweep.band import (
+        BAND_JSON,
+        BAND_PNG,
+        MEMBERS_DIR,
+        band_members,
+        check_band_inputs,
+        combine,
+        member_scenarios,
+    )
+
+    check_band_inputs(sc)
+    if nominal.get("status") != "completed" or "mean_N" not in nominal:
+        raise InputError("--band: the nominal run did not reach the end of the evaluation "
+                         "window; there is no verdict to put a band on")
+    members = member_scenarios(sc, speed_kmh)
+    overrides = band_members(sc, speed_kmh)
+    run_dir = Path(nominal["run_dir"])
+    out = run_dir / MEMBERS_DIR
+    out.mkdir(exist_ok=True)
+    points = [Point(i, {SPEED_KEY: m.simulation.speed_kmh}, m) for i, m in enumerate(members)]
+    fmus = resolve_fmus(points, fmu_override, False)
+    source = sc.source if is_builtin(sc.source) or sc.source.startswith("<") else \
+        str(Path(sc.source).resolve())
+    items = []
+    for p in points:
+        fmu, sha = fmus[p.index]
+        items.append({"index": p.index, "key": str(p.index), "values": p.values,
+                      "scenario": scenario_table(replace(p.scenario, source=source)),
+                      "source": source, "fmu": fmu, "fmu_sha256": sha, "reference": False,
+                      "out": str(out), "argv": list(argv or ["pcsim", "run", "--band"]),
+                      "check_convergence": False})
+    settings = {k: getattr(sc.band, k) for k in
+                ("members", "seed", "speed_kmh", "tension_pct", "static_force_pct",
+                 "dropper_mm")}
+    rows: list[dict[str, Any]] = [{"member": i + 1, "overrides": o, "status": "pending"}
+                                  for i, o in enumerate(overrides)]
+    summaries: dict[int, dict] = {}
+
+    def write(status: str, plot: str | None = None) -> dict:
+        band = {"status": status, "settings": settings, "nominal_run_dir": str(run_dir),
+                **combine(nominal, [summaries[i] for i in sorted(summaries)]),
+                "members": rows, "plot": plot}
+        write_json(run_dir / BAND_JSON, jsonable(band))
+        return band
+
+    write("running")
+    interrupted = False
+    try:
+        for res in iter_points(run_point, items, scheduler=scheduler, workers=workers,
+                               on_progress=progress):
+            i = res.item["index"]
+            row = rows[i]
+            row["worker"], row["wall_s"] = res.worker, res.wall_s
+            if res.ok:
+                row["run_dir"] = res.value["run_dir"]
+                row["status"] = res.value["status"]
+                s = _read_summary(Path(res.value["run_dir"]))
+                if s is not None:
+                    summaries[i] = s
+                    row.update({k: s.get(k) for k in STAT_KEYS})
+                if res.value.get("error"):
+                    row["error"] = res.value["error"]
+            else:
+                row["status"], row["error"] = "failed", res.error
+            write("running")
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        if interrupted:
+            band = write("interrupted")
+            done = sum(1 for r in rows if r["status"] == "completed")
+            print(f"pcsim run --band: stopped; {done} of {len(rows)} members finished are in "
+                  f"{out} and {run_dir / BAND_JSON}", file=sys.stderr, flush=True)
+    band = write("completed" if all(r["status"] == "completed" for r in rows) else "incomplete")
+    if sc.output.plots:
+        from orchestrator.results.plots import plot_band
+
+        plot = str(plot_band(run_dir / BAND_PNG, band, nominal,
+                             [summaries[i] for i in sorted(summaries)], title=sc.name))
+        band = write(band["status"], plot)
+    nominal["band"] = band
+    write_json(run_dir / "summary.json", jsonable(nominal))
+    return band
+
+
+def _read_summary(run_dir: Path) -> dict | None:
+    try:
+        return json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
 
 
 # --------------------------------------------------------------------------- files

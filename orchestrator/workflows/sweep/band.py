@@ -9,8 +9,10 @@ length (+- ``dropper_mm``, as ``effects.dropper_pattern``) and the pantograph's 
 ``members`` equal strata and every stratum holds one member, so even a few members reach
 close to both ends of every range; ``band.seed`` fixes it (same seed, same members).
 
-Members are points of the sweep machinery (:func:`~orchestrator.workflows.sweep.run_point`
-through :func:`~orchestrator.distributed.iter_points`, on Dask), each an ordinary run folder
+This module draws the members and judges the band;
+:func:`orchestrator.workflows.sweep.run_band`
+runs the members as points of the sweep machinery (``run_point`` through
+:func:`~orchestrator.distributed.iter_points`, on Dask), each an ordinary run folder
 under ``<run folder>/members/``. ``band.json`` in the run folder is rewritten whole as each
 member finishes, so a Ctrl-C keeps every member finished.
 
@@ -21,18 +23,15 @@ run fails) or ``marginal`` (some pass and some fail: the band crosses the limit)
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from catenary_fe.errors import InputError
 from orchestrator.results.stats import STAT_KEYS
-from orchestrator.scenario import Scenario, apply_overrides, scenario_table
+from orchestrator.scenario import Scenario, apply_overrides
 
 BAND_JSON, BAND_PNG, MEMBERS_DIR = "band.json", "band.png", "members"
 SPEED_KEY = "simulation.speed_kmh"
@@ -163,104 +162,5 @@ def combine(nominal: dict, members: list[dict]) -> dict[str, Any]:
             "members_missing": len(members) - (len(runs) - 1)}
 
 
-# --------------------------------------------------------------------------- the run
-
-def run_band(sc: Scenario, nominal: dict, *, speed_kmh: float | None = None,
-             fmu_override: str | None = None, scheduler: str | None = None,
-             workers: int | None = None, argv: list[str] | None = None,
-             progress=None) -> dict[str, Any]:
-    """Run the members of ``sc``'s band around the finished ``nominal`` run (its summary)
-    into ``<run folder>/members/`` on Dask, write ``band.json`` (and ``band.png``) into
-    the run folder and add the band to its summary (``"band"``, also in summary.json).
-    Returns the band. Ctrl-C writes ``band.json`` with ``"status": "interrupted"`` and the
-    members finished, then re-raises."""
-    from orchestrator.distributed import iter_points
-    from orchestrator.results.store import jsonable, write_json
-    from orchestrator.scenario import is_builtin
-    from orchestrator.workflows.sweep import Point, resolve_fmus, run_point
-
-    check_band_inputs(sc)
-    if nominal.get("status") != "completed" or "mean_N" not in nominal:
-        raise InputError("--band: the nominal run did not reach the end of the evaluation "
-                         "window; there is no verdict to put a band on")
-    members = member_scenarios(sc, speed_kmh)
-    overrides = band_members(sc, speed_kmh)
-    run_dir = Path(nominal["run_dir"])
-    out = run_dir / MEMBERS_DIR
-    out.mkdir(exist_ok=True)
-    points = [Point(i, {SPEED_KEY: m.simulation.speed_kmh}, m) for i, m in enumerate(members)]
-    fmus = resolve_fmus(points, fmu_override, False)
-    source = sc.source if is_builtin(sc.source) or sc.source.startswith("<") else \
-        str(Path(sc.source).resolve())
-    items = []
-    for p in points:
-        fmu, sha = fmus[p.index]
-        items.append({"index": p.index, "key": str(p.index), "values": p.values,
-                      "scenario": scenario_table(replace(p.scenario, source=source)),
-                      "source": source, "fmu": fmu, "fmu_sha256": sha, "reference": False,
-                      "out": str(out), "argv": list(argv or ["pcsim", "run", "--band"]),
-                      "check_convergence": False})
-    settings = {k: getattr(sc.band, k) for k in
-                ("members", "seed", "speed_kmh", "tension_pct", "static_force_pct",
-                 "dropper_mm")}
-    rows: list[dict[str, Any]] = [{"member": i + 1, "overrides": o, "status": "pending"}
-                                  for i, o in enumerate(overrides)]
-    summaries: dict[int, dict] = {}
-
-    def write(status: str, plot: str | None = None) -> dict:
-        band = {"status": status, "settings": settings, "nominal_run_dir": str(run_dir),
-                **combine(nominal, [summaries[i] for i in sorted(summaries)]),
-                "members": rows, "plot": plot}
-        write_json(run_dir / BAND_JSON, jsonable(band))
-        return band
-
-    write("running")
-    interrupted = False
-    try:
-        for res in iter_points(run_point, items, scheduler=scheduler, workers=workers,
-                               on_progress=progress):
-            i = res.item["index"]
-            row = rows[i]
-            row["worker"], row["wall_s"] = res.worker, res.wall_s
-            if res.ok:
-                row["run_dir"] = res.value["run_dir"]
-                row["status"] = res.value["status"]
-                s = _read_summary(Path(res.value["run_dir"]))
-                if s is not None:
-                    summaries[i] = s
-                    row.update({k: s.get(k) for k in STAT_KEYS})
-                if res.value.get("error"):
-                    row["error"] = res.value["error"]
-            else:
-                row["status"], row["error"] = "failed", res.error
-            write("running")
-    except KeyboardInterrupt:
-        interrupted = True
-        raise
-    finally:
-        if interrupted:
-            band = write("interrupted")
-            done = sum(1 for r in rows if r["status"] == "completed")
-            print(f"pcsim run --band: stopped; {done} of {len(rows)} members finished are in "
-                  f"{out} and {run_dir / BAND_JSON}", file=sys.stderr, flush=True)
-    band = write("completed" if all(r["status"] == "completed" for r in rows) else "incomplete")
-    if sc.output.plots:
-        from orchestrator.results.plots import plot_band
-
-        plot = str(plot_band(run_dir / BAND_PNG, band, nominal,
-                             [summaries[i] for i in sorted(summaries)], title=sc.name))
-        band = write(band["status"], plot)
-    nominal["band"] = band
-    write_json(run_dir / "summary.json", jsonable(nominal))
-    return band
-
-
-def _read_summary(run_dir: Path) -> dict | None:
-    try:
-        return json.loads((run_dir / "summary.json").read_text())
-    except (OSError, ValueError):
-        return None
-
-
 __all__ = ["band_members", "band_verdict", "check_band_inputs", "combine", "latin_hypercube",
-           "member_scenarios", "run_band", "BAND_JSON", "MEMBERS_DIR"]
+           "member_scenarios", "BAND_JSON", "BAND_PNG", "MEMBERS_DIR"]
