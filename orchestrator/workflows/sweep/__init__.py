@@ -194,13 +194,18 @@ def build_points(base: Scenario, axes: list[tuple[str, list[Any]]]) -> list[Poin
 
 
 def sweep_identity(base: Scenario, *, reference: bool, fmu_override: str | None,
-                   check_convergence: bool) -> str:
+                   check_convergence: bool, band: bool = False) -> str:
     """A hash of what makes two sweeps' points comparable: the base scenario (without the
     output folder and plot switch) and the run options."""
     table = scenario_table(base)
     table["output"] = {k: v for k, v in table["output"].items() if k not in _NOT_IDENTITY}
-    blob = json.dumps({"scenario": table, "reference": reference, "fmu": fmu_override,
-                       "check_convergence": check_convergence}, sort_keys=True, default=str)
+    ident = {"scenario": table, "reference": reference, "fmu": fmu_override,
+             "check_convergence": check_convergence}
+    if band:  # only then: the identity of a sweep without a band is unchanged
+        ident["band"] = True
+    else:
+        table.pop("band", None)
+    blob = json.dumps(ident, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -249,6 +254,14 @@ def run_point(item: dict[str, Any]) -> dict[str, Any]:
         row["converged"] = bool(cmp.get("converged"))
         row["convergence"] = cmp
         row["fine_run_dir"] = fine["run_dir"]
+    if item.get("band") and row["status"] == "completed":
+        # the point's band: its members one after another on this worker, through this
+        # same function (iter_points with workers=0), into <point run folder>/members/
+        b = run_band(sc, r, fmu_override=item["fmu"], workers=0, argv=item["argv"])
+        row["band_verdict"] = b["verdict"]
+        row["band"] = {"statistics": b["statistics"], "status": b["status"],
+                       "members_in_band": b["members_in_band"],
+                       "checks": {c["name"]: c["verdict"] for c in b["checks"]}}
     return jsonable(row)
 
 
@@ -274,7 +287,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
               scheduler: str | None = None, workers: int | None = None,
               fmu_override: str | None = None, reference: bool = False,
               check_convergence: bool = False, argv: list[str] | None = None,
-              progress=None) -> dict[str, Any]:
+              progress=None, band: bool = False) -> dict[str, Any]:
     """Run every point of ``base`` x ``axes`` not already finished in ``out_dir``.
 
     Returns the sweep's result (also in ``sweep.json``): ``runs`` (one row per point of
@@ -282,6 +295,11 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     an earlier run into the same folder), ``failed``, ``plot``. ``progress`` is an
     ``on_progress`` callback of :func:`~orchestrator.distributed.iter_points`. Ctrl-C stops
     the sweep with every finished point on disk (KeyboardInterrupt is re-raised).
+
+    With ``band`` each point also runs its band (:mod:`orchestrator.workflows.sweep.band`):
+    the members one after another on the point's worker, into ``<point run
+    folder>/members/``; the row gains ``band_verdict`` and ``band`` (each statistic's low
+    and high, each check's verdict).
     """
     from orchestrator.distributed import iter_points
 
@@ -291,15 +309,21 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     from orchestrator.scenario import is_builtin, one_pantograph
 
     one_pantograph(base, "pcsim sweep")  # each point's worker opens one FMU
+    if band:
+        from orchestrator.workflows.sweep.band import check_band_inputs, member_scenarios
+
+        check_band_inputs(base, reference=reference)
+        for p in points:  # every member of every point checked before anything runs
+            member_scenarios(p.scenario)
     swept = [k for k, _ in axes]
-    fmus = _resolve_fmus(points, fmu_override, reference)
+    fmus = resolve_fmus(points, fmu_override, reference)
     out_dir = Path(out_dir).resolve()
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {out_dir}: cannot create the folder ({exc.strerror})") from None
     identity = sweep_identity(base, reference=reference, fmu_override=fmu_override,
-                              check_convergence=check_convergence)
+                              check_convergence=check_convergence, band=band)
     previous = _load_previous(out_dir, identity)
 
     items, rows = [], {}
@@ -317,7 +341,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
                       "scenario": scenario_table(sc), "source": source, "fmu": fmu,
                       "fmu_sha256": sha, "reference": reference, "out": str(out_dir),
                       "argv": list(argv or ["pcsim", "sweep"]),
-                      "check_convergence": check_convergence})
+                      "check_convergence": check_convergence, "band": band})
     meta = {"scenario": base.source, "identity": identity, "swept": swept,
             "fixed": _fixed_of(base),
             "fmu": sorted({f for f, _ in fmus.values()}) or ["monolithic reference (no FMU)"],
@@ -363,7 +387,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     return result
 
 
-def _resolve_fmus(points: list[Point], fmu_override: str | None,
+def resolve_fmus(points: list[Point], fmu_override: str | None,
                   reference: bool) -> dict[int, tuple[str, str]]:
     """Point index -> (FMU path, sha256). FMUs are resolved (built-in ones built) and checked
     against each point's mapping and parameter names here, once: workers never build at the
@@ -405,9 +429,118 @@ def _fixed_of(base: Scenario) -> dict[str, Any]:
         return {}
 
 
+# --------------------------------------------------------------------------- a band
+
+def run_band(sc: Scenario, nominal: dict, *, speed_kmh: float | None = None,
+             fmu_override: str | None = None, scheduler: str | None = None,
+             workers: int | None = None, argv: list[str] | None = None,
+             progress=None) -> dict[str, Any]:
+    """Run the members of ``sc``'s band around the finished ``nominal`` run (its summary)
+    into ``<run folder>/members/`` on Dask, write ``band.json`` (and ``band.png``) into
+    the run folder and add the band to its summary (``"band"``, also in summary.json).
+    Returns the band. Ctrl-C writes ``band.json`` with ``"status": "interrupted"`` and the
+    members finished, then re-raises."""
+    from orchestrator.distributed import iter_points
+    from orchestrator.results.store import jsonable, write_json
+    from orchestrator.scenario import is_builtin
+    from orchestrator.workflows.sweep.band import (
+        BAND_JSON,
+        BAND_PNG,
+        MEMBERS_DIR,
+        band_members,
+        check_band_inputs,
+        combine,
+        member_scenarios,
+    )
+
+    check_band_inputs(sc)
+    if nominal.get("status") != "completed" or "mean_N" not in nominal:
+        raise InputError("--band: the nominal run did not reach the end of the evaluation "
+                         "window; there is no verdict to put a band on")
+    members = member_scenarios(sc, speed_kmh)
+    overrides = band_members(sc, speed_kmh)
+    run_dir = Path(nominal["run_dir"])
+    out = run_dir / MEMBERS_DIR
+    out.mkdir(exist_ok=True)
+    points = [Point(i, {SPEED_KEY: m.simulation.speed_kmh}, m) for i, m in enumerate(members)]
+    fmus = resolve_fmus(points, fmu_override, False)
+    source = sc.source if is_builtin(sc.source) or sc.source.startswith("<") else \
+        str(Path(sc.source).resolve())
+    items = []
+    for p in points:
+        fmu, sha = fmus[p.index]
+        items.append({"index": p.index, "key": str(p.index), "values": p.values,
+                      "scenario": scenario_table(replace(p.scenario, source=source)),
+                      "source": source, "fmu": fmu, "fmu_sha256": sha, "reference": False,
+                      "out": str(out), "argv": list(argv or ["pcsim", "run", "--band"]),
+                      "check_convergence": False})
+    settings = {k: getattr(sc.band, k) for k in
+                ("members", "seed", "speed_kmh", "tension_pct", "static_force_pct",
+                 "dropper_mm")}
+    rows: list[dict[str, Any]] = [{"member": i + 1, "overrides": o, "status": "pending"}
+                                  for i, o in enumerate(overrides)]
+    summaries: dict[int, dict] = {}
+
+    def write(status: str, plot: str | None = None) -> dict:
+        band = {"status": status, "settings": settings, "nominal_run_dir": str(run_dir),
+                **combine(nominal, [summaries[i] for i in sorted(summaries)]),
+                "members": rows, "plot": plot}
+        write_json(run_dir / BAND_JSON, jsonable(band))
+        return band
+
+    write("running")
+    interrupted = False
+    try:
+        for res in iter_points(run_point, items, scheduler=scheduler, workers=workers,
+                               on_progress=progress):
+            i = res.item["index"]
+            row = rows[i]
+            row["worker"], row["wall_s"] = res.worker, res.wall_s
+            if res.ok:
+                row["run_dir"] = res.value["run_dir"]
+                row["status"] = res.value["status"]
+                s = _read_summary(Path(res.value["run_dir"]))
+                if s is not None:
+                    summaries[i] = s
+                    row.update({k: s.get(k) for k in STAT_KEYS})
+                if res.value.get("error"):
+                    row["error"] = res.value["error"]
+            else:
+                row["status"], row["error"] = "failed", res.error
+            write("running")
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        if interrupted:
+            band = write("interrupted")
+            done = sum(1 for r in rows if r["status"] == "completed")
+            print(f"pcsim run --band: stopped; {done} of {len(rows)} members finished are in "
+                  f"{out} and {run_dir / BAND_JSON}", file=sys.stderr, flush=True)
+    band = write("completed" if all(r["status"] == "completed" for r in rows) else "incomplete")
+    if sc.output.plots:
+        from orchestrator.results.plots import plot_band
+
+        plot = str(plot_band(run_dir / BAND_PNG, band, nominal,
+                             [summaries[i] for i in sorted(summaries)], title=sc.name))
+        band = write(band["status"], plot)
+    nominal["band"] = band
+    write_json(run_dir / "summary.json", jsonable(nominal))
+    return band
+
+
+def _read_summary(run_dir: Path) -> dict | None:
+    try:
+        return json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+
+
+
 # --------------------------------------------------------------------------- files
 
-CSV_TAIL = ("status", *STAT_KEYS, "passed", "failed_criteria", "converged", "wall_s",
+CSV_TAIL = ("status", *STAT_KEYS, "passed", "failed_criteria", "converged", "band_verdict",
+            "wall_s",
             "worker", "fmu_reused", "run_dir", "error")
 
 
