@@ -612,6 +612,7 @@ def plot_elasticity(path: Path, x_m: np.ndarray, elasticity_mm_N: np.ndarray,
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
+    return save_figure(fig, path)
 
 
 _BAND_PANELS = (("mean_N", "mean (N)", EN50119_MEAN_MAX_N),
