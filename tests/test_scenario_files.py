@@ -334,3 +334,93 @@ def test_readme_scenario_example_loads(tmp_path):
     block = re.search(r"```toml\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
     sc = load_scenario(write(tmp_path / "example.toml", block))
     assert sc.catenary.span_m == 60.0 and sc.catenary.n_droppers == 9
+
+
+# ------------------------------------------------- issue 24: special files, deep and wide files
+@pytest.mark.parametrize("kind", ["dev_zero", "fifo", "folder", "big"])
+@pytest.mark.parametrize("via", ["argument", "extends"])
+def test_special_and_oversized_files_are_refused_before_reading(run_cli, tmp_path, kind, via):
+    """/dev/zero would be read until the memory runs out and a FIFO with no writer blocks
+    for ever: both, a folder and a file over 10 MiB are refused from their stat, naming the
+    file, whether given on the command line or as extends."""
+    import os
+
+    target = {"dev_zero": Path("/dev/zero"), "fifo": tmp_path / "pipe",
+              "folder": tmp_path / "adir", "big": tmp_path / "big.toml"}[kind]
+    if kind == "fifo":
+        os.mkfifo(target)
+    elif kind == "folder":
+        target.mkdir()
+    elif kind == "big":
+        target.write_text("# a comment line\n" * 700_000)  # 11.9 MB of valid TOML
+    arg = target if via == "argument" else write(tmp_path / "s.toml",
+                                                 f'extends = "{target}"\n')
+    code, out, err = run_cli("scenario-show", arg)
+    assert code == 2 and out == "" and "Traceback" not in err
+    (line,) = err.splitlines()
+    word = {"dev_zero": "is a device", "fifo": "is a named pipe", "folder": "is a folder",
+            "big": "bytes, more than a scenario file can have"}[kind]
+    assert word in line and str(target) in line, line
+    if via == "extends":
+        assert line.startswith(f"pcsim: error: {arg}: extends: ")
+
+
+def test_a_long_extends_chain_is_refused_with_a_clear_message(tmp_path):
+    """2 000 files extending each other were a RecursionError; 50 are allowed."""
+    n = 2000
+    for i in range(n):
+        write(tmp_path / f"c{i}.toml", f'extends = "c{i + 1}.toml"\n' if i < n - 1
+              else 'extends = "paper"\n')
+    (p,) = problems(tmp_path / "c0.toml")
+    assert "the chain of extends is longer than 50 files" in p
+    assert "c0.toml -> " in p and "c1.toml -> ... -> " in p and p.endswith("shorten it")
+    ok = write(tmp_path / "d49.toml", 'extends = "paper"\n')
+    for i in range(48, -1, -1):  # 50 files, the last extending the built-in
+        ok = write(tmp_path / f"d{i}.toml", f'extends = "d{i + 1}.toml"\n')
+    assert len(load_scenario(ok).extends_chain) == 50
+
+
+def test_a_key_5000_levels_deep_is_refused_in_a_file_and_in_set(run_cli, tmp_path):
+    deep = ".".join(["a"] * 5000)
+    f = write(tmp_path / "deep.toml", f'extends = "paper"\n{deep} = 1\n')
+    code, out, err = run_cli("scenario-show", f)
+    assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1
+    assert "key a.a.a.a.a.a... nests more than 20 tables deep" in err and str(f) in err
+    code, out, err = run_cli("scenario-show", "--set", f"{deep}=1")
+    assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1
+    assert "--set a.a.a.a.a.a...: a dotted key of 5000 parts" in err
+    value = "{a=" * 3000 + "1" + "}" * 3000
+    code, out, err = run_cli("scenario-show", "--set", f"simulation={value}")
+    assert code == 2 and "Traceback" not in err and len(err.splitlines()) == 1
+    assert "--set simulation: " in err and "nests too deeply" in err
+
+
+def _wide(tmp_path, n) -> Path:
+    return write(tmp_path / f"wide{n}.toml", 'extends = "paper"\n[simulation]\n'
+                 + "".join(f"unknown_{i} = 1\n" for i in range(n)))
+
+
+def test_20000_unknown_keys_print_the_first_20_and_a_count(run_cli, tmp_path):
+    code, out, err = run_cli("scenario-show", _wide(tmp_path, 20_000))
+    lines = err.splitlines()
+    assert code == 2 and len(lines) == 21 and "Traceback" not in err
+    assert all("unknown key" in line for line in lines[:20])
+    assert lines[-1] == "pcsim: error: ... and 19980 more problems (20000 in all)"
+
+
+def test_unknown_keys_are_checked_in_linear_time(tmp_path):
+    """8 times the keys: 8 times the time when linear, 64 when quadratic (it was: 2 000
+    keys took 1.1 s, 20 000 165 s); the bound 24 leaves room for a noisy machine."""
+    import time
+
+    def best(n):
+        f = _wide(tmp_path, n)
+        out = []
+        for _ in range(2):
+            t = time.perf_counter()
+            (len(problems(f)) == n) or pytest.fail("not one problem per key")
+            out.append(time.perf_counter() - t)
+        return min(out)
+
+    small, large = best(1000), best(8000)
+    assert large / small < 24, (small, large)

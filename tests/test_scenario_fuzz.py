@@ -167,3 +167,57 @@ def test_the_small_line_prepares():
     setup = prepare(SMALL)
     assert np.all(np.isfinite(setup.u_lift)) and math.isfinite(setup.z_head0_m)
     assert setup.t_end_s > 0
+
+
+# Depth and width (issue 24): a key nested at any depth, in a file or as --set, any number of
+# unknown keys, and an extends chain of any length give a clean error or a scenario.
+@fuzz(25)
+@given(st.integers(1, 3000), st.sampled_from(["file", "set", "set_value"]))
+def test_keys_at_any_depth_give_a_clean_error(depth, where):
+    from orchestrator.cli.common import parse_set_args
+
+    parts = ["simulation"] + ["a"] * (depth - 1)
+    if where == "file":
+        sc = _load_bytes(f'extends = "paper"\n{".".join(parts)} = 1\n'.encode())
+        assert sc is None
+        return
+    items = ([f"{'.'.join(parts)}=1"] if where == "set" else
+             ["simulation=" + "{a=" * depth + "1" + "}" * depth])
+    try:
+        apply_overrides(PAPER, parse_set_args(items))
+    except InputError as exc:
+        assert exc.problems and all(p.startswith("--set ") for p in exc.problems)
+        assert depth <= 20 or len(exc.problems) == 1  # too deep: one message, no walk
+    else:
+        raise AssertionError("an unknown key was accepted")
+
+
+@fuzz(15)
+@given(st.integers(0, 3000), st.sampled_from(["simulation", "catenary", ""]))
+def test_any_number_of_unknown_keys_gives_one_problem_each(n, section):
+    head = f"[{section}]\n" if section else ""
+    raw = ('extends = "paper"\n' + head + "".join(f"zz{i} = {i}\n" for i in range(n))).encode()
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / "s.toml"
+        f.write_bytes(raw)
+        try:
+            load_scenario(f)
+        except InputError as exc:
+            assert len(exc.problems) == n and all("unknown key" in p for p in exc.problems)
+        else:
+            assert n == 0
+
+
+@fuzz(10)
+@given(st.integers(1, 120))
+def test_extends_chains_of_any_length_give_a_clean_error_or_a_scenario(n):
+    with tempfile.TemporaryDirectory() as d:
+        for i in range(n):
+            (Path(d) / f"c{i}.toml").write_text(f'extends = "c{i + 1}.toml"\n' if i < n - 1
+                                                else 'extends = "paper"\n')
+        try:
+            sc = load_scenario(Path(d) / "c0.toml")
+        except InputError as exc:
+            assert n > 50 and len(exc.problems) == 1 and "longer than 50" in exc.problems[0]
+        else:
+            assert n <= 50 and len(sc.extends_chain) == n

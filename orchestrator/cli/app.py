@@ -79,6 +79,19 @@ def emit(result: dict, args) -> None:
     sys.stdout.write("\n")
 
 
+MAX_PROBLEMS_SHOWN = 20  # a file with thousands of problems: the first ones and a count
+
+
+def print_problems(problems: list[str]) -> None:
+    """One ``pcsim: error:`` line per problem: the first :data:`MAX_PROBLEMS_SHOWN`, then how
+    many more there are."""
+    for p in problems[:MAX_PROBLEMS_SHOWN]:
+        print(f"pcsim: error: {p}", file=sys.stderr)
+    if len(problems) > MAX_PROBLEMS_SHOWN:
+        print(f"pcsim: error: ... and {len(problems) - MAX_PROBLEMS_SHOWN} more problems "
+              f"({len(problems)} in all)", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -91,8 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         with sigterm_as_interrupt():  # SIGTERM: the same clean-up as Ctrl-C
             result = args.func(args)
     except InputError as exc:
-        for p in exc.problems:
-            print(f"pcsim: error: {p}", file=sys.stderr)
+        print_problems(exc.problems)
         return exc.exit_code
     except PcsimError as exc:
         print(f"pcsim: error: {exc}", file=sys.stderr)

@@ -65,7 +65,10 @@ def parse_set_args(items: list[str]) -> dict:
         if not eq or not key.strip():
             bad.append(f"--set {item}: expected KEY=VALUE, e.g. simulation.speed_kmh=350")
             continue
-        out[key.strip()] = parse_value(text.strip())
+        try:
+            out[key.strip()] = parse_value(text.strip())
+        except InputError as exc:
+            bad.append(f"--set {key.strip()[:60]}: {exc}")
     if bad:
         raise InputError(bad)
     return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 import copy
 import os
 import re
+import stat
 import tomllib
 from dataclasses import replace
 from importlib import resources
@@ -24,6 +25,10 @@ from orchestrator.scenario.checks import check_table, show_bad
 from orchestrator.scenario.schema import BUILTIN_PREFIX, Scenario, builtin_name, is_builtin
 
 _BUILTIN_DIR = resources.files("orchestrator.scenario").joinpath("builtin")
+
+MAX_SCENARIO_BYTES = 10 * 2**20  # a scenario is a few kB; anything over 10 MiB is not one
+MAX_EXTENDS_DEPTH = 50  # files in one extends chain
+MAX_KEY_DEPTH = 20  # nesting of tables and dotted keys (the schema's keys nest a few)
 
 
 def builtin_scenarios() -> list[str]:
@@ -39,6 +44,68 @@ def read_builtin(name: str) -> bytes:
 
 def _builtin_source(name: str) -> str:
     return f"{BUILTIN_PREFIX}{name}.toml"
+
+
+def read_scenario_bytes(path: Path, where: str) -> bytes:
+    """The bytes of a scenario file, refusing before reading anything that is not a regular
+    file (a device such as ``/dev/zero``, a FIFO, a folder, a socket) or is larger than
+    :data:`MAX_SCENARIO_BYTES`; at most that many bytes are read in any case (a file in
+    ``/proc`` says it has 0 bytes). ``where`` starts the messages (the file, or the file
+    and key that named it)."""
+    named = "" if where == str(path) else f" {path}"  # the file, unless ``where`` is it
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise InputError(f"{where}: cannot read scenario file{named} "
+                         f"({exc.strerror or exc})") from None
+    except ValueError as exc:  # e.g. a NUL in the path
+        raise InputError(f"{where}: not a usable path ({exc})") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a folder" if stat.S_ISDIR(st.st_mode) else
+                "a named pipe (FIFO)" if stat.S_ISFIFO(st.st_mode) else
+                "a device" if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode) else
+                "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+        raise InputError(f"{where}:{named} is {kind}, not a scenario file; give a .toml file")
+    if st.st_size > MAX_SCENARIO_BYTES:
+        raise InputError(f"{where}:{named} has {st.st_size} bytes, more than a scenario file "
+                         f"can have ({MAX_SCENARIO_BYTES // 2**20} MiB); is it the right "
+                         "file?")
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read(MAX_SCENARIO_BYTES + 1)
+    except OSError as exc:
+        raise InputError(f"{where}: cannot read scenario file{named} "
+                         f"({exc.strerror or exc})") from None
+    if len(raw) > MAX_SCENARIO_BYTES:
+        raise InputError(f"{where}:{named} has more than {MAX_SCENARIO_BYTES // 2**20} MiB, "
+                         "more than a scenario file can have; is it the right file?")
+    return raw
+
+
+def _deep_key(table: dict, limit: int) -> list[str] | None:
+    """The first dotted key of ``table`` nested more than ``limit`` tables deep (its first
+    ``limit + 1`` parts), or None; iterative, so any depth is safe."""
+    stack = [(table, [])]
+    while stack:
+        node, path = stack.pop()
+        if len(path) > limit:
+            return path
+        for k, v in node.items():
+            if isinstance(v, dict):
+                stack.append((v, path + [k]))
+            elif isinstance(v, list):
+                stack.extend((e, path + [k]) for e in v if isinstance(e, dict))
+    return None
+
+
+def check_key_depth(table: dict, src: str) -> None:
+    """Refuse a table whose keys nest deeper than :data:`MAX_KEY_DEPTH` (the merge and the
+    checks walk tables recursively), naming the start of the key."""
+    deep = _deep_key(table, MAX_KEY_DEPTH)
+    if deep is not None:
+        shown = ".".join(deep[:6])
+        raise InputError(f"{src}: key {shown}... nests more than {MAX_KEY_DEPTH} tables deep; "
+                         f"a scenario's keys nest at most {MAX_KEY_DEPTH} levels")
 
 
 def _decode(raw: bytes, src: str) -> dict:
@@ -60,6 +127,7 @@ def _decode(raw: bytes, src: str) -> dict:
         raise InputError(f"{src}: not valid TOML: {exc}") from None
     except RecursionError:
         raise InputError(f"{src}: not valid TOML: nested too deeply") from None
+    check_key_depth(data, src)
     return data
 
 
@@ -84,11 +152,11 @@ def _read_ref(ref: str, base_dir: Path | None, where: str) -> tuple[dict, str, P
     if not p.is_absolute() and base_dir is not None:
         p = base_dir / p
     try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        hint = f" (built-in scenarios: {', '.join(names)})" if is_named else ""
-        raise InputError(f"{where}: cannot read scenario file {p} "
-                         f"({exc.strerror or exc}){hint}") from None
+        raw = read_scenario_bytes(p, where)
+    except InputError as exc:
+        hint = f" (built-in scenarios: {', '.join(names)})" if is_named and \
+            "cannot read" in exc.problems[0] else ""
+        raise InputError(exc.problems[0] + hint) from None
     return _decode(raw, str(p)), str(p), p.parent, str(p.resolve())
 
 
@@ -132,10 +200,12 @@ def merge_tables(base: dict, layer: dict, prov: dict[str, str] | None = None,
             if isinstance(v, dict) and isinstance(dst.get(k), dict):
                 walk(dst[k], v, key + ".")
                 continue
+            old = dst.get(k)
             dst[k] = copy.deepcopy(v)
-            if prov is not None:
-                for q in [q for q in prov if q == key or q.startswith(key + ".")]:
-                    del prov[q]
+            if prov is not None:  # forget where the replaced value came from (linear in it)
+                prov.pop(key, None)
+                for q in (_leaf_keys(old, key + ".") if isinstance(old, dict) else []):
+                    prov.pop(q, None)
                 for q in (_leaf_keys(v, key + ".") if isinstance(v, dict) else [key]):
                     prov[q] = layer_source
 
@@ -155,6 +225,10 @@ def _resolve(data: dict, source: str, base_dir: Path | None,
         raise InputError(f"{source}: extends: expected the name of a built-in scenario "
                          f"({', '.join(builtin_scenarios())}) or a path to a scenario file, "
                          f"got {show_bad(ext)}")
+    if len(seen) > MAX_EXTENDS_DEPTH:
+        raise InputError(f"{source}: extends: the chain of extends is longer than "
+                         f"{MAX_EXTENDS_DEPTH} files ({seen[0][1]} -> {seen[1][1]} -> ... -> "
+                         f"{source}); a chain that long is a mistake, shorten it")
     pdata, psrc, pdir, ident = _read_ref(ext.strip(), base_dir, f"{source}: extends")
     idents = [i for i, _ in seen]
     if ident in idents:
@@ -182,8 +256,10 @@ def _attribute(errors: list[str], prov: dict[str, str], source: str) -> list[str
     out = []
     for e in errors:
         key = re.sub(r"\[\d+\]", "", e.split(": ", 1)[0].replace('"', ""))
-        owner = max((q for q in prov if key == q or key.startswith(q + ".")), key=len,
-                    default=None)
+        # the longest key of prov that is ``key`` or a table holding it: its prefixes at
+        # each dot, longest first (linear in the key, not in the file's keys)
+        cuts = [len(key)] + [i for i in range(len(key) - 1, 0, -1) if key[i] == "."]
+        owner = next((key[:i] for i in cuts if key[:i] in prov), None)
         src = prov.get(owner, source) if owner else source
         out.append(f"{src}: {e}" + (f" (inherited by {source})" if src != source else ""))
     return out
@@ -196,6 +272,7 @@ def parse_scenario(data: dict, source: str = "<memory>", *,
     A top-level ``extends`` is resolved first (a built-in name, or a path relative to
     ``base_dir``, by default the folder of ``source``), key by key and chains allowed; a
     problem in an inherited key names the file it came from."""
+    check_key_depth(data, source)
     if base_dir is None and source not in ("<memory>",) and not is_builtin(source):
         base_dir = Path(source).parent
     merged, prov, chain = _resolve(data, source, base_dir,
@@ -242,13 +319,7 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     ref = f"{BUILTIN_PREFIX}paper" if path is None else str(path)
     if not is_builtin(ref):
         ref_path = Path(ref)
-        try:
-            raw = ref_path.read_bytes()
-        except OSError as exc:
-            raise InputError(f"{ref_path}: cannot read scenario file "
-                             f"({exc.strerror or exc})") from None
-        except ValueError as exc:  # e.g. a NUL in the path
-            raise InputError(f"{ref}: not a usable path ({exc})") from None
+        raw = read_scenario_bytes(ref_path, ref)
         return parse_scenario(_decode(raw, ref), ref, base_dir=ref_path.parent)
     data, src, _, _ = _read_ref(ref, None, ref)
     return parse_scenario(data, src)

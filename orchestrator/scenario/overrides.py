@@ -14,7 +14,13 @@ from dataclasses import fields, is_dataclass, replace
 from typing import Any
 
 from catenary_fe.errors import InputError
-from orchestrator.scenario.load import load_scenario, merge_tables, parse_scenario
+from orchestrator.scenario.load import (
+    MAX_KEY_DEPTH,
+    check_key_depth,
+    load_scenario,
+    merge_tables,
+    parse_scenario,
+)
 from orchestrator.scenario.schema import Scenario
 from orchestrator.scenario.write import entry_table, scenario_table
 
@@ -44,6 +50,9 @@ def parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text
+    except RecursionError:  # inline tables or arrays nested thousands deep
+        raise InputError(f"the value {text[:40]}... nests too deeply; a scenario's keys nest "
+                         f"at most {MAX_KEY_DEPTH} levels") from None
 
 
 def apply_overrides(sc: Scenario, overrides: dict[str, Any], *,
@@ -67,6 +76,16 @@ def apply_overrides(sc: Scenario, overrides: dict[str, Any], *,
         except ValueError as exc:
             errors.append(f"{origin} {key}: {exc}")
             continue
+        if len(parts) > MAX_KEY_DEPTH:
+            errors.append(f"{origin} {'.'.join(parts[:6])}...: a dotted key of {len(parts)} "
+                          f"parts; a scenario's keys nest at most {MAX_KEY_DEPTH} levels")
+            continue
+        if isinstance(value, dict):
+            try:
+                check_key_depth({parts[-1]: value}, f"{origin} {key[:60]}")
+            except InputError as exc:
+                errors += exc.problems
+                continue
         node, base = layer, data
         for i, part in enumerate(parts[:-1]):
             base = base.get(part) if isinstance(base, dict) else None
@@ -102,7 +121,9 @@ def apply_overrides(sc: Scenario, overrides: dict[str, Any], *,
         for prob in exc.problems:
             body = prob[len(sc.source) + 2:] if prob.startswith(sc.source + ": ") else prob
             dotted = re.sub(r"\[\d+\]", "", body.split(":", 1)[0].replace('"', ""))
-            owner = next((k for k in keys if dotted == k or dotted.startswith(k + ".")), None)
+            # the override that gave the key, or the one that made the unknown table holding it
+            owner = next((k for k in keys if dotted == k or dotted.startswith(k + ".")
+                          or k.startswith(dotted + ".")), None)
             mapped.append(f"{origin} {keys[owner]}: {body.split(': ', 1)[-1]}" if owner
                           else prob)
         raise InputError(mapped) from None

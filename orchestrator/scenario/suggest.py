@@ -8,16 +8,22 @@ another name, since in short symbols one letter is the meaning (``k1`` and ``k2`
 
 from __future__ import annotations
 
+import functools
 import re
 
 
 def _tokens(name: str) -> list[str]:
     """``'panto.k_frame'`` -> ``['panto', 'k', 'frame']``; camelCase and digit runs split too,
     all lower case, so separators and case do not count as differences."""
+    return list(_tokens_of(name))
+
+
+@functools.lru_cache(maxsize=4096)  # the known names recur for every unknown key
+def _tokens_of(name: str) -> tuple[str, ...]:
     out: list[str] = []
     for part in re.split(r"[._\-\s/:\[\]]+", name):
         out += [t.lower() for t in re.findall(r"[A-Z]+(?![a-z])|[A-Z]?[a-z]+|[0-9]+", part)]
-    return out
+    return tuple(out)
 
 
 def _edit_distance(a: str, b: str) -> int:
