@@ -424,3 +424,33 @@ def test_unknown_keys_are_checked_in_linear_time(tmp_path):
 
     small, large = best(1000), best(8000)
     assert large / small < 24, (small, large)
+
+
+@pytest.mark.parametrize("how", ["not_a_folder", "permission"])
+def test_a_builtin_fmu_folder_that_cannot_be_written_names_it_and_pcsim_fmu_dir(
+        run_cli, tmp_path, monkeypatch, how):
+    """Issue 24: a PermissionError traceback before. A path under a regular file fails as
+    any user (root included); the permission error is raised on purpose by the FMU's
+    writer, as the tests may run as root, for whom a read-only folder is writable."""
+    from pantograph_fmu import build, vendor
+
+    if how == "not_a_folder":
+        (tmp_path / "a_file").write_text("x")
+        folder = tmp_path / "a_file" / "fmus"
+    else:
+        folder = tmp_path / "ro"
+
+        def refuse(path, *a, **k):
+            raise PermissionError(13, "Permission denied", str(path))
+
+        monkeypatch.setattr(vendor.zipfile, "ZipFile", refuse)
+    monkeypatch.setenv(build.FMU_DIR_ENV, str(folder))
+    code, out, err = run_cli("run", "--fmu", "builtin:Panto2Mass_C", "--out",
+                             tmp_path / "run", "--set", "catenary.n_spans=4", "--set",
+                             "simulation.eval_first_span=2", "--set",
+                             "simulation.eval_last_span=2")
+    assert code == 2 and out == "" and "Traceback" not in err
+    (line,) = err.splitlines()
+    assert f"into its folder {folder} (" in line and "set PCSIM_FMU_DIR to a folder" in line
+    assert ("Not a directory" if how == "not_a_folder" else "Permission denied") in line
+    assert not (tmp_path / "run").exists()

@@ -18,7 +18,22 @@ BUILTIN_FMUS = {"Pantograph3DOF": None, "Panto3DOF_C": "c3dof", "Panto2Mass_C": 
 
 
 def ensure_builtin(name: str) -> Path:
-    """Path of a built-in FMU, built when missing or older than its sources."""
+    """Path of a built-in FMU, built when missing or older than its sources. A folder that
+    cannot be written (read-only, not a folder, full) is an :class:`InputError` naming it
+    and how to choose another (``PCSIM_FMU_DIR``)."""
+    from pantograph_fmu.build import FMU_DIR_ENV, builtin_fmu_dir
+
+    try:
+        return _ensure_builtin(name)
+    except OSError as exc:
+        folder = builtin_fmu_dir()
+        what = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
+        raise InputError(f"cannot build the built-in FMU {BUILTIN_PREFIX}{name} into its "
+                         f"folder {folder} ({what}); set {FMU_DIR_ENV} to a folder you can "
+                         f"write, e.g. {FMU_DIR_ENV}=$HOME/pcsim_fmus") from None
+
+
+def _ensure_builtin(name: str) -> Path:
     from pantograph_fmu.build import builtin_fmu_dir, ensure_builtin_fmu
 
     kind = BUILTIN_FMUS[name]
