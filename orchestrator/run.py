@@ -151,11 +151,8 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
     terminal."""
     from datetime import datetime
 
-    from orchestrator.coupling.effects import active_effects
     from orchestrator.progress import ProgressBar
-    from orchestrator.results.plots import write_plots
-    from orchestrator.results.store import RunWriter, make_run_dir, write_json, write_manifest
-    from orchestrator.results.summary import summarize
+    from orchestrator.results.store import make_run_dir, write_json, write_manifest
     from orchestrator.scenario import scenario_overrides
 
     with sigterm_as_interrupt():
@@ -183,74 +180,139 @@ def execute_run(sc: Scenario, *, speed_kmh: float | None = None, out_parent: Pat
                 fmu_desc = fmu_path
                 sha = fmu.sha256 if fmu is not None else None
                 source = f"the pantograph FMU {fmu_path.name}" if fmu_path else ""
-            write_manifest(run_dir, scenario_text(sc), sc.source, fmu_desc, sha,
-                           list(argv) if argv is not None else sys.argv, overrides=overrides)
             scheme = "monolithic" if reference else sc.simulation.scheme
             base = {"run_dir": str(run_dir), "speed_kmh": setup.kin.speed_m_s * 3.6,
                     "scheme": scheme, "macro_step_s": sc.simulation.macro_step_s,
                     "time_step_s": sc.simulation.time_step_s,
                     "fmu": str(fmu_desc) if fmu_path else "monolithic reference (no FMU)"}
-            write_json(run_dir / "summary.json",
-                       {"status": "running", **base,
-                        "started": datetime.now().astimezone().isoformat(timespec="seconds"),
-                        "simulated_end_s": setup.t_end_s})
+            try:
+                write_manifest(run_dir, scenario_text(sc), sc.source, fmu_desc, sha,
+                               list(argv) if argv is not None else sys.argv,
+                               overrides=overrides)
+                write_json(run_dir / "summary.json",
+                           {"status": "running", **base,
+                            "started": datetime.now().astimezone().isoformat(
+                                timespec="seconds"),
+                            "simulated_end_s": setup.t_end_s})
+            except (OSError, MemoryError) as exc:
+                raise _failed_run(run_dir, base, None, exc) from None
             n_macro = int(round(setup.t_end_s / sc.simulation.macro_step_s))
             bar = None
             if progress is None and show_progress and sys.stderr.isatty():
                 bar = progress = ProgressBar(f"{sc.name} {setup.kin.speed_m_s * 3.6:.0f} km/h")
             steps = None if progress is None else (lambda n: progress(n, n_macro))
-            with RunWriter(run_dir, columns_for(setup)) as writer:
-                def sink(block):
-                    writer.append_block(block)
-                    writer.flush()  # to the OS every block: a killed run keeps it
-
-                try:
-                    if reference:
-                        r = run_monolithic(setup, sink=sink, progress=steps)
-                    else:
-                        r = run_cosim(setup, port, z_offset_m=z_off, sink=sink,
-                                      progress=steps, source=source)
-                    summary = summarize(setup, r)
-                    if active_effects(sc.effects):
-                        summary["effects"] = active_effects(sc.effects)
-                    summary["run_dir"] = str(run_dir)
-                    summary["fmu"] = base["fmu"]
-                    if sc.output.plots:
-                        summary["plots"] = write_plots(run_dir, setup, r, summary)
-                except (KeyboardInterrupt, PcsimError) as exc:
-                    if bar is not None:
-                        bar.close()
-                    writer.flush()
-                    _write_end_summary(run_dir, base, writer, exc)
-                    raise
-                finally:
-                    if bar is not None:
-                        bar.close()
+            try:
+                summary = _run_and_write(run_dir, base, setup, sc, port, z_off, reference,
+                                         source, progress, steps, bar)
+            except (OSError, MemoryError) as exc:
+                raise _failed_run(run_dir, base, None, exc) from None
         finally:
             for f in (fmu if isinstance(fmu, list) else [fmu]):
                 if f is not None:
                     _release(f, fmu_pool)
-        write_json(run_dir / "summary.json", summary)
+        try:
+            write_json(run_dir / "summary.json", summary)
+        except OSError as exc:
+            raise _failed_run(run_dir, base, None, exc) from None
     return summary
 
 
-def _write_end_summary(run_dir: Path, base: dict, writer, exc: BaseException) -> None:
-    """The summary of a run that did not complete: why, where, and what reached the disk."""
+def _run_and_write(run_dir, base, setup, sc, port, z_off, reference, source, progress, steps,
+                   bar) -> dict[str, Any]:
+    """The run itself, writing timeseries.csv as it goes: its summary (the plots written)."""
+    from orchestrator.coupling.effects import active_effects
+    from orchestrator.results.plots import write_plots
+    from orchestrator.results.store import RunWriter
+    from orchestrator.results.summary import summarize
+
+    with RunWriter(run_dir, columns_for(setup)) as writer:
+        def sink(block):
+            writer.append_block(block)
+            writer.flush()  # to the OS every block: a killed run keeps it
+
+        try:
+            if reference:
+                r = run_monolithic(setup, sink=sink, progress=steps)
+            else:
+                r = run_cosim(setup, port, z_offset_m=z_off, sink=sink,
+                              progress=steps, source=source)
+            summary = summarize(setup, r)
+            if active_effects(sc.effects):
+                summary["effects"] = active_effects(sc.effects)
+            summary["run_dir"] = str(run_dir)
+            summary["fmu"] = base["fmu"]
+            if sc.output.plots:
+                summary["plots"] = write_plots(run_dir, setup, r, summary)
+        except (KeyboardInterrupt, PcsimError) as exc:
+            if bar is not None:
+                bar.close()
+            try:
+                writer.flush()
+            except OSError:
+                pass  # the disk is full: the run's own error is the one to report
+            _write_end_summary(run_dir, base, writer, exc)
+            raise
+        except (OSError, MemoryError) as exc:
+            if bar is not None:
+                bar.close()
+            try:
+                writer.flush()
+            except OSError:
+                pass
+            raise _failed_run(run_dir, base, writer, exc) from None
+        finally:
+            if bar is not None:
+                bar.close()
+    return summary
+
+
+class RunFailed(PcsimError):
+    """A run stopped by its environment: out of memory, the disk full or unwritable (exit
+    1; the run folder keeps what was written and a ``"failed"`` summary)."""
+
+
+def _failed_run(run_dir: Path, base: dict, writer, exc: BaseException) -> RunFailed:
+    """The error for a run that ran out of memory or could not write its folder, with its
+    ``"failed"`` summary written (the message says so when even that cannot be written)."""
+    if isinstance(exc, MemoryError):
+        msg = ("out of memory during the run (MemoryError): the system or a limit on this "
+               "process (ulimit -v, the container's memory limit) refused an allocation; "
+               "use fewer spans, a coarser mesh or a shorter run")
+    else:
+        where = f": {exc.filename}" if getattr(exc, "filename", None) else ""
+        msg = f"cannot write the run folder {run_dir} ({exc.strerror or exc}{where})"
+    err = RunFailed(msg)
+    if writer is not None:
+        err.rows_written = writer.n_rows_written
+    bad = _write_end_summary(run_dir, base, writer, err)
+    kept = "" if writer is None else f"; timeseries.csv keeps {writer.n_rows_written} rows"
+    if bad is None:
+        err.args = (f"{msg}{kept}; summary.json says \"failed\"",)
+    else:
+        err.args = (f"{msg}{kept}; summary.json could not be updated either "
+                    f"({bad.strerror or bad}) and may still say \"running\"",)
+    return err
+
+
+def _write_end_summary(run_dir: Path, base: dict, writer, exc: BaseException) -> OSError | None:
+    """The summary of a run that did not complete: why, where, and what reached the disk;
+    returns the error if it could not be written."""
     from orchestrator.results.store import write_json
 
     interrupted = isinstance(exc, KeyboardInterrupt)
     out = {"status": "interrupted" if interrupted else "failed", **base,
            "error": None if interrupted else (str(exc) or type(exc).__name__),
            "error_type": None if interrupted else type(exc).__name__,
-           "rows_written": writer.n_rows}
+           "rows_written": writer.n_rows_written if writer is not None else 0}
     if interrupted:
         out["signal"] = signal_name(exc)
     if getattr(exc, "t_s", None) is not None:
         out["error_t_s"], out["error_x_m"] = exc.t_s, exc.x_m
     try:
         write_json(run_dir / "summary.json", out)
-    except OSError:  # the disk that failed the run may fail this too; the error still shows
-        pass
+    except OSError as exc:  # the disk that failed the run may fail this too
+        return exc
+    return None
 
 
 __all__ = ["execute_run", "check_run_inputs"]

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -260,3 +261,163 @@ def test_json_output_never_holds_nan_or_infinity(capsys):
     assert json.loads(out) == {"a": None, "b": [None, 1.5], "c": 3}
     assert "NaN" not in out and "Infinity" not in out
     assert math.isnan(float("nan"))  # (the input really was NaN)
+
+
+# ------------------------------------------------ issue 24: memory limits, a full disk
+
+def _limited_child(code: str, limit_bytes: int):
+    """Run python ``code`` in a child whose address space is limited by setrlimit."""
+    import os
+    import resource
+    import subprocess
+    import sys
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-c", code], preexec_fn=limit, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_the_address_space_limit_refuses_a_run_free_ram_would_allow(tmp_path):
+    """ulimit -v 6000000 and a 10 000-span line used to pass the free-RAM check and die
+    later with a MemoryError: the limit is checked too, and named. 3 GiB of address space,
+    1 500 spans at 0.05 m: about 7 GiB by the estimate (under this machine's free RAM)."""
+    from orchestrator.coupling.sizing import available_memory_bytes
+
+    free = available_memory_bytes()
+    if free is not None and free < 8 * 2**30:
+        pytest.skip("needs more than 8 GiB of free RAM, to show the other limit refuse")
+    r = _limited_child(
+        "import sys; from orchestrator.cli.app import main; sys.exit(main(['run', '--set', "
+        f"'catenary.n_spans=1500', '--out', {str(tmp_path)!r}]))", 3 * 2**30)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    assert "is available under the address-space limit of this process (ulimit -v" in r.stderr
+    assert "catenary.n_spans" in r.stderr and not list(tmp_path.iterdir())
+
+
+def test_the_container_memory_limit_is_read_v1_and_v2(tmp_path):
+    from orchestrator.coupling.sizing import cgroup_headroom
+
+    assert cgroup_headroom(tmp_path) is None  # no files: no limit known
+    (tmp_path / "memory.max").write_text("max\n")
+    assert cgroup_headroom(tmp_path) is None  # v2 "max": unlimited
+    (tmp_path / "memory.max").write_text(f"{4 * 2**30}\n")
+    (tmp_path / "memory.current").write_text(f"{3 * 2**30}\n")
+    (tmp_path / "memory.stat").write_text(f"anon 1\ninactive_file {2**30}\nactive_file 5\n")
+    room, where = cgroup_headroom(tmp_path)  # 4 GiB - (3 GiB used - 1 GiB droppable cache)
+    assert room == 2 * 2**30 and where == str(tmp_path / "memory.max")
+    v1 = tmp_path / "v1"
+    (v1 / "memory").mkdir(parents=True)
+    (v1 / "memory" / "memory.limit_in_bytes").write_text("9223372036854771712\n")
+    assert cgroup_headroom(v1) is None  # v1's "no limit"
+    (v1 / "memory" / "memory.limit_in_bytes").write_text(f"{2**30}\n")
+    (v1 / "memory" / "memory.usage_in_bytes").write_text(f"{2**29}\n")
+    assert cgroup_headroom(v1) == (2**29, str(v1 / "memory" / "memory.limit_in_bytes"))
+
+
+def test_a_container_limit_refuses_and_is_named(monkeypatch):
+    from orchestrator.coupling import sizing
+
+    monkeypatch.setattr(sizing, "cgroup_headroom", lambda: (2**30, "/sys/fs/cgroup/memory.max"))
+    with pytest.raises(InputError) as ei:
+        sizing.check_fits(length_m=65 * 300, element_length_m=0.05, n_spans=300,
+                          droppers_per_span=9, n_supports=301, n_rows=10_000,
+                          n_base_columns=20)
+    (p,) = ei.value.problems
+    assert "is available under the container's memory limit (/sys/fs/cgroup/memory.max)" in p
+
+
+def _small_run(run_cli, tmp_path):
+    return run_cli("run", "--element-length", "0.25", "--set", "catenary.n_spans=4",
+                   "--set", "simulation.eval_first_span=2", "--set",
+                   "simulation.eval_last_span=2", "--set", "output.plots=false",
+                   "--out", tmp_path)
+
+
+def test_a_memory_error_during_the_run_is_a_failed_summary(run_cli, tmp_path, monkeypatch):
+    """A MemoryError in the middle of the run (raised on purpose at the third block of rows):
+    exit 1, one line, summary.json "failed" with the rows already written kept."""
+    from orchestrator.results import store
+
+    calls = []
+    real = store.RunWriter.append_block
+
+    def append_block(self, block):
+        calls.append(len(block))
+        if len(calls) == 3:
+            raise MemoryError
+        real(self, block)
+
+    monkeypatch.setattr(store.RunWriter, "append_block", append_block)
+    code, out, err = _small_run(run_cli, tmp_path)
+    assert code == 1 and out == "" and "Traceback" not in err
+    (line,) = err.splitlines()
+    assert "out of memory during the run (MemoryError)" in line
+    assert 'summary.json says "failed"' in line
+    (run_dir,) = tmp_path.iterdir()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["error_type"] == "RunFailed"
+    kept = len(read_timeseries(run_dir)["t_s"])  # the run's own clean-up may add rows
+    assert summary["rows_written"] == kept >= sum(calls[:2]) > 0
+
+
+class _FullDisk:
+    """A file object that takes ``room`` bytes, then fails as a full disk does."""
+
+    def __init__(self, fh, room):
+        self._fh, self.room = fh, room
+
+    def write(self, text):
+        if len(text) > self.room:
+            import errno
+
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self.room -= len(text)
+        return self._fh.write(text)
+
+    def __getattr__(self, name):
+        return getattr(self._fh, name)
+
+
+@pytest.mark.parametrize("summary_too", [False, True])
+def test_a_full_disk_during_the_run_keeps_the_rows_and_says_failed(run_cli, tmp_path,
+                                                                   monkeypatch, summary_too):
+    """ENOSPC writing timeseries.csv: one line naming the folder and the error, exit 1, the
+    rows written before kept, summary.json "failed" (or, when that cannot be written either,
+    the message says so and the summary is the "running" one)."""
+    from orchestrator.results import store
+
+    real_init, real_atomic = store.RunWriter.__init__, store.write_atomic
+
+    def init(self, *a, **k):
+        real_init(self, *a, **k)
+        self._fh = _FullDisk(self._fh, 20_000)
+
+    def atomic(path, text):
+        if summary_too and Path(path).name == "summary.json" and '"failed"' in text:
+            import errno
+
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_atomic(path, text)
+
+    monkeypatch.setattr(store.RunWriter, "__init__", init)
+    monkeypatch.setattr(store, "write_atomic", atomic)
+    code, out, err = _small_run(run_cli, tmp_path)
+    assert code == 1 and out == "" and "Traceback" not in err
+    (line,) = err.splitlines()
+    (run_dir,) = tmp_path.iterdir()
+    assert f"cannot write the run folder {run_dir} (No space left on device)" in line
+    summary = json.loads((run_dir / "summary.json").read_text())
+    kept = read_timeseries(run_dir)["t_s"]
+    assert 0 < len(kept) and (run_dir / "timeseries.csv").stat().st_size <= 20_000 + 200
+    if summary_too:
+        assert "summary.json could not be updated either" in line and \
+            'may still say "running"' in line
+        assert summary["status"] == "running"
+    else:
+        assert 'summary.json says "failed"' in line
+        assert f"timeseries.csv keeps {len(kept)} rows" in line
+        assert summary["status"] == "failed" and summary["rows_written"] == len(kept)
+        assert "No space left on device" in summary["error"]

@@ -40,12 +40,13 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 
 from catenary_fe.errors import InputError
 from catenary_fe.mesh import DOF_PER_NODE
 
 __all__ = ["estimate_run_memory", "available_memory_bytes", "check_fits", "child_peak_rss",
-           "dropper_window_m"]
+           "dropper_window_m", "memory_limits", "address_space_headroom", "cgroup_headroom"]
 
 BYTES_PER_DOF_MODEL = 600  # FE model and its static solves (measured 544-550)
 BYTES_PER_DOF_STEPPER = 650  # factor, matrices, work vectors (measured 176-623)
@@ -105,6 +106,114 @@ def available_memory_bytes() -> int | None:
         return None
 
 
+def _proc_status_bytes(field: str) -> int | None:
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def address_space_headroom() -> int | None:
+    """What the address-space limit (``ulimit -v``, ``RLIMIT_AS``) leaves this process: the
+    soft limit less the address space it maps now (VmSize); None when unlimited. Counted
+    against the whole estimate, the interpreter's share included: libraries loaded later
+    (numba's LLVM) map more than they keep resident, so this errs on the side of refusing."""
+    try:
+        import resource
+
+        soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    except (ImportError, OSError, ValueError):
+        return None
+    if soft == resource.RLIM_INFINITY or soft < 0:
+        return None
+    return max(0, soft - (_proc_status_bytes("VmSize") or 0))
+
+
+_CGROUP_UNLIMITED = 2**60  # v1 writes "no limit" as 2^63 rounded down to a page
+
+
+def _read_int(path: Path) -> int | None:
+    try:
+        text = path.read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if text == "max":
+        return None
+    try:
+        v = int(text)
+    except ValueError:
+        return None
+    return None if v >= _CGROUP_UNLIMITED else v
+
+
+def _inactive_file(stat_path: Path, key: str) -> int:
+    try:
+        for line in stat_path.read_text().splitlines():
+            name, _, value = line.partition(" ")
+            if name == key:
+                return int(value)
+    except (OSError, ValueError, UnicodeDecodeError):
+        pass
+    return 0
+
+
+def cgroup_headroom(root: Path = Path("/sys/fs/cgroup")) -> tuple[int, str] | None:
+    """What the container's memory limit leaves: (bytes, the file that sets the limit), or
+    None when no limit is set. cgroup v2 ``memory.max`` less ``memory.current``, v1
+    ``memory.limit_in_bytes`` less ``memory.usage_in_bytes``, the page cache that can be
+    dropped (``inactive_file``) not counted as used. Looked for at ``root`` (the container's
+    own cgroup) and at this process's cgroup below it (``/proc/self/cgroup``)."""
+    own_v2, own_v1 = "", ""
+    try:
+        for line in Path("/proc/self/cgroup").read_text().splitlines():
+            num, ctrl, path = (line.split(":", 2) + ["", ""])[:3]
+            if num == "0" and ctrl == "":
+                own_v2 = path.lstrip("/")
+            elif "memory" in ctrl.split(","):
+                own_v1 = path.lstrip("/")
+    except OSError:
+        pass
+    candidates = []
+    for sub in dict.fromkeys([own_v2, ""]):
+        d = root / sub if sub else root
+        candidates.append((d / "memory.max", d / "memory.current", d / "memory.stat",
+                           "inactive_file"))
+    for sub in dict.fromkeys([own_v1, ""]):
+        d = root / "memory" / sub if sub else root / "memory"
+        candidates.append((d / "memory.limit_in_bytes", d / "memory.usage_in_bytes",
+                           d / "memory.stat", "total_inactive_file"))
+    best = None
+    for limit_f, usage_f, stat_f, key in candidates:
+        limit = _read_int(limit_f)
+        if limit is None:
+            continue
+        used = (_read_int(usage_f) or 0) - _inactive_file(stat_f, key)
+        room = max(0, limit - max(0, used))
+        if best is None or room < best[0]:
+            best = (room, str(limit_f))
+    return best
+
+
+def memory_limits() -> list[tuple[int, str]]:
+    """Every known limit on the memory this process can get, as (bytes left, what sets it):
+    free RAM, the address-space limit, the container's memory limit."""
+    out = []
+    free = available_memory_bytes()
+    if free is not None:
+        out.append((free, "free RAM (MemAvailable)"))
+    room = address_space_headroom()
+    if room is not None:
+        out.append((room, "the address-space limit of this process (ulimit -v, RLIMIT_AS)"))
+    cg = cgroup_headroom()
+    if cg is not None:
+        out.append((cg[0], f"the container's memory limit ({cg[1]})"))
+    return out
+
+
 def _gib(n: float) -> str:
     for unit, size in (("TiB", 2**40), ("GiB", 2**30)):
         if n >= 0.5 * size:
@@ -119,8 +228,9 @@ def check_fits(*, length_m: float, element_length_m: float, n_spans: int,
     the estimate by item and what to change); returns the estimate otherwise.
 
     ``time_step_s`` is the stepper's (it sets the dropper windows; the 1 ms default bounds
-    the windows of every step up to 1 ms). ``available_bytes`` defaults to
-    :func:`available_memory_bytes`; when that is unknown, only the estimate is returned."""
+    the windows of every step up to 1 ms). ``available_bytes`` defaults to the tightest of
+    :func:`memory_limits` (free RAM, ``ulimit -v``, the container's limit), which the
+    message names; when none is known, only the estimate is returned."""
     n_el = int(round(length_m / element_length_m))
     n_dof = DOF_PER_NODE * (n_el + 1)
     n_droppers = n_spans * droppers_per_span
@@ -132,8 +242,13 @@ def check_fits(*, length_m: float, element_length_m: float, n_spans: int,
                               window_dofs, per_window)
     est.update({"n_dof": n_dof, "n_droppers": n_droppers, "n_rows": n_rows,
                 "window_dofs": window_dofs})
-    avail = available_memory_bytes() if available_bytes is None else available_bytes
+    if available_bytes is None:
+        limits = memory_limits()
+        avail, limit_name = min(limits) if limits else (None, "")
+    else:
+        avail, limit_name = available_bytes, "available"
     est["available"] = avail
+    est["limit"] = limit_name
     if avail is None or est["total"] <= avail:
         return est
     line = (est["dropper_gram"] + est["dropper_windows"] + est["setup_block"]
@@ -151,7 +266,8 @@ def check_fits(*, length_m: float, element_length_m: float, n_spans: int,
         fixes.append("a shorter run (a higher --speed / simulation.speed_kmh, "
                      "simulation.eval_last_span) or a longer simulation.macro_step_s")
     raise InputError(f"the run would need about {_gib(est['total'])} of memory ("
-                     + ", ".join(parts) + f") but {_gib(avail)} is available; use "
+                     + ", ".join(parts) + f") but {_gib(avail)} is available"
+                     + ("" if limit_name == "available" else f" under {limit_name}") + "; use "
                      + " or ".join(fixes))
 
 

@@ -153,8 +153,16 @@ class RunWriter:
         # the count matches the file: cut between the two, the rows would be written again by
         # close() and counted once.
         with signals_held:
-            self._fh.write(text.getvalue())
-            self._fh.flush()
+            try:
+                self._fh.write(text.getvalue())
+                self._fh.flush()
+            except OSError:  # a full disk, a quota: keep what reached the file, write no more
+                self._n_buf = 0
+                try:
+                    self._fh.close()
+                except OSError:
+                    pass
+                raise
             self._n_written += self._n_buf
             self._n_buf = 0
 
@@ -162,6 +170,11 @@ class RunWriter:
     def n_rows(self) -> int:
         """Rows appended so far (written or buffered)."""
         return self._n_written + self._n_buf
+
+    @property
+    def n_rows_written(self) -> int:
+        """Rows handed to the OS whole (after a failed write: the rows the file keeps)."""
+        return self._n_written
 
     def close(self) -> None:
         """Write what is buffered and close the file. Safe to call twice."""
