@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from catenary_fe.errors import PcsimError
+from catenary_fe.errors import InputError, PcsimError
 from orchestrator.distributed import FmuPool, map_points, map_values
 
 
@@ -70,3 +70,100 @@ def test_pooled_fmu_after_reset_runs_exactly_as_a_fresh_one(which, request, vend
     assert d is not a and pool.opened == 2
     pool.release(d)
     pool.close_all()
+
+
+# ---------------------------------------------------- issue 24: clusters that are not there
+
+def test_a_scheduler_address_that_is_an_http_server_says_so(run_cli, tmp_path):
+    """--scheduler at an HTTP server hung for minutes or tried to allocate 3.07 EiB: probed
+    with a timeout, it is one line saying an HTTP server answered, exit 2."""
+    import http.server
+    import threading
+    import time
+
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args):  # the server's own log would go to this stderr
+            pass
+
+    class Server(http.server.HTTPServer):
+        def handle_error(self, *args):  # pcsim hangs up after the status line: fine
+            pass
+
+    srv = Server(("127.0.0.1", 0), Quiet)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    addr = f"tcp://127.0.0.1:{srv.server_address[1]}"
+    try:
+        t = time.monotonic()
+        code, out, err = run_cli("sweep", "--speeds", "300", "--element-length", "0.25",
+                                 "--scheduler", addr, "--out", tmp_path / "s")
+        took = time.monotonic() - t
+    finally:
+        srv.shutdown()
+        srv.server_close()
+    assert code == 2 and "Traceback" not in err, err
+    (line,) = err.splitlines()
+    assert f"--scheduler {addr}: an HTTP server answered (HTTP/1.0 200 OK)" in line
+    assert took < 30
+
+
+def test_nothing_listening_at_the_scheduler_address_says_so():
+    import socket
+
+    from orchestrator.distributed.cluster import probe_scheduler
+
+    with socket.socket() as s:  # a port nobody listens on: bound, never listening
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        with pytest.raises(InputError, match="cannot connect .*is a Dask scheduler running"):
+            probe_scheduler(f"tcp://127.0.0.1:{port}")
+
+
+def test_the_only_worker_dying_is_said_and_times_out(tmp_path, capsys):
+    """An external cluster (a scheduler and one worker without a nanny, as separate
+    processes); the worker is killed while it runs a point: stderr says the cluster has no
+    worker left, and after --worker-wait (3 s here) the map stops with a clear error."""
+    import json as _json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from orchestrator.distributed import iter_points
+
+    sfile = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler",
+                               "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(sfile)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        for _ in range(300):
+            if sfile.exists() and sfile.stat().st_size:
+                break
+            time.sleep(0.1)
+        addr = _json.loads(sfile.read_text())["address"]
+        worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr,
+                                   "--no-nanny", "--nthreads", "1", "--no-dashboard"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        procs.append(worker)
+
+        def kill_when_running(prog):
+            if prog.running and worker.poll() is None:
+                time.sleep(1.0)  # the point reaches the worker
+                os.kill(worker.pid, signal.SIGKILL)
+                worker.wait()
+
+        t = time.monotonic()
+        with pytest.raises(PcsimError) as ei:
+            list(iter_points(time.sleep, [60.0], scheduler=addr, worker_wait_s=3.0,
+                             on_progress=kill_when_running))
+        took = time.monotonic() - t
+        err = capsys.readouterr().err
+        assert f"the cluster at {addr} has no worker left" in err
+        assert "waiting up to 3 s for one to join" in err
+        assert f"--scheduler {addr}: no worker for 3 s, 1 points not finished" in str(ei.value)
+        assert 3.0 < took < 40
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()

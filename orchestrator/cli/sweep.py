@@ -46,7 +46,7 @@ def register(sub) -> None:
                    help="running speeds in km/h: a list (300 350 or 300,350) or "
                    "START:STOP:STEP with STOP included (250:430:20); default: "
                    "simulation.speed_kmh")
-    add_cluster_args(p)
+    add_cluster_args(p, worker_wait=True)
     p.add_argument("--out", default=None, metavar="DIR",
                    help="folder for sweep.csv, sweep.json, sweep.png and the run folders "
                    "(default: output.directory/sweep_<name>); the same folder resumes")
@@ -103,7 +103,8 @@ def cmd_sweep(args) -> dict:
                      fmu_override=args.fmu, reference=args.reference,
                      check_convergence=args.check_convergence,
                      argv=["pcsim", *sys.argv[1:]],
-                     progress=None if args.json else progress_printer())
+                     progress=None if args.json else progress_printer(),
+                     worker_wait_s=args.worker_wait)
 
 
 def _cell(x: dict, k: str) -> str:

@@ -29,10 +29,12 @@ module), so a script that calls :func:`map_points` with ``workers != 0`` needs t
 ``if __name__ == "__main__":`` guard; the ``pcsim`` commands have it.
 
 Command-line users get the same through ``--workers N`` / ``--scheduler ADDRESS`` (``pcsim
-sweep``, ``pcsim identify``); :func:`add_cluster_args` adds those two options to a parser.
+sweep``, ``pcsim identify``); :func:`add_cluster_args` adds those two options to a parser,
+and ``--worker-wait S`` (how long a sweep waits for a worker on an empty cluster).
 """
 
 from orchestrator.distributed.cluster import (
+    WORKER_WAIT_S,
     check_scheduler_address,
     check_workers,
     default_workers,
@@ -49,7 +51,8 @@ from orchestrator.distributed.points import (
 )
 
 
-def add_cluster_args(p, *, default_help: str = "a local cluster, one worker per core") -> None:
+def add_cluster_args(p, *, default_help: str = "a local cluster, one worker per core",
+                     worker_wait: bool = False) -> None:
     """``--workers N`` and ``--scheduler ADDRESS`` (mutually exclusive) on an argparse
     parser; read them back as ``args.workers`` and ``args.scheduler``."""
     g = p.add_mutually_exclusive_group()
@@ -60,6 +63,11 @@ def add_cluster_args(p, *, default_help: str = "a local cluster, one worker per 
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786 (its "
                    "workers need pcsim installed and must see the same files)")
+    if worker_wait:
+        p.add_argument("--worker-wait", type=float, default=WORKER_WAIT_S, metavar="S",
+                       help="with --scheduler: how long to wait for a worker when the "
+                       "cluster has none (at the start, or when the last one died) before "
+                       f"giving up (default {WORKER_WAIT_S} s)")
 
 
 __all__ = [

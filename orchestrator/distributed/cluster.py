@@ -24,6 +24,8 @@ LOCAL_ALLOWED_FAILURES = 0
 CONNECT_TIMEOUT_S = 20
 WORKER_WAIT_S = 60
 
+PROBE_S = 5.0  # how long a scheduler has to send its handshake when probed
+
 _ADDRESS = re.compile(r"^(tcp|tls|ucx|ws|wss)://[^\s/:]+(:\d+)?$")
 
 
@@ -45,8 +47,55 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+def probe_scheduler(address: str, option: str = "--scheduler",
+                    timeout_s: float = PROBE_S) -> None:
+    """Check that a Dask scheduler answers at a ``tcp://`` address before Dask's client
+    talks to it: an InputError saying what is there instead (nothing listening, no answer,
+    an HTTP server, other bytes). A Dask scheduler sends its handshake first, a frame count
+    as a little-endian 64-bit integer; read as such, an HTTP reply's bytes are the "3.07
+    EiB" Dask's client once tried to allocate."""
+    import socket
+
+    m = re.match(r"^tcp://([^\s/:]+)(?::(\d+))?$", address)
+    if not m:
+        return  # tls://, ucx://...: left to Dask
+    host, port = m.group(1), int(m.group(2) or 8786)
+    where = f"{option} {address}"
+    try:
+        sock = socket.create_connection((host, port), timeout=min(timeout_s, CONNECT_TIMEOUT_S))
+    except OSError as exc:
+        raise InputError(f"{where}: cannot connect ({exc.strerror or exc}); is a Dask "
+                         f"scheduler running there ('dask scheduler --port {port}')?") from None
+    with sock:
+        sock.settimeout(timeout_s)
+        try:
+            head = sock.recv(64)
+        except TimeoutError:
+            head = None
+        except OSError as exc:
+            raise InputError(f"{where}: the connection failed ({exc.strerror or exc})") from None
+        if head and len(head) >= 8 and 0 < int.from_bytes(head[:8], "little") < 1000:
+            return  # a frame count: Dask's handshake
+        if head is None:  # silent: something that waits for its client to speak first
+            try:
+                sock.sendall(b"GET / HTTP/1.0\r\nHost: " + host.encode() + b"\r\n\r\n")
+                head = sock.recv(64)
+            except OSError:
+                head = b""
+            if head.startswith(b"HTTP/"):
+                status = head.split(b"\r\n", 1)[0].decode("latin-1")
+                raise InputError(f"{where}: an HTTP server answered ({status}), not a Dask "
+                                 "scheduler; give the scheduler's address (tcp://HOST:8786 "
+                                 "by default; the dashboard's HTTP port is another one)")
+            raise InputError(f"{where}: a server there sent nothing for {timeout_s:g} s, as "
+                             "a Dask scheduler would at once; it is not one")
+        raise InputError(f"{where}: a server there answered {head[:24]!r}, not the "
+                         "handshake of a Dask scheduler")
+
+
 @contextlib.contextmanager
-def open_client(scheduler: str | None = None, workers: int | None = None) -> Iterator:
+def open_client(scheduler: str | None = None, workers: int | None = None,
+                worker_wait_s: float | None = None) -> Iterator:
     """A ``distributed.Client``: connected to ``scheduler`` if given, else to a new local
     cluster of ``workers`` (default: one per core) single-threaded process workers, closed
     (workers and all) on exit."""
@@ -55,17 +104,19 @@ def open_client(scheduler: str | None = None, workers: int | None = None) -> Ite
 
     if scheduler is not None:
         check_scheduler_address(scheduler)
+        probe_scheduler(scheduler)
         try:
             client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
         except (OSError, TimeoutError) as exc:
             raise InputError(f"--scheduler {scheduler}: cannot connect to a Dask scheduler "
                              f"there ({exc})") from None
         try:
+            wait_s = WORKER_WAIT_S if worker_wait_s is None else worker_wait_s
             try:
-                client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+                client.wait_for_workers(1, timeout=wait_s)
             except TimeoutError:
                 raise InputError(f"--scheduler {scheduler}: no worker joined the scheduler "
-                                 f"within {WORKER_WAIT_S} s; start one with 'dask worker "
+                                 f"within {wait_s:g} s; start one with 'dask worker "
                                  f"{scheduler} --nthreads 1'") from None
             yield client
         finally:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from catenary_fe.errors import PcsimError
-from orchestrator.distributed.cluster import check_workers, open_client
+from orchestrator.distributed.cluster import WORKER_WAIT_S, check_workers, open_client
 
 POLL_S = 1.0  # how often progress is reported while nothing finishes
 
@@ -105,8 +105,8 @@ def _result(index: int, item: Any, out: dict[str, Any]) -> PointResult:
 
 def iter_points(fn: Callable[[Any], Any], items: Iterable[Any], *,
                 scheduler: str | None = None, workers: int | None = None,
-                on_progress: Callable[[Progress], None] | None = None
-                ) -> Iterator[PointResult]:
+                on_progress: Callable[[Progress], None] | None = None,
+                worker_wait_s: float | None = None) -> Iterator[PointResult]:
     """Yield a :class:`PointResult` per item as each finishes (not in input order).
 
     ``workers=0`` runs the points one after another in this process (no Dask); otherwise a
@@ -115,6 +115,11 @@ def iter_points(fn: Callable[[Any], Any], items: Iterable[Any], *,
     the cluster has threads, so a worker that dies takes at most its own point with it.
     Stopping the iteration (Ctrl-C, ``break``) cancels the points not finished; with a local
     cluster their workers are shut down.
+
+    With ``scheduler``, a cluster left with no worker (the only one died or left) is said on
+    stderr at once; when none joins within ``worker_wait_s`` (default
+    :data:`~orchestrator.distributed.cluster.WORKER_WAIT_S`), a :class:`PcsimError` says so
+    and the points not finished are cancelled.
     """
     items = list(items)
     check_workers(workers)
@@ -150,7 +155,7 @@ def iter_points(fn: Callable[[Any], Any], items: Iterable[Any], *,
     from distributed.scheduler import KilledWorker
 
     n_local = None if scheduler is not None else min(len(items), workers or _default())
-    with open_client(scheduler, n_local) as client:
+    with open_client(scheduler, n_local, worker_wait_s) as client:
         todo = list(enumerate(items))
         todo.reverse()  # pop() from the end keeps input order
         inflight: dict[Any, tuple[int, Any]] = {}
@@ -161,9 +166,15 @@ def iter_points(fn: Callable[[Any], Any], items: Iterable[Any], *,
                                 key=f"pcsim-point-{i}-{uuid.uuid4().hex[:8]}")
             inflight[fut] = (i, item)
 
+        wait_s = WORKER_WAIT_S if worker_wait_s is None else worker_wait_s
+        lost_since = None  # when the external cluster was left without a worker
         try:
             while todo or inflight:
-                slots = max(1, sum(client.nthreads().values()))
+                threads = sum(client.nthreads().values())
+                if scheduler is not None:
+                    lost_since = _watch_workers(scheduler, threads, lost_since, wait_s,
+                                                len(todo) + len(inflight))
+                slots = max(1, threads)
                 while todo and len(inflight) < slots:
                     submit()
                 prog.running = len(inflight)
@@ -199,6 +210,30 @@ def iter_points(fn: Callable[[Any], Any], items: Iterable[Any], *,
                 client.cancel(list(inflight), force=True)
 
 
+def _watch_workers(scheduler: str, threads: int, lost_since: float | None, wait_s: float,
+                   unfinished: int) -> float | None:
+    """Say on stderr when the cluster has no worker left, and give up after ``wait_s``;
+    returns when the workers were lost (None while there are some)."""
+    import sys
+
+    now = time.monotonic()
+    if threads > 0:
+        if lost_since is not None:
+            print(f"pcsim: a worker joined {scheduler}; going on", file=sys.stderr)
+        return None
+    if lost_since is None:
+        print(f"pcsim: the cluster at {scheduler} has no worker left (the only one died or "
+              f"left); waiting up to {wait_s:g} s for one to join (--worker-wait)",
+              file=sys.stderr)
+        return now
+    if now - lost_since > wait_s:
+        raise PcsimError(f"--scheduler {scheduler}: no worker for {wait_s:g} s, {unfinished} "
+                         f"points not finished; start one with 'dask worker {scheduler} "
+                         "--nthreads 1' and run again (a sweep resumes where it stopped), or "
+                         "wait longer with --worker-wait")
+    return lost_since
+
+
 def _default() -> int:
     from orchestrator.distributed.cluster import default_workers
 
@@ -208,13 +243,14 @@ def _default() -> int:
 def map_points(fn: Callable[[Any], Any], items: Iterable[Any], *,
                scheduler: str | None = None, workers: int | None = None,
                on_result: Callable[[PointResult], None] | None = None,
-               on_progress: Callable[[Progress], None] | None = None) -> list[PointResult]:
+               on_progress: Callable[[Progress], None] | None = None,
+               worker_wait_s: float | None = None) -> list[PointResult]:
     """``fn`` over every item, on a Dask cluster (or in this process); the results in input
     order. ``on_result(result)`` is called in this process as each point finishes (write it
     to disk there); see :func:`iter_points` for the other arguments."""
     results = []
     for res in iter_points(fn, items, scheduler=scheduler, workers=workers,
-                           on_progress=on_progress):
+                           on_progress=on_progress, worker_wait_s=worker_wait_s):
         results.append(res)
         if on_result is not None:
             on_result(res)

@@ -274,7 +274,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
               scheduler: str | None = None, workers: int | None = None,
               fmu_override: str | None = None, reference: bool = False,
               check_convergence: bool = False, argv: list[str] | None = None,
-              progress=None) -> dict[str, Any]:
+              progress=None, worker_wait_s: float | None = None) -> dict[str, Any]:
     """Run every point of ``base`` x ``axes`` not already finished in ``out_dir``.
 
     Returns the sweep's result (also in ``sweep.json``): ``runs`` (one row per point of
@@ -341,7 +341,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     interrupted = False
     try:
         for res in iter_points(run_point, items, scheduler=scheduler, workers=workers,
-                               on_progress=progress):
+                               on_progress=progress, worker_wait_s=worker_wait_s):
             store(res)
     except KeyboardInterrupt:
         interrupted = True
