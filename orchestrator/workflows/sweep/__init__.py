@@ -287,7 +287,8 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
               scheduler: str | None = None, workers: int | None = None,
               fmu_override: str | None = None, reference: bool = False,
               check_convergence: bool = False, argv: list[str] | None = None,
-              progress=None, band: bool = False) -> dict[str, Any]:
+              progress=None, band: bool = False,
+              worker_wait_s: float | None = None) -> dict[str, Any]:
     """Run every point of ``base`` x ``axes`` not already finished in ``out_dir``.
 
     Returns the sweep's result (also in ``sweep.json``): ``runs`` (one row per point of
@@ -365,7 +366,7 @@ def run_sweep(base: Scenario, axes: list[tuple[str, list[Any]]], *, out_dir: Pat
     interrupted = False
     try:
         for res in iter_points(run_point, items, scheduler=scheduler, workers=workers,
-                               on_progress=progress):
+                               on_progress=progress, worker_wait_s=worker_wait_s):
             store(res)
     except KeyboardInterrupt:
         interrupted = True
