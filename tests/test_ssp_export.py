@@ -48,7 +48,8 @@ def _left_behind(folder):
 
 # ------------------------------------------------------------------ refused before writing
 
-def test_export_refuses_an_fmi3_fmu_and_writes_nothing(c3dof_fmu, tmp_path):
+def test_export_refuses_a_mislabelled_fmu_and_writes_nothing(c3dof_fmu, tmp_path):
+    """An FMI 2.0 description relabelled 3.0 (FMI 3.0 itself is exported: a test below)."""
     from support.fmu_factory import with_fmi_version
 
     from orchestrator.interop.ssp import export_ssp
@@ -58,7 +59,7 @@ def test_export_refuses_an_fmi3_fmu_and_writes_nothing(c3dof_fmu, tmp_path):
     with pytest.raises(InputError) as exc:
         export_ssp(_vendor(fmu=str(bad)), out / "v.ssp")
     msg = str(exc.value)
-    assert str(bad) in msg and "fmiVersion is '3.0'" in msg, msg
+    assert str(bad) in msg and "is not valid FMI 3.0" in msg and "ScalarVariable" in msg, msg
     assert not out.exists() or _left_behind(out) == []
 
 
@@ -97,7 +98,7 @@ def test_export_cli_refusal_is_one_clean_error(c3dof_fmu, tmp_path, run_cli):
                     f'[pantograph]\nfmu = "{bad}"\n')
     code, _, err = run_cli("export-ssp", toml, "--out", tmp_path / "o" / "v.ssp")
     assert code == 2, err
-    assert "fmiVersion is '3.0'" in err and "Traceback" not in err
+    assert "is not valid FMI 3.0" in err and "Traceback" not in err
     assert not (tmp_path / "o").exists() or _left_behind(tmp_path / "o") == []
 
 
