@@ -45,7 +45,7 @@ def _version() -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pcsim",
-        description="Open pantograph-catenary simulator: FE catenary, FMI 2.0 pantograph "
+        description="Open pantograph-catenary simulator: FE catenary, FMI 2.0 and 3.0 pantograph "
         "co-simulation, EN 50119 / UIC 799 statistics.",
     )
     parser.add_argument("--version", action="version", version=f"pcsim {_version()}")
