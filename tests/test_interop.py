@@ -208,7 +208,7 @@ def test_ssp_package_structure(ssp_file):
     with tempfile.TemporaryDirectory() as tmp:
         sysd = read_ssp(ssp_file, tmp)
     assert {c.name for c in sysd.components} == {"pantograph", "catenary"}
-    assert {(c.src, c.src_var, c.dst, c.dst_var) for c in sysd.connections} == set(CONNECTIONS)
+    assert {(c.src, c.src_var, c.dst, c.dst_var) for c in sysd.connections} == set(SSP_CONNECTIONS)
     assert all((c.factor, c.offset) == (1.0, 0.0) for c in sysd.connections)
     assert sysd.settings["schemes"] == ["jacobi-held"]
     import xml.etree.ElementTree as ET
