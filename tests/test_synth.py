@@ -402,3 +402,32 @@ def test_noise_only_record_differs_from_the_model_by_the_noise(noise_only_folder
     rms = float(np.sqrt(np.mean(res**2)))
     assert rms == pytest.approx(2.0, rel=0.1)
     assert abs(res.mean()) < 0.5
+
+
+def test_odometry_truth_drifts_the_position_channel_and_its_plain_line_is_the_closed_form():
+    """The odometry truth: the recorded position is x + o + s*x + q*(x - x_c)**2 (x_c the
+    record's middle), the force untouched; its library equivalent is the drift's
+    least-squares line over the record (slope s, intercept o + q*L**2/12), checked here
+    against numpy's fit of the recorded drift itself."""
+    from orchestrator.workflows.synth.generate import library_equivalent
+
+    t = np.linspace(0.0, 3.0, 30001)
+    x = 50.0 + 80.0 * t
+    f = 150.0 + 10.0 * np.sin(2 * np.pi * 3.0 * t)
+    s, o, q = 0.004, 0.3, 1e-4
+    base = SensorModel(sample_rate_hz=200.0, lowpass_hz=0.0, record_m=(100.0, 200.0))
+    drift = SensorModel(**{**base.__dict__, "position_scale_error": s, "position_offset_m": o,
+                           "position_curvature_per_m": q})
+    rng = np.random.default_rng(0)
+    r0, r1 = measure(t, x, f, base, rng), measure(t, x, f, drift, rng)
+    np.testing.assert_array_equal(r0["contact_force_N"], r1["contact_force_N"])
+    xt = r0["position_m"]
+    np.testing.assert_allclose(r1["position_m"] - xt, o + s * xt + q * (xt - 150.0) ** 2,
+                               atol=1e-12)
+    eq = library_equivalent({"odometry": {"scale_error": s, "offset_m": o,
+                                          "curvature_per_m": q}}, [250.0], (100.0, 200.0))
+    xu = np.linspace(100.0, 200.0, 100001)  # the record's positions, uniform at full speed
+    slope, icpt = np.polyfit(xu, o + s * xu + q * (xu - 150.0) ** 2, 1)
+    assert eq["odometry"]["scale_error"] == pytest.approx(slope, rel=1e-6)
+    assert eq["odometry"]["offset_m"] == pytest.approx(icpt, rel=1e-3)
+    assert eq["odometry"]["offset_m"] == pytest.approx(o + q * 100.0 ** 2 / 12)

@@ -10,6 +10,9 @@ not an identity:
 - ``time_offset``: a delay of the force channel applied to the continuous force before the
   sensor's low-pass and sampling (in :mod:`orchestrator.workflows.synth.sensor`), optionally
   drifting;
+- ``odometry``: the position channel off by a scale, an offset and a quadratic drift about
+  the record's middle (in :mod:`orchestrator.workflows.synth.sensor`), where a plain form
+  has the scale and offset alone;
 - ``head_mode``: a collector strip (mass on a spring and damper) on the head, integrated in
   the port wrapper with sub-steps;
 - ``frame_friction``: smooth (tanh) dry friction at the lower frame's hinge, driven by the
@@ -81,6 +84,17 @@ EFFECTS: dict[str, EffectSpec] = {s.name: s for s in [
          "drift_s_per_s": Param(0.0, "s/s", "growth of the delay per second of record "
                                 "(clock drift)", "finite")},
         "force channel shifted by offset_s"),
+    EffectSpec(
+        "odometry",
+        "the position channel drifts: x + offset_m + scale_error*x + curvature_per_m*(x - "
+        "x_c)**2, x_c the record's middle (wheel slip growing along the run)",
+        "the measured position channel (sensor)",
+        {"scale_error": Param(None, "-", "relative error of the distance travelled (wheel "
+                              "diameter)", "finite"),
+         "offset_m": Param(0.0, "m", "position offset", "finite"),
+         "curvature_per_m": Param(0.0, "1/m", "quadratic drift about the record's middle "
+                                  "(the detail a pure scale lacks)", "finite")},
+        "position read x*(1 + scale_error) + offset_m"),
     EffectSpec(
         "head_mode",
         "flexible collector head: a strip mass on a spring and damper on the head",

@@ -41,6 +41,7 @@ RUN_TIME_ORIGIN_STEP_S = 300.0  # run i starts at time_origin_s + i * this
 # a truth whose contact force exceeds this many static forces has diverged (the paper's
 # 430 km/h run peaks at ~3 static forces)
 DIVERGED_FACTOR = 100.0
+SENSOR_EFFECTS = ("time_offset", "odometry")  # act in the measuring system, not the port
 
 
 def default_record_m(sc: Scenario) -> tuple[float, float]:
@@ -66,8 +67,9 @@ def truth_scenario(sc: Scenario, record_m: tuple[float, float],
     return apply_overrides(sc, over, origin="--truth-set")
 
 
-def library_equivalent(effects: dict[str, dict[str, float]],
-                       speeds_kmh: list[float]) -> dict[str, dict[str, float]]:
+def library_equivalent(effects: dict[str, dict[str, float]], speeds_kmh: list[float],
+                       record_m: tuple[float, float] = (0.0, 0.0)
+                       ) -> dict[str, dict[str, float]]:
     """The parameters a library's plain form should recover from the truth's forms.
 
     - aero_uplift: the least-squares fit of ``c*v**2`` to ``c*v**2 + b*v`` over the speeds,
@@ -75,6 +77,8 @@ def library_equivalent(effects: dict[str, dict[str, float]],
       pantograph passes a steady frame force on to the wire whole);
     - time_offset: ``offset_s + drift_s_per_s * 1 s`` (:func:`synthesize` puts in the delay at
       the middle of its records);
+    - odometry: the least-squares line of its drift over the record ``record_m``: the scale
+      and ``offset_m + curvature_per_m * L**2 / 12``;
     - the others: their parameters as given (the truth's details are small by design), and
       for head_mode its frequency ``sqrt(k/m)/(2 pi)``.
     """
@@ -87,6 +91,13 @@ def library_equivalent(effects: dict[str, dict[str, float]],
             out[name] = {"coefficient_N_s2_m2": c}
         elif name == "time_offset":
             out[name] = {"offset_s": p["offset_s"] + p["drift_s_per_s"] * 1.0}
+        elif name == "odometry":
+            # x_rec - x = o + s*x + q*(x - x_c)**2 with x uniform on the record [a, b]: its
+            # least-squares line has the slope s and the intercept o + q*L**2/12 (the
+            # square's mean over a symmetric interval; its odd moment is zero)
+            length = record_m[1] - record_m[0]
+            out[name] = {"scale_error": p["scale_error"],
+                         "offset_m": p["offset_m"] + p["curvature_per_m"] * length ** 2 / 12}
         elif name == "head_mode":
             out[name] = {"mass_kg": p["mass_kg"], "stiffness_N_m": p["stiffness_N_m"],
                          "damping_N_s_m": p["damping_N_s_m"],
@@ -115,7 +126,7 @@ def run_truth(sc_truth: Scenario, speed_kmh: float, effects: dict[str, dict[str,
 
     setup = prepare(sc_truth, speed_kmh)
     inner = truth_pantograph(sc_truth, setup.z_head0_m)
-    head_effects = {k: v for k, v in effects.items() if k != "time_offset"}
+    head_effects = {k: v for k, v in effects.items() if k not in SENSOR_EFFECTS}
     port = TruthPort(inner, setup.kin, head_effects, sc_truth.pantograph.static_force_N)
     return run_cosim(setup, port), setup
 
@@ -175,6 +186,11 @@ def synthesize(sc: Scenario, speeds_kmh: list[float], effects: dict[str, dict[st
     to = effects.get("time_offset", {})
     sensor = SensorModel(**{**sensor.__dict__, "offset_s": to.get("offset_s", 0.0),
                             "drift_s_per_s": to.get("drift_s_per_s", 0.0)})
+    od = effects.get("odometry", {})
+    sensor = SensorModel(**{**sensor.__dict__,
+                            "position_scale_error": od.get("scale_error", 0.0),
+                            "position_offset_m": od.get("offset_m", 0.0),
+                            "position_curvature_per_m": od.get("curvature_per_m", 0.0)})
     sim = sc_truth.simulation
     for v in speeds_kmh:  # the stretch must be run at full speed (calibrate checks the rate)
         x_full = sim.start_position_m + 0.5 * v / 3.6 * sim.ramp_s
@@ -235,7 +251,7 @@ def synthesize(sc: Scenario, speeds_kmh: list[float], effects: dict[str, dict[st
     (out_dir / "runs.toml").write_text(
         "# measured-data folder written by pcsim synth-measurement (truth.json: the answer "
         "key)\n" + toml_text({"scenario": "scenario.toml", "run": run_tables}))
-    eq = library_equivalent(effects, speeds_kmh)
+    eq = library_equivalent(effects, speeds_kmh, sensor.record_m)
     if "time_offset" in eq:  # the delay at the middle of the records
         mid = float(np.mean([(r["n_samples"] - 1) / sensor.sample_rate_hz / 2 for r in runs]))
         eq["time_offset"]["offset_s"] = sensor.offset_s + sensor.drift_s_per_s * mid

@@ -47,6 +47,9 @@ class SensorModel:
     time_origin_s: float = 43217.25
     offset_s: float = 0.0
     drift_s_per_s: float = 0.0
+    position_scale_error: float = 0.0  # the odometry effect: x_rec = x + offset + scale*x
+    position_offset_m: float = 0.0  # + curvature*(x - x_c)**2, x_c the record's middle
+    position_curvature_per_m: float = 0.0
     filter_order: int = 4  # per pass, zero-phase
 
     def problems(self) -> list[str]:
@@ -104,6 +107,9 @@ def measure(t_s: np.ndarray, x_m: np.ndarray, force_N: np.ndarray, sensor: Senso
         raise InputError(f"time_offset: a delay of {delay.max():g} s reaches outside the "
                          f"truth run ({t_s[0]:g}-{t_s[-1]:g} s); record a later stretch")
     pos = np.interp(t, t_s, x_m)
+    x_c = 0.5 * (a + b)
+    pos = (pos + sensor.position_offset_m + sensor.position_scale_error * pos
+           + sensor.position_curvature_per_m * (pos - x_c) ** 2)
     clean = np.interp(t_force, t_s, Ff)
     noise = np.zeros(n)
     if sensor.noise_N > 0:
