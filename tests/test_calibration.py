@@ -880,3 +880,24 @@ def test_calibrate_progress_goes_to_stderr_with_json(tmp_path, capsys, monkeypat
     io = capsys.readouterr()
     assert "round 1: screening" in io.err
     assert json.loads(io.out)["effects"] == []
+
+
+def test_assess_gives_a_dropper_pattern_an_interval_per_entry():
+    """A dropper pattern's parameter is a sequence: each entry gets its interval (under the
+    key ``pattern_m[j]``), from its own coordinate (the pattern's map is the identity, so
+    the std is the coordinate's, times its step)."""
+    from orchestrator.workflows.calibration.uncertainty import assess
+
+    rng = np.random.default_rng(1)
+    n = 600
+    stack = _stack_of("dropper_pattern")
+    p = len(stack.start)
+    J = rng.standard_normal((n, p))
+    r = 2.0 * rng.standard_normal(n)
+    u = np.full(p, 2.0)
+    e = assess(stack, u, J, r, n_eff=n, run_rows=[n])["effects"]["dropper_pattern"]
+    assert set(e["interval"]) == {f"pattern_m[{j}]" for j in range(p)}
+    C_u = float(r @ r) / (n - p) * np.linalg.inv(J.T @ J)
+    for j in range(p):
+        assert e["std"][f"pattern_m[{j}]"] == pytest.approx(
+            math.sqrt(C_u[j, j]) * stack.step[j], rel=1e-5)

@@ -55,6 +55,7 @@ MAX_EFFECTS = 3
 FD_STEP = 0.3  # finite-difference step in scaled coordinates (a third of a typical step)
 MAX_NFEV = 8  # least_squares evaluations per fit (each: one re-simulation per run)
 VERIFY_PER_ROUND = 2
+LINE_GAIN_FACTOR = 2.0  # further line candidates verified: predicted gain within this factor
 
 
 @dataclass
@@ -242,7 +243,8 @@ def screen(prob: Problem, kept: list[Kept], spec: EffectSpec, base: dict,
                 r = prob.residual_run({**_active(kept), spec.name: spec.params(th, base)}, mid)
                 if best is None or np.sum(r ** 2) < best:
                     best, start = float(np.sum(r ** 2)), th
-        stack = _Stack([(spec, start, base)])
+        # linearised AT the screening point (the scan's best): u = 0 there
+        stack = _Stack([(spec, start, base)], origin=start)
         r0 = prob.residual({**_active(kept), **stack.active(np.zeros(len(spec.fit)))})
         J = np.empty((len(r0), len(spec.fit)))
         for j in range(len(spec.fit)):
@@ -265,8 +267,17 @@ def screen(prob: Problem, kept: list[Kept], spec: EffectSpec, base: dict,
         u_i = solve(~m)
         ss += float(np.sum((r0[m] + J[m] @ u_i) ** 2))
     n = sum(int(m.sum()) for m in masks)
-    return {"spec": spec, "base": base, "theta": stack.start + u_all * stack.step,
-            "predicted_held_out_rms_N": math.sqrt(ss / n)}
+    pred = math.sqrt(ss / n)
+    theta = stack.start + u_all * stack.step
+    if spec.scan and spec.port == "line":
+        # a changed wave speed moves the force pattern along the line: a linearisation one
+        # step from the scan's best point can predict worse than that point itself (tension
+        # x0.92: 22.1 N predicted, 9.9 N re-simulated at the scan's 0.95). The point is a
+        # re-simulation of every run, so it bounds the screen's figure (and starts the fit)
+        at_point = math.sqrt(float(np.mean(r0 ** 2)))
+        if at_point < pred:
+            pred, theta = at_point, stack.start.copy()
+    return {"spec": spec, "base": base, "theta": theta, "predicted_held_out_rms_N": pred}
 
 
 def fit_joint(prob: Problem, items: list[tuple[EffectSpec, np.ndarray, dict]],
@@ -359,6 +370,21 @@ def decide(gain: float, gain_needed: float, per_before: list[float],
     return why
 
 
+def to_verify(scored: list[dict], ho_cur: float) -> list[dict]:
+    """The screened candidates to fit and verify (``scored`` sorted by predicted held-out
+    RMS): the best ``VERIFY_PER_ROUND``, and every further line effect whose predicted gain
+    is within ``LINE_GAIN_FACTOR`` of the best one's. Tension and wire mass both lower the
+    wave speed, so a linear screen cannot tell which one the data hold: the held-out check
+    does."""
+    out = list(scored[:VERIFY_PER_ROUND])
+    if not scored:
+        return out
+    g_best = ho_cur - scored[0]["predicted_held_out_rms_N"]
+    out += [sc for sc in scored[VERIFY_PER_ROUND:] if sc["spec"].port == "line" and g_best > 0
+            and ho_cur - sc["predicted_held_out_rms_N"] >= g_best / LINE_GAIN_FACTOR]
+    return out
+
+
 def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                      say=lambda msg: None) -> dict:
     """The whole selection loop on the time-series runs; returns the pieces of the report."""
@@ -420,9 +446,9 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
         # verify the surrogate's best few and keep the best that passes: a surrogate is only
         # a linearisation, and a cheap effect (a channel lag) can mimic part of another
         best = None
-        for sc in scored[:VERIFY_PER_ROUND]:
+        for sc in to_verify(scored, ho_cur):
             if sc["predicted_held_out_rms_N"] > (1 - gain_needed) * ho_cur:
-                break  # the surrogate already says it cannot pass
+                continue  # the surrogate already says it cannot pass
             spec = sc["spec"]
             items = [(k.spec, k.theta, k.base) for k in kept] + [(spec, sc["theta"],
                                                                   sc["base"])]
@@ -487,5 +513,5 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
             "wall_s": time.perf_counter() - t0}
 
 
-__all__ = ["calibrate_series", "decide", "noise_gain", "n_effective", "make_folds", "fold_labels",
-           "MIN_GAIN"]
+__all__ = ["calibrate_series", "decide", "to_verify", "noise_gain", "n_effective", "make_folds",
+           "fold_labels", "MIN_GAIN"]

@@ -46,9 +46,20 @@ def _cov_u(J: np.ndarray, r: np.ndarray, n_eff: float) -> np.ndarray:
     return s2 * inflate * np.linalg.pinv(J.T @ J)
 
 
+def _flat(params: dict) -> dict[str, float]:
+    """The parameters with a sequence (a dropper pattern) spelt entry by entry, ``k[i]``."""
+    out = {}
+    for k, v in params.items():
+        if isinstance(v, (tuple, list)):
+            out.update({f"{k}[{i}]": float(e) for i, e in enumerate(v)})
+        else:
+            out[k] = v
+    return out
+
+
 def _param_map(spec, base):
     def f(theta):
-        return spec.params(theta, base)
+        return _flat(spec.params(theta, base))
     return f
 
 
@@ -118,7 +129,7 @@ def assess(stack, u: np.ndarray, J: np.ndarray, r: np.ndarray, n_eff: float,
         sl = slice(i0, i0 + p)
         i0 += p
         th, C = theta[sl], C_th[sl, sl]
-        pars = spec.params(th, base)
+        pars = _flat(spec.params(th, base))
         grads = _gradients(spec, base, th, stack.step[sl])
         ij, ib, iu, std = {}, {}, {}, {}
         for k, g in grads.items():
@@ -127,7 +138,7 @@ def assess(stack, u: np.ndarray, J: np.ndarray, r: np.ndarray, n_eff: float,
             ij[k] = [pars[k] - Z95 * s, pars[k] + Z95 * s]
             iu[k] = list(ij[k])
             if boot_th is not None:
-                vals = np.array([spec.params(b[sl], base)[k] for b in boot_th])
+                vals = np.array([_flat(spec.params(b[sl], base))[k] for b in boot_th])
                 ib[k] = [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))]
                 iu[k] = [min(ij[k][0], ib[k][0]), max(ij[k][1], ib[k][1])]
         uu = u[sl]
