@@ -60,6 +60,8 @@ EFFECTS = {
     "frame_friction": "frame_friction:force_N=8",
     "wire_irregularity": "wire_irregularity:amplitude_m=0.005,wavelength_m=50",
     "head_stiffness_nonlinear": "head_stiffness_nonlinear:coefficient_N_m2=1e6",
+    # +0.4 % and a quadratic drift (tests/test_calibration_sensor_recovery.py checks more)
+    "odometry": "odometry:scale_error=0.004,curvature_per_m=1e-4",
 }
 # the parameter compared for each effect, in order of preference (a library may give the
 # head mode as mass and stiffness or as its frequency)
@@ -70,6 +72,7 @@ COMPARED = {
     "frame_friction": ["force_N"],
     "wire_irregularity": ["amplitude_m"],
     "head_stiffness_nonlinear": ["coefficient_N_m2"],
+    "odometry": ["scale_error"],
 }
 
 
