@@ -80,7 +80,9 @@ def table_calibrate(r: dict) -> str:
     if r["effects"]:
         lines.append("\neffects added:")
         for e in r["effects"]:
-            pars = ", ".join(f"{k} = {v:.4g}" for k, v in e["parameters"].items())
+            pars = ", ".join(f"{k} = " + (f"{v:.4g}" if not isinstance(v, (list, tuple)) else
+                                           "(" + ", ".join(f"{x:.4g}" for x in v) + ")")
+                             for k, v in e["parameters"].items())
             lines.append(f"  {e['name']}: {pars} (held-out error -{e['error_reduction_pct']:.1f}"
                          f" %)\n    evidence: {e['evidence']}")
             for k, iv in (e.get("interval") or {}).items():

@@ -60,6 +60,13 @@ def _f(v, fmt="{:.2f}"):
     return "-" if v is None else fmt.format(v) if isinstance(v, float) else str(v)
 
 
+def _par(v) -> str:
+    """A parameter's value: a number, or a sequence of them (a dropper pattern)."""
+    if isinstance(v, (tuple, list)):
+        return "(" + ", ".join(f"{float(e):.4g}" for e in v) + ")"
+    return f"{v:.4g}"
+
+
 def write_report_md(path: Path, result: dict, plots: dict[str, str]) -> None:
     L = [f"# Calibration of {result['scenario']} against {result['measured']}", ""]
     L.append(f"{result['simulations']} simulations in {result['wall_s']:.0f} s "
@@ -77,7 +84,7 @@ def write_report_md(path: Path, result: dict, plots: dict[str, str]) -> None:
     L.append("")
     if result["effects"]:
         for e in result["effects"]:
-            pars = ", ".join(f"`{k} = {v:.4g}`" for k, v in e["parameters"].items())
+            pars = ", ".join(f"`{k} = {_par(v)}`" for k, v in e["parameters"].items())
             L.append(f"- **{e['name']}** ({pars}): held-out error "
                      f"-{e['error_reduction_pct']:.1f} %. Evidence: {e['evidence']}")
             for k, iv in (e.get("interval") or {}).items():
