@@ -901,3 +901,24 @@ def test_assess_gives_a_dropper_pattern_an_interval_per_entry():
     for j in range(p):
         assert e["std"][f"pattern_m[{j}]"] == pytest.approx(
             math.sqrt(C_u[j, j]) * stack.step[j], rel=1e-5)
+
+
+def test_to_verify_adds_line_candidates_within_a_factor_of_the_best_gain():
+    """The best two are verified; a further line effect is too when its predicted gain is at
+    least half the best one's (tension and wire mass: the screen cannot tell them apart);
+    a further non-line effect, or a line effect with less gain, is not."""
+    from types import SimpleNamespace
+
+    from orchestrator.workflows.calibration.fit import to_verify
+
+    def sc(port, pred):
+        return {"spec": SimpleNamespace(port=port), "predicted_held_out_rms_N": pred}
+
+    ho = 20.0  # the best gains 10 N: half of it is 5 N, a prediction of 15 N
+    scored = [sc("head force", 10.0), sc("line", 11.0), sc("line", 14.9),
+              sc("measured channel", 12.0), sc("line", 15.1)]
+    scored.sort(key=lambda q: q["predicted_held_out_rms_N"])
+    got = [q["predicted_held_out_rms_N"] for q in to_verify(scored, ho)]
+    assert got == [10.0, 11.0, 14.9]
+    assert to_verify(scored[:1], ho) == scored[:1]
+    assert to_verify([], ho) == []
