@@ -5,7 +5,12 @@ The truth is `pcsim synth-measurement` with both tensions changed in its own FE 
 rest as tests/test_calibration_recovery.py (5 spans, 0.25 m, 100-200 m, 2 N noise, two
 speeds). The tension effect must be named, its factors recovered within 15 % of their
 distance from 1 (the no-effect value), the held-out RMS halved, and no pantograph effect
-(head_mode) kept: a line effect is not the pantograph's.
+(head_mode) kept: a line effect is not the pantograph's. The truth's droppers are cut for its
+own tensions, the library's tension keeps the design's: the difference is a dropper-length
+pattern repeated in every span, which the calibration may add after the tension.
+
+Slow (not gated: it runs with PCSIM_RECOVERY=quick): 124 simulations, 51 lines built,
+calibrate 201 s on the loaded 2-core machine (docs/calibration.md).
 """
 
 from __future__ import annotations
@@ -14,14 +19,13 @@ import time
 
 import pytest
 
-from tests.test_calibration_recovery import LINE, SENSOR, SPEEDS, _cli_json, _gate, recovery
+from tests.test_calibration_recovery import LINE, SENSOR, SPEEDS, _cli_json, recovery
 
 CONTACT_N, MESSENGER_N = 20000.0, 14000.0  # the paper's design tensions (scenarios/paper.toml)
 
 
 @recovery
 def test_tension_error_on_both_wires_is_named_recovered_and_not_the_pantographs(tmp_path):
-    _gate("tension")  # PCSIM_RECOVERY=all only: it does not pass yet (docs/calibration.md)
     f_c, f_m = 0.92, 1.05
     d = tmp_path / "tension"
     t0 = time.perf_counter()
