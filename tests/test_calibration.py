@@ -880,3 +880,45 @@ def test_calibrate_progress_goes_to_stderr_with_json(tmp_path, capsys, monkeypat
     io = capsys.readouterr()
     assert "round 1: screening" in io.err
     assert json.loads(io.out)["effects"] == []
+
+
+def test_assess_gives_a_dropper_pattern_an_interval_per_entry():
+    """A dropper pattern's parameter is a sequence: each entry gets its interval (under the
+    key ``pattern_m[j]``), from its own coordinate (the pattern's map is the identity, so
+    the std is the coordinate's, times its step)."""
+    from orchestrator.workflows.calibration.uncertainty import assess
+
+    rng = np.random.default_rng(1)
+    n = 600
+    stack = _stack_of("dropper_pattern")
+    p = len(stack.start)
+    J = rng.standard_normal((n, p))
+    r = 2.0 * rng.standard_normal(n)
+    u = np.full(p, 2.0)
+    e = assess(stack, u, J, r, n_eff=n, run_rows=[n])["effects"]["dropper_pattern"]
+    assert set(e["interval"]) == {f"pattern_m[{j}]" for j in range(p)}
+    C_u = float(r @ r) / (n - p) * np.linalg.inv(J.T @ J)
+    for j in range(p):
+        assert e["std"][f"pattern_m[{j}]"] == pytest.approx(
+            math.sqrt(C_u[j, j]) * stack.step[j], rel=1e-5)
+
+
+def test_to_verify_adds_line_candidates_within_a_factor_of_the_best_gain():
+    """The best two are verified; a further line effect is too when its predicted gain is at
+    least half the best one's (tension and wire mass: the screen cannot tell them apart);
+    a further non-line effect, or a line effect with less gain, is not."""
+    from types import SimpleNamespace
+
+    from orchestrator.workflows.calibration.fit import to_verify
+
+    def sc(port, pred):
+        return {"spec": SimpleNamespace(port=port), "predicted_held_out_rms_N": pred}
+
+    ho = 20.0  # the best gains 10 N: half of it is 5 N, a prediction of 15 N
+    scored = [sc("head force", 10.0), sc("line", 11.0), sc("line", 14.9),
+              sc("measured channel", 12.0), sc("line", 15.1)]
+    scored.sort(key=lambda q: q["predicted_held_out_rms_N"])
+    got = [q["predicted_held_out_rms_N"] for q in to_verify(scored, ho)]
+    assert got == [10.0, 11.0, 14.9]
+    assert to_verify(scored[:1], ho) == scored[:1]
+    assert to_verify([], ho) == []
