@@ -28,7 +28,7 @@ import signal
 import threading
 
 __all__ = ["Terminated", "sigterm_as_interrupt", "exit_code_for", "signal_name", "fmu_call",
-           "signals_held"]
+           "signals_held", "raise_if_lost", "clear_raised"]
 
 
 class Terminated(KeyboardInterrupt):
@@ -44,20 +44,32 @@ def _interrupt_for(signum: int) -> KeyboardInterrupt:
 class _FmuCall:
     """``with fmu_call:`` around a call into an FMU: SIGINT / SIGTERM arriving inside are
     held and raised on the way out (see the module docstring). Re-entrant; the handlers
-    that honour it are installed by :func:`sigterm_as_interrupt`."""
+    that honour it are installed by :func:`sigterm_as_interrupt`.
 
-    __slots__ = ("depth", "pending")
+    A second signal while one is held is raised at once, inside the FMU's code if the FMU
+    runs in this interpreter; a pythonfmu FMU then reports it as the call's failure. So when
+    the call ends, the interrupt raised inside wins over whatever error the call ends with."""
+
+    __slots__ = ("depth", "pending", "raised_inside")
 
     def __init__(self):
         self.depth = 0
         self.pending = 0  # the signal number held, 0 for none
+        self.raised_inside = 0  # a signal raised while inside a call, 0 for none
 
     def __enter__(self):
         self.depth += 1
 
     def __exit__(self, exc_type, exc, tb):
         self.depth -= 1
-        if self.pending and not self.depth:
+        if self.depth:
+            return False
+        if self.raised_inside:
+            signum, self.raised_inside, self.pending = self.raised_inside, 0, 0
+            if exc_type is not None and issubclass(exc_type, KeyboardInterrupt):
+                return False  # it came through as itself
+            raise _interrupt_for(signum) from None  # the FMU's error was made of it
+        if self.pending:
             signum, self.pending = self.pending, 0
             if exc_type is None:  # an error of the call itself goes first; the signal is lost
                 raise _interrupt_for(signum)
@@ -69,6 +81,12 @@ fmu_call = _FmuCall()
 signals_held = fmu_call
 
 
+# The signal of the last interrupt raised, until it is seen arriving (clear_raised): an
+# exception raised inside a ctypes callback (numba's and llvmlite's call back into Python) is
+# printed and dropped by ctypes, so the interrupt would be lost and the run go on.
+_raised = [0]
+
+
 def _handler(signum, frame):
     if fmu_call.depth and not fmu_call.pending:
         fmu_call.pending = signum
@@ -76,7 +94,23 @@ def _handler(signum, frame):
     # not in an FMU call, or a second signal while one is held (an FMU that never returns
     # must not make Ctrl-C useless): raise now
     fmu_call.pending = 0
+    if fmu_call.depth:
+        fmu_call.raised_inside = signum
+    _raised[0] = signum
     raise _interrupt_for(signum)
+
+
+def raise_if_lost() -> None:
+    """Raise the interrupt again if one was raised and never arrived (it was dropped inside a
+    ctypes callback); a run calls this at each block it writes."""
+    if _raised[0]:
+        signum, _raised[0] = _raised[0], 0
+        raise _interrupt_for(signum)
+
+
+def clear_raised() -> None:
+    """The interrupt raised has arrived where it is handled: nothing is lost."""
+    _raised[0] = 0
 
 
 @contextlib.contextmanager
@@ -89,11 +123,13 @@ def sigterm_as_interrupt():
         yield
         return
     previous = {s: signal.signal(s, _handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    clear_raised()
     try:
         yield
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+        clear_raised()
 
 
 def signal_name(exc: BaseException) -> str:

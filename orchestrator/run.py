@@ -17,7 +17,7 @@ from catenary_fe.errors import InputError, PcsimError
 from orchestrator.coupling import columns_for, prepare, run_cosim, run_monolithic
 from orchestrator.coupling.pantographs import open_pantograph, with_effects
 from orchestrator.fmi.builtin import resolve_fmu
-from orchestrator.interrupts import signal_name, sigterm_as_interrupt
+from orchestrator.interrupts import clear_raised, raise_if_lost, signal_name, sigterm_as_interrupt
 from orchestrator.scenario import Scenario, pantograph_sections, scenario_text
 
 
@@ -229,6 +229,7 @@ def _run_and_write(run_dir, base, setup, sc, port, z_off, reference, source, pro
         def sink(block):
             writer.append_block(block)
             writer.flush()  # to the OS every block: a killed run keeps it
+            raise_if_lost()  # an interrupt dropped in a ctypes callback still ends the run
 
         try:
             if reference:
@@ -244,6 +245,8 @@ def _run_and_write(run_dir, base, setup, sc, port, z_off, reference, source, pro
             if sc.output.plots:
                 summary["plots"] = write_plots(run_dir, setup, r, summary)
         except (KeyboardInterrupt, PcsimError) as exc:
+            if isinstance(exc, KeyboardInterrupt):
+                clear_raised()
             if bar is not None:
                 bar.close()
             try:

@@ -102,3 +102,73 @@ def test_sigkill_leaves_the_rows_flushed_so_far(tmp_path):
     assert len(ts["t_s"]) >= ROWS_BEFORE_SIGNAL
     assert all(abs(t - k * 1e-3) < 1e-9 for k, t in enumerate(ts["t_s"]))
     assert json.loads((run_dir / "manifest.json").read_text())["command_line"]
+
+
+# ------------------------------------------------------------- signals the handler cannot raise
+
+
+def _quick_paper(paper_scenario):
+    from dataclasses import replace
+
+    sc = paper_scenario.with_overrides(element_length_m=0.25)
+    return replace(sc, simulation=replace(sc.simulation, eval_last_span=4),
+                   output=replace(sc.output, plots=False))
+
+
+def test_an_interrupt_dropped_in_a_ctypes_callback_still_ends_the_run(paper_scenario,
+                                                                       tmp_path, monkeypatch):
+    """A SIGINT whose KeyboardInterrupt is raised inside a ctypes callback (as numba and
+    llvmlite call back into Python) is printed and dropped by ctypes; the run must still end
+    as interrupted, at the next block it writes, not complete."""
+    import ctypes
+
+    from orchestrator.interrupts import sigterm_as_interrupt
+    from orchestrator.run import execute_run
+
+    @ctypes.CFUNCTYPE(None)
+    def callback():
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs here, inside the callback
+
+    fired, dropped = [], []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: dropped.append(u.exc_type))
+
+    def progress(done, total):
+        if done >= 1000 and not fired:
+            fired.append(done)
+            callback()  # the KeyboardInterrupt dies in ctypes; the run goes on
+
+    with sigterm_as_interrupt(), pytest.raises(KeyboardInterrupt):
+        execute_run(_quick_paper(paper_scenario), out_parent=tmp_path, show_progress=False,
+                    progress=progress)
+    assert fired and dropped == [KeyboardInterrupt]  # ctypes did drop it
+    (run_dir,) = list(tmp_path.iterdir())
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["signal"] == "SIGINT"
+    # it ended within two blocks (0.1 s of simulated time, 100 rows, each) of the dropped
+    # signal, far before the run's end
+    assert summary["rows_written"] <= fired[0] + 1 + 200
+
+
+def test_a_second_signal_inside_an_fmu_call_ends_as_an_interrupt_not_its_error():
+    """The first signal inside an FMU call is held; a second one is raised at once, inside
+    the FMU's code, which (as pythonfmu does) turns it into the call's failure. The call must
+    end with the interrupt, not with that failure."""
+    from orchestrator.interrupts import fmu_call, sigterm_as_interrupt
+
+    class FatalStatus(Exception):
+        pass
+
+    def fmu_code_catching_everything():
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # held
+            os.kill(os.getpid(), signal.SIGINT)  # raised here, inside the FMU
+        except BaseException:
+            raise FatalStatus("fmi2DoStep returned fmi2Fatal") from None
+
+    with sigterm_as_interrupt():
+        with pytest.raises(KeyboardInterrupt):
+            with fmu_call:
+                fmu_code_catching_everything()
+        # and nothing is left over to fire later
+        with fmu_call:
+            pass
