@@ -33,7 +33,7 @@ def register(sub) -> None:
         "  pcsim sweep --speeds 250:430:20\n"
         "  pcsim sweep scenarios/paper.toml --speeds 300,370 \\\n"
         "      --set pantograph.static_force_N=120,145,170 --workers 2\n"
-        "  pcsim sweep --speeds 250:430:20 --scheduler tcp://10.0.0.5:8786 --out /shared/s1")
+        "  pcsim sweep --speeds 250:430:20 --scheduler tcp://10.0.0.5:8786 --out /nfs/s1")
     add_scenario_args(p)
     # the common --set, extended: KEY=V1,V2,... sweeps KEY (help text of the sweep's own)
     for a in p._actions:

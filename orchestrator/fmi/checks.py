@@ -21,6 +21,7 @@ from xml.etree import ElementTree as ET
 
 import fmpy
 
+from catenary_fe.errors import InputError
 from orchestrator.fmi.archive import archive_problems
 from orchestrator.scenario import FmuMapping, close_matches
 
@@ -213,6 +214,23 @@ def parameter_problems(path: Path, md, parameters: dict) -> list[str]:
             p.append(f"{path}: parameter '{k}': a {types[k]} variable (pcsim sets Real and "
                      "Integer start values only)")
     return p
+
+
+def checked_system_fmu(path: Path, parameters: dict):
+    """The model description of an FMU of an FMU system, checked (:func:`check_description`)
+    with its start values ``parameters`` (:func:`parameter_problems`).
+
+    Raises
+    ------
+    InputError
+        With every problem found in the file, the archive and the parameters.
+    """
+    md, problems = check_description(path)
+    if md is not None:
+        problems += parameter_problems(path, md, parameters)
+    if problems:
+        raise InputError(problems)
+    return md
 
 
 def check_fmu(path: Path, mapping: FmuMapping, parameters: dict[str, float], *,

@@ -29,7 +29,7 @@ import numpy as np
 
 from catenary_fe.errors import InputError, PcsimError
 from orchestrator.fmi.checked import CoSimFMU
-from orchestrator.fmi.checks import check_description, parameter_problems, value_type
+from orchestrator.fmi.checks import checked_system_fmu, value_type
 
 SCHEMES = ("gauss-seidel", "jacobi-held")
 
@@ -82,12 +82,8 @@ class SystemFMU(CoSimFMU):
         """
         path = Path(path)
         params = dict(parameters or {})
-        md, problems = check_description(path)
-        if md is not None:
-            types = {v.name: value_type(v) for v in md.modelVariables}
-            problems += parameter_problems(path, md, params)
-        if problems:
-            raise InputError(problems)
+        md = checked_system_fmu(path, params)
+        types = {v.name: value_type(v) for v in md.modelVariables}
         self = cls.load(path, md, instance_name=name, unzip_dir=unzip_dir)
         self.name = name
         self._reals = {k: float(v) for k, v in params.items() if types[k] != "Integer"}

@@ -7,8 +7,8 @@
  * (written by pantograph_fmu/vendor.py, which also writes modelDescription.xml from the same
  * variable table, so names, value references and defaults cannot disagree):
  *
- *   PANTO_KIND_3DOF   three masses in a chain (SPEC section 3): head m1 (+ m_plate),
- *                     k1/c1 to m2, k2/c2 to m3, k3/c3 to ground; static force on m3.
+ *   PANTO_KIND_3DOF   three masses in a chain (docs/references/paper.md, section 4): head
+ *                     m1 (+ m_plate), k1/c1 to m2, k2/c2 to m3, k3/c3 to ground; static force on m3.
  *   PANTO_KIND_2MASS  head m_head, k_head/c_head to a frame m_frame, k_frame/c_frame to
  *                     ground; static force on the frame. k_frame is unstretched at the
  *                     initial equilibrium (EN 50318's two-mass pantograph; k_frame = 0 by

@@ -27,10 +27,9 @@ from catenary_fe.errors import InputError, PcsimError
 from orchestrator.fmi.archive import extract_fmu
 from orchestrator.fmi.checks import (
     CheckedFile,
-    check_description,
     check_fmu,
+    checked_system_fmu,
     describe_variable,
-    parameter_problems,
 )
 from orchestrator.fmi.child import protocol as P
 from orchestrator.fmi.errors import FmuError
@@ -377,11 +376,7 @@ class ChildSystemFMU(ChildFMU):
         """
         path = Path(path)
         params = dict(parameters or {})
-        md, problems = check_description(path)
-        if md is not None:
-            problems += parameter_problems(path, md, params)
-        if problems:
-            raise InputError(problems)
+        md = checked_system_fmu(path, params)
         self = cls.identified(path, md)
         self.name = name
         self._vrs = {v.name: v.valueReference for v in md.modelVariables}
