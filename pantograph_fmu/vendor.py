@@ -238,13 +238,6 @@ def model_description_xml(kind: str, guid: str, fmi: int = 2) -> str:
                  f'description={quoteattr(p.description)}>\n'
                  f'      <Real unit="{p.unit}" start="{_fmt(p.default)}"/>\n'
                  f'    </ScalarVariable>')
-    units = sorted({"kN", "m", "m/s"} | {p.unit for p in k.params})
-    unit_xml = []
-    for u in units:
-        kg, m, s, f = _UNITS[u]
-        attrs = "".join(f' {n}="{e}"' for n, e in (("kg", kg), ("m", m), ("s", s)) if e)
-        fac = f' factor="{_fmt(f)}"' if f != 1.0 else ""
-        unit_xml.append(f'    <Unit name="{u}">\n      <BaseUnit{attrs}{fac}/>\n    </Unit>')
     # outputs are indices 2..4; their initial values depend on the equilibrium parameters
     par_index = {p.key: 5 + i for i, p in enumerate(k.params)}
     if k.macro == "PANTO_KIND_3DOF":
@@ -285,7 +278,7 @@ def model_description_xml(kind: str, guid: str, fmi: int = 2) -> str:
     </SourceFiles>
   </CoSimulation>
   <UnitDefinitions>
-{chr(10).join(unit_xml)}
+{_unit_definitions(k)}
   </UnitDefinitions>
   <LogCategories>
     <Category name="logEvents" description="Initialisation and other events"/>
@@ -315,8 +308,10 @@ _OUTPUTS = [("panto.z_head", VR_Z_HEAD, "m", "Head position, upward positive"),
              "Position of the mass that carries the static force, upward positive")]
 
 
-def _unit_definitions(k: Kind) -> str:
-    units = sorted({"kN", "m", "m/s", "s"} | {p.unit for p in k.params})
+def _unit_definitions(k: Kind, extra: tuple[str, ...] = ()) -> str:
+    """The <UnitDefinitions> entries of kind ``k``'s variables, and of ``extra`` units (FMI
+    3.0's time variable is in s)."""
+    units = sorted({"kN", "m", "m/s", *extra} | {p.unit for p in k.params})
     unit_xml = []
     for u in units:
         kg, m, s, f = _UNITS[u]
@@ -376,7 +371,7 @@ def _model_description_xml3(kind: str, guid: str) -> str:
     canReturnEarlyAfterIntermediateUpdate="false"
     maxOutputDerivativeOrder="0"/>
   <UnitDefinitions>
-{_unit_definitions(k)}
+{_unit_definitions(k, ("s",))}
   </UnitDefinitions>
   <LogCategories>
     <Category name="logEvents" description="Initialisation and other events"/>
