@@ -68,3 +68,15 @@ def vendor_mapping():
     from pantograph_fmu.vendor import MAPPING
 
     return FmuMapping(**MAPPING)
+
+
+@pytest.fixture
+def private_tmp(tmp_path, monkeypatch):
+    """Temporary folders of this process (FMU and package extraction) go here, to be
+    counted."""
+    import tempfile
+
+    d = tmp_path / "tmp"
+    d.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(d))
+    return d

@@ -16,7 +16,6 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -52,15 +51,6 @@ def fault_fmu(tmp_path_factory):
             built[lang, fault] = build(fault, out, after_steps=AFTER)
         return built[lang, fault]
     return get
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    """Temporary folders of this process (FMU extraction) go here, to be counted."""
-    d = tmp_path / "tmp"
-    d.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(d))
-    return d
 
 
 def run_fault(run_cli, fmu: Path, out: Path, *extra: str):

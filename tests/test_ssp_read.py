@@ -26,15 +26,6 @@ A_OUT = [("panto.z_head", "output", "Real", "m"), ("panto.v_head", "output", "Re
          ("panto.Fc_in", "input", "Real", "kN")]
 
 
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    """Temporary folders of this process go here, to be counted."""
-    d = tmp_path / "tmp"
-    d.mkdir()
-    monkeypatch.setattr(tempfile, "tempdir", str(d))
-    return d
-
-
 @pytest.fixture(scope="module")
 def fault_c_abort(tmp_path_factory) -> Path:
     """The C pantograph that aborts in doStep 201 (t = 0.2 s at 1 ms)."""
