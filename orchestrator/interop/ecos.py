@@ -53,16 +53,19 @@ def run_ssp_ecos(path: Path, *, step_s: float | None = None,
             if not sim.init(parameter_set=parameter_set or PARAMETER_SET):
                 raise PcsimError(f"ecos: initialising {path} failed: {EcosLib.get_last_error()}")
 
-            def get(comp_var: str) -> float:
+            def get(comp_var: str, integer: bool = False) -> float:
                 comp, var = comp_var.split(".", 1)
+                kind = "integer" if integer else "real"
                 try:
-                    return sim.get_real(f"{comp}::{var}")
+                    read = sim.get_integer if integer else sim.get_real
+                    return read(f"{comp}::{var}")
                 except Exception as exc:
-                    raise PcsimError(f"ecos: {path}: {comp} has no real variable {var}: "
+                    raise PcsimError(f"ecos: {path}: {comp} has no {kind} variable {var}: "
                                      f"{exc}") from None
 
-            initial = {f"{c.name}.{k}": get(f"{c.name}.{k}") for c in sysd.components
-                       for k in c.parameters}
+            # an int in the set is an Integer variable (ssv:Integer, as read_ssp reads it)
+            initial = {f"{c.name}.{k}": get(f"{c.name}.{k}", isinstance(v, int))
+                       for c in sysd.components for k, v in c.parameters.items()}
             rec = st["record"]
             n = int(round(sysd.stop_time_s / H))
             out = np.empty((n + 1, 3))

@@ -18,12 +18,16 @@ Interface (all SI, upward positive, contact force compressive positive):
   force to hand to the pantograph when the master steps both FMUs from the same instant with
   held inputs, as libcosim, ecos and fmpy do; it is what pcsim's own ``jacobi`` scheme hands
   the pantograph, so such a master reproduces that scheme), ``contact_force_end`` (at the end
-  of the step), ``position`` (the contact point, m from the first support) and
-  ``wire_displacement`` (the wire under the head, m);
-- parameters ``speed_kmh`` (running speed after the ramp) and ``head_extrapolation_order``
-  (0, 1, 2): within a step the head motion is extrapolated from the last inputs, as the pcsim
-  master's own Gauss-Seidel scheme does, so a master that only holds its inputs (libcosim,
-  fmpy) still sees the same coupling as pcsim's built-in stepper.
+  of the step), ``position`` (the contact point, m from the first support),
+  ``position_ahead`` (the contact point ``position_lead_s`` later, from the run's kinematics:
+  with the lead half a macro step, the mid-step position pcsim's master hands a vehicle FMU,
+  so that a master with held inputs hands it the same) and ``wire_displacement`` (the wire
+  under the head, m);
+- parameters ``speed_kmh`` (running speed after the ramp), ``position_lead_s`` (s, default 0)
+  and ``head_extrapolation_order`` (0, 1, 2): within a step the head motion is extrapolated
+  from the last inputs, as the pcsim master's own Gauss-Seidel scheme does, so a master that
+  only holds its inputs (libcosim, fmpy) still sees the same coupling as pcsim's built-in
+  stepper.
 """
 
 from __future__ import annotations
@@ -145,6 +149,11 @@ class PcsimCatenary(Fmi2Slave):
                                     description="head position of the raised static state, in "
                                     "the wire's frame (set the pantograph's initial position "
                                     "to it; informative, not read) [m]"))
+        self.position_lead_s = 0.0
+        self.register_variable(Real("position_lead_s", causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed,
+                                    description="how far ahead in time position_ahead is "
+                                    "(half the macro step: the mid-step position) [s]"))
         for name, unit, meaning in (
                 ("head_displacement", "m", "pan head position at the start of the step, "
                  "upward, in the wire's frame"),
@@ -154,7 +163,8 @@ class PcsimCatenary(Fmi2Slave):
                                         description=f"{meaning} [{unit}]"))
         F0 = float(s["static_force_N"])
         self._out = {"contact_force": F0, "contact_force_next": F0, "contact_force_end": F0,
-                     "position": float(s["x0_m"]), "wire_displacement": float(s["z_wire0_m"])}
+                     "position": float(s["x0_m"]), "position_ahead": float(s["x0_m"]),
+                     "wire_displacement": float(s["z_wire0_m"])}
         for name, unit, meaning in (
                 ("contact_force", "N", "mean contact force over the last step, compressive "
                  "positive (hand it to the pantograph in a sequential master, catenary "
@@ -163,6 +173,8 @@ class PcsimCatenary(Fmi2Slave):
                  "step (hand it to the pantograph in a parallel master with held inputs)"),
                 ("contact_force_end", "N", "contact force at the end of the last step"),
                 ("position", "m", "contact point along the line, from the first support"),
+                ("position_ahead", "m", "contact point along the line position_lead_s after "
+                 "the last step's end (hand it to a vehicle FMU in a parallel master)"),
                 ("wire_displacement", "m", "contact wire under the head, upward")):
             self.register_variable(Real(name, causality=Fmi2Causality.output,
                                         variability=Fmi2Variability.continuous,
@@ -187,6 +199,10 @@ class PcsimCatenary(Fmi2Slave):
         if int(self.head_extrapolation_order) not in (0, 1, 2):
             problems.append(f"head_extrapolation_order = {self.head_extrapolation_order!r}: "
                             "must be 0, 1 or 2")
+        lead = float(self.position_lead_s)
+        if not (math.isfinite(lead) and lead >= 0):
+            problems.append(f"position_lead_s = {self.position_lead_s!r}: must be a finite "
+                            "time >= 0")
         if problems:
             msg = "PcsimCatenary: invalid parameters: " + "; ".join(problems)
             self.log(msg, Fmi2Status.error)
@@ -200,6 +216,8 @@ class PcsimCatenary(Fmi2Slave):
         kin = Kinematics(float(s["x0_m"]), float(self.speed_kmh) / 3.6,
                          float(s["settle_s"]), float(s["ramp_s"]))
         self._macro = MacroStep(self._stepper, kin, [0.0], int(self.head_extrapolation_order))
+        self._kin, self._lead = kin, lead
+        self._out["position_ahead"] = kin.position(lead)
         self._dt = float(s["time_step_s"])
         z, v = float(self.head_displacement), float(self.head_velocity)
         self._set_hist([[z, z, z], [v, v, v]])
@@ -247,8 +265,10 @@ class PcsimCatenary(Fmi2Slave):
         self._n_F = min(self._n_F + 1, 3)
         F_next = extrapolate(Fh[0], Fh[1], Fh[2], self._n_F, int(self.head_extrapolation_order),
                              1.0)
+        t_end = (k0 + m) * self._dt
         self._out.update(contact_force=macro.F_mean[0], contact_force_next=F_next,
-                         contact_force_end=F, position=x, wire_displacement=st.wire_z(x))
+                         contact_force_end=F, position=x, wire_displacement=st.wire_z(x),
+                         position_ahead=self._kin.position(t_end + self._lead))
         return True
 
     # ------------------------------------------------------------------ state

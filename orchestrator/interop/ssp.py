@@ -132,7 +132,8 @@ def _ssd_xml(name: str, components, connections, units: dict, stop_time_s: float
              settings: dict) -> bytes:
     """``SystemStructure.ssd``, its elements in the SSP 1.0 schema's order.
 
-    ``components``: (name, source, [(connector, kind, unit or None)], {parameter: value});
+    ``components``: (name, source, [(connector, kind, unit or None)], {parameter: value}, a
+    value an ``int`` for an Integer variable, written as ``ssv:Integer``);
     ``connections``: (start, start connector, end, end connector, transformation or None);
     ``units``: name -> (kg, m, s, factor, offset)."""
     D, C, V = (lambda t: _q(SSD_NS, t)), (lambda t: _q(SSC_NS, t)), (lambda t: _q(SSV_NS, t))
@@ -152,9 +153,12 @@ def _ssd_xml(name: str, components, connections, units: dict, stop_time_s: float
         pset = ET.SubElement(ET.SubElement(binding, D("ParameterValues")), V("ParameterSet"),
                              {"version": "1.0", "name": PARAMETER_SET})
         plist = ET.SubElement(pset, V("Parameters"))
-        for pname, value in params.items():
+        for pname, value in params.items():  # an int: an Integer variable (_typed_values)
             par = ET.SubElement(plist, V("Parameter"), {"name": pname})
-            ET.SubElement(par, V("Real"), {"value": repr(float(value))})
+            if isinstance(value, int) and not isinstance(value, bool):
+                ET.SubElement(par, V("Integer"), {"value": str(value)})
+            else:
+                ET.SubElement(par, V("Real"), {"value": repr(float(value))})
     cons = ET.SubElement(system, D("Connections"))
     for a, av, b, bv, lt in connections:
         attrs = {"startElement": a, "startConnector": av, "endElement": b, "endConnector": bv}
@@ -181,6 +185,115 @@ def _ssd_xml(name: str, components, connections, units: dict, stop_time_s: float
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
 
+def _typed_values(values: dict, md) -> dict:
+    """Parameter values as the SSD writes them: ``int`` for an Integer variable of the FMU
+    (``ssv:Integer``), ``float`` otherwise (``ssv:Real``)."""
+    from orchestrator.fmi.checks import value_type
+
+    types = {v.name: value_type(v) for v in md.modelVariables}
+    return {k: int(v) if types.get(k) == "Integer" else float(v) for k, v in values.items()}
+
+
+def _declared_unit(md, var: str, si: str, scale: float = 1.0) -> str | None:
+    """The unit of FMU variable ``var``: its declared one; else the SI one its mapping
+    implies (a scale of +-1); else None."""
+    v = next(v for v in md.modelVariables if v.name == var)
+    unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
+    return unit or (si if abs(scale) == 1.0 else None)
+
+
+@dataclass(frozen=True)
+class _VehiclePart:
+    """The vehicle component of a package: its FMU, connectors, parameter values, the
+    pantograph's base connectors, the connections to and from it, the roof at t0."""
+
+    fmu: Path
+    conns: list
+    params: dict
+    pan_conns: list
+    connections: list
+    z0_m: float
+
+
+def _vehicle_part(sc, setup, pan_md, pan_name: str) -> _VehiclePart:
+    """The ``[vehicle]`` as a component, wired as :class:`~orchestrator.coupling.vehicle.
+    VehiclePort` wires it: the catenary's ``position_ahead`` (the contact point half a macro
+    step ahead, less the pantograph's offset) to the vehicle's position; the roof's
+    displacement (less its value at t0, which the vehicle FMU is opened here once to read)
+    and velocity, vertical and, where both FMUs have them, lateral, to the pantograph's base
+    inputs (in its units: the mapping's scales as transformations); with ``vehicle.reaction``
+    the pantograph's base force to the roof force. The roof motion is the vehicle's output
+    at the step's start, held over the step (a parallel master has no later value), where
+    pcsim's master hands the mean over the step. The track is the vehicle FMU's own: its
+    generator's parameters go into the parameter set like any other.
+
+    Raises
+    ------
+    InputError
+        With every problem of the vehicle FMU, its mapping and the pantograph's base inputs
+        (those ``pcsim run`` finds)."""
+    from orchestrator.coupling.vehicle import (
+        NEEDED_BASE,
+        OPTIONAL_BASE,
+        open_vehicle,
+        pantograph_base_problems,
+        vehicle_problems,
+    )
+    from orchestrator.fmi.builtin import resolve_fmu
+    from orchestrator.fmi.checks import checked_system_fmu, describe_variable
+
+    problems = []
+    path = md = None
+    try:
+        path = resolve_fmu(sc, pantograph=sc.vehicle, key="vehicle")
+        md = checked_system_fmu(path, sc.vehicle.parameters)
+        problems += vehicle_problems(sc, md, path)
+    except InputError as exc:
+        problems += [q if q.startswith(str(sc.source)) else f"{sc.source}: vehicle: {q}"
+                     for q in exc.problems]
+    pan_vars = [describe_variable(v) for v in pan_md.modelVariables]
+    problems += pantograph_base_problems(sc, pan_vars, pan_name)
+    if problems:
+        raise InputError([f"export-ssp: {q}" for q in problems])
+    pm, vm = sc.pantograph.mapping, sc.vehicle.mapping
+
+    def has(variables, name: str, causality: str) -> bool:
+        return any(v["name"] == name and v["causality"] == causality
+                   and v["type"] in ("Real", "Float64") for v in variables)
+
+    veh_vars = [describe_variable(v) for v in md.modelVariables]
+    fmu = open_vehicle(sc, path)
+    try:
+        z0 = fmu.get_real([fmu.value_reference(vm.roof_z)])[0]
+    finally:
+        fmu.close()
+    conns = [(vm.position, "input", _declared_unit(md, vm.position, "m"))]
+    pan_conns, connections = [], []
+    si = {"base_z": "m", "base_vz": "m/s", "base_y": "m", "base_vy": "m/s"}
+    for fld, roof in zip(NEEDED_BASE + OPTIONAL_BASE, ("roof_z", "roof_vz", "roof_y", "roof_vy")):
+        out, inp = getattr(vm, roof), getattr(pm, fld)
+        if not (has(veh_vars, out, "output") and has(pan_vars, inp, "input")):
+            continue  # as the master: a lateral motion the pantograph cannot take is not wired
+        scale = getattr(pm, f"{fld}_scale")
+        conns.append((out, "output", _declared_unit(md, out, si[fld])))
+        pan_conns.append((inp, "input", _declared_unit(pan_md, inp, si[fld], scale)))
+        offset = -z0 / scale if fld == "base_z" else 0.0  # relative to the roof at t0
+        connections.append(("vehicle", out, "pantograph", inp,
+                            _transformation(1.0 / scale, offset)))
+    off = setup.pantographs[0].offset_m
+    connections.append(("catenary", "position_ahead", "vehicle", vm.position,
+                        _transformation(1.0, -off)))
+    if sc.vehicle.reaction:
+        scale = pm.base_force_scale
+        conns.append((vm.roof_force, "input", _declared_unit(md, vm.roof_force, "N")))
+        pan_conns.append((pm.base_force, "output",
+                          _declared_unit(pan_md, pm.base_force, "N", scale)))
+        connections.append(("pantograph", pm.base_force, "vehicle", vm.roof_force,
+                            _transformation(scale)))
+    return _VehiclePart(path, conns, _typed_values(sc.vehicle.parameters, md), pan_conns,
+                        connections, float(z0))
+
+
 def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
     """Write the scenario's coupled system as an SSP package; returns its path.
 
@@ -196,12 +309,9 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
     from orchestrator.scenario.track import refuse_track
 
     refuse_track(sc, "export-ssp")  # the catenary FMU models a straight line in the open
-    if sc.vehicle.fmu:  # not yet a component of the package: refused, not left out
-        raise InputError(f"export-ssp: {sc.source}: vehicle: the SSP export holds the catenary "
-                         f"and the pantograph only, not yet the [vehicle] "
-                         f"(vehicle.fmu = {sc.vehicle.fmu!r}); export the scenario without it")
 
     from orchestrator.coupling import prepare
+    from orchestrator.coupling.setup import has_vehicle
     from orchestrator.fmi.builtin import resolve_fmu
     from orchestrator.fmi.checks import check_description
     from orchestrator.interop.catenary_fmu import build_catenary_fmu, setup_data
@@ -220,6 +330,7 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
 
     setup = prepare(sc, speed_kmh)
     data, _ = setup_data(sc, speed_kmh)
+    vehicle = _vehicle_part(sc, setup, md, pan_fmu.name) if has_vehicle(sc) else None
     pan_params = dict(sc.pantograph.parameters)
     if m.static_force:
         pan_params[m.static_force] = sc.pantograph.static_force_N / m.static_force_scale
@@ -227,6 +338,7 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
         pan_params[m.initial_position] = (setup.z_head0_m - offset) / m.initial_position_scale
     # the FMU starts in equilibrium under the static force (in its own units)
     pan_params[m.contact_force] = sc.pantograph.static_force_N / m.contact_force_scale
+    pan_params = _typed_values(pan_params, md)
     sim = sc.simulation
     # the connections are made for a parallel master with held inputs (jacobi-held): the
     # pantograph is fed contact_force_next, the force pcsim's jacobi scheme would hand it
@@ -251,6 +363,19 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
     cat_conns = [("head_displacement", "input", "m"), ("head_velocity", "input", "m/s"),
                  ("contact_force", "output", "N"), ("contact_force_next", "output", "N"),
                  ("contact_force_end", "output", "N"), ("position", "output", "m")]
+    cat_params = {"speed_kmh": data["speed_kmh"]}
+    if vehicle is not None:  # the base inputs in the pantograph's units, as the head's
+        for var, _, unit in vehicle.pan_conns:
+            if unit and unit not in units:
+                d = _unit_definition(unit, md)
+                if d is not None:
+                    units[unit] = d
+        pan_conns += [(v, k, u if u in units else None) for v, k, u in vehicle.pan_conns]
+        cat_conns.append(("position_ahead", "output", "m"))
+        # the mid-step position the master hands the vehicle: x(t + H/2)
+        cat_params["position_lead_s"] = 0.5 * sim.macro_step_s
+        settings["sequence"] = ["vehicle", "catenary", "pantograph"]
+        settings["vehicle"] = {"roof_z0_m": vehicle.z0_m, "reaction": bool(sc.vehicle.reaction)}
     for u in ("N", "m", "m/s"):
         units.setdefault(u, (*_UNIT_DEFS[u], 0.0))
     # the mapping as connection transformations: z_wire = offset + scale * z_FMU,
@@ -262,6 +387,8 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
          _transformation(m.head_velocity_scale)),
         ("catenary", "contact_force_next", "pantograph", m.contact_force,
          _transformation(1.0 / m.contact_force_scale))]
+    if vehicle is not None:
+        connections += vehicle.connections
 
     out_path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="pcsim_ssp_") as tmp:
@@ -271,8 +398,10 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
             raise InputError([f"export-ssp: {q}" for q in problems])
         components = [
             ("pantograph", f"resources/{pan_fmu.name}", pan_conns, pan_params),
-            ("catenary", f"resources/{cat_fmu.name}", cat_conns,
-             {"speed_kmh": data["speed_kmh"]})]
+            ("catenary", f"resources/{cat_fmu.name}", cat_conns, cat_params)]
+        if vehicle is not None:
+            components.append(("vehicle", f"resources/{vehicle.fmu.name}", vehicle.conns,
+                               vehicle.params))
         ssd = _ssd_xml(f"pcsim_{sc.name}", components, connections, units, setup.t_end_s,
                        settings)
         fd, part = tempfile.mkstemp(prefix=f".{out_path.name}.", suffix=".part",
@@ -283,6 +412,8 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
                 zf.writestr("SystemStructure.ssd", ssd)
                 zf.write(pan_fmu, f"resources/{pan_fmu.name}")
                 zf.write(cat_fmu, f"resources/{cat_fmu.name}")
+                if vehicle is not None:
+                    zf.write(vehicle.fmu, f"resources/{vehicle.fmu.name}")
             os.replace(part, out_path)
         except BaseException:
             Path(part).unlink(missing_ok=True)
