@@ -229,12 +229,17 @@ def test_vehicle_section_in_a_file(tmp_path, roof_fmu):
         load_scenario(tmp_path / "bad.toml")
 
 
-def test_ssp_export_refuses_a_vehicle_rather_than_leaving_it_out(quick_paper, roof_fmu,
-                                                                 tmp_path):
+def test_ssp_export_checks_the_vehicle_as_pcsim_run_does(quick_paper, roof_fmu, tmp_path):
+    """The vehicle is a component of the package (tests/test_ssp_vehicle.py); a pantograph
+    without the base input it needs is refused by name, and nothing is written."""
     from orchestrator.interop.ssp import export_ssp
 
-    with pytest.raises(InputError, match=r"export-ssp: .*vehicle"):
-        export_ssp(on_roof(quick_paper, roof_fmu), tmp_path / "x.ssp")
+    m = replace(quick_paper.pantograph.mapping, base_z="no_base")
+    sc = replace(on_roof(quick_paper, roof_fmu),
+                 pantograph=replace(quick_paper.pantograph, mapping=m))
+    with pytest.raises(InputError, match=r"export-ssp: .*pantograph\.mapping\.base_z: .*"
+                       r"'no_base'"):
+        export_ssp(sc, tmp_path / "x.ssp")
     assert not (tmp_path / "x.ssp").exists()
 
 

@@ -12,9 +12,13 @@ from orchestrator.results.tables import format_table
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "export-ssp", help="write the coupled system (pantograph + catenary FMUs) as SSP 1.0",
-        description="Build the scenario's catenary as an FMU and write FILE.ssp: both FMUs, "
-        "their connections with units, the parameter values and the run's stop time. "
+        "export-ssp", help="write the coupled system (pantograph + catenary FMUs, and the "
+        "vehicle FMU with a [vehicle]) as SSP 1.0",
+        description="Build the scenario's catenary as an FMU and write FILE.ssp: the "
+        "pantograph and catenary FMUs (and, with a [vehicle], the vehicle FMU: its roof "
+        "motion to the pantograph's base inputs, the base force back with vehicle.reaction, "
+        "the track from the vehicle FMU's own generator parameters), their connections with "
+        "units, the parameter values and the run's stop time. "
         "`pcsim run FILE.ssp` runs it with pcsim's master; `pcsim ssp-compare FILE.ssp` "
         "also runs it on OSP libcosim and compares.")
     add_scenario_args(p)

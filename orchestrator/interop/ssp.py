@@ -12,6 +12,12 @@ own settings (step, scheme, the schemes the connections are made for, evaluation
 ``org.pcsim.run`` annotation that other tools ignore. The catenary's contact position and
 end-of-step force are connectors too, so a tool's record has them.
 
+With a ``[vehicle]`` the vehicle FMU is a third component, wired as the master wires it
+(:func:`_vehicle_part`): the catenary's ``position_ahead`` (half a macro step ahead) to its
+position, its roof motion (less the roof's height at t0) to the pantograph's base inputs,
+and with ``vehicle.reaction`` the pantograph's base force back; the track is the vehicle
+FMU's own generator, from its parameters in the set.
+
 A pantograph whose mapping scales or offsets its variables (a C FMU in kN, one in mm) gets
 that mapping as an ``ssc:LinearTransformation`` on each affected connection, with
 ``suppressUnitConversion="true"`` (the transformation is the whole conversion, so a tool that
@@ -240,14 +246,18 @@ def _vehicle_part(sc, setup, pan_md, pan_name: str) -> _VehiclePart:
         vehicle_problems,
     )
     from orchestrator.fmi.builtin import resolve_fmu
-    from orchestrator.fmi.checks import checked_system_fmu, describe_variable
+    from orchestrator.fmi.checks import check_description, describe_variable, parameter_problems
 
     problems = []
     path = md = None
-    try:
+    try:  # the file, its parameters and its mapped variables: every problem at once
         path = resolve_fmu(sc, pantograph=sc.vehicle, key="vehicle")
-        md = checked_system_fmu(path, sc.vehicle.parameters)
-        problems += vehicle_problems(sc, md, path)
+        md, found = check_description(path)
+        if md is not None:
+            found += parameter_problems(path, md, sc.vehicle.parameters)
+        problems += [f"{sc.source}: vehicle: {q}" for q in found]
+        if md is not None:
+            problems += vehicle_problems(sc, md, path)
     except InputError as exc:
         problems += [q if q.startswith(str(sc.source)) else f"{sc.source}: vehicle: {q}"
                      for q in exc.problems]
@@ -298,8 +308,9 @@ def export_ssp(sc, out_path: Path, *, speed_kmh: float | None = None) -> Path:
     """Write the scenario's coupled system as an SSP package; returns its path.
 
     Checks come first (the output name, one pantograph, the pantograph FMU as ``pcsim run``
-    checks it, the mapping's head offset); the package is written to a temporary file next
-    to ``out_path`` and renamed into place, so a failed export leaves no file behind."""
+    checks it, the mapping's head offset, the vehicle's FMU and the base inputs); the package
+    is written to a temporary file next to ``out_path`` and renamed into place, so a failed
+    export leaves no file behind."""
     from orchestrator.scenario import one_pantograph
 
     out_path = Path(out_path)
