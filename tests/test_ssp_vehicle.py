@@ -121,6 +121,20 @@ def test_reaction_needs_the_base_force_output(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("name", ["curve", "tunnel"])
+def test_a_curve_or_tunnel_with_a_vehicle_is_still_refused_by_name(name, tmp_path):
+    """The catenary FMU models a straight line in the open: a [track] stretch is refused
+    naming it, with a vehicle as without, before anything is built or written."""
+    from orchestrator.scenario import VehicleSection
+
+    sc = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    sc = replace(sc, vehicle=VehicleSection(fmu="builtin:Vehicle", reaction=True))
+    what = "tunnels" if name == "tunnel" else "curves"
+    with pytest.raises(InputError, match=f"export-ssp: .*track.{what}"):
+        export_ssp_to(sc, tmp_path / "x.ssp")
+    assert list(tmp_path.iterdir()) == []
+
+
 def export_ssp_to(sc, path):
     from orchestrator.interop.ssp import export_ssp
 
