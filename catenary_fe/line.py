@@ -33,9 +33,18 @@ class Line:
     support_x_m: np.ndarray  # per support, from the first
     contact_height_m: np.ndarray  # per support, relative to the nominal height
     encumbrance_m: np.ndarray  # per support
-    stagger_m: np.ndarray  # per support (magnitude; the sign alternates)
+    stagger_m: np.ndarray  # per support (magnitude; its side: stagger_sign)
     presag_m: np.ndarray  # per span: its design presag
     entry: np.ndarray  # per span: 0-based index of its [[catenary.spans]] entry (0 without)
+    # per support: +1 registered to the left, -1 to the right (the zig-zag alternates: +1 at
+    # even supports); None: the zig-zag throughout
+    stagger_sign: np.ndarray | None = None
+
+    def stagger_signs(self) -> np.ndarray:
+        """The side of the wire at each support: +1 left, -1 right."""
+        if self.stagger_sign is not None:
+            return self.stagger_sign
+        return np.where(np.arange(self.n_spans + 1) % 2 == 0, 1.0, -1.0)
 
     @property
     def n_spans(self) -> int:
@@ -71,7 +80,8 @@ def line_of(cat: CatenaryParams) -> Line:
                     stagger_m=np.full(n + 1, float(cat.stagger_m)),
                     presag_m=np.full(n, float(cat.presag_design_m)),
                     entry=np.zeros(n, dtype=int))
-    L, X, H, E, S, D, idx = [], [], [], [], [], [], []
+    L, X, H, E, S, D, idx, G = [], [], [], [], [], [], [], []
+    sides = {"left": 1.0, "right": -1.0}
     for i, r in enumerate(cat.spans):
         x = tuple(float(v) for v in (cat.dropper_x_m if r.dropper_x_m is None
                                      else r.dropper_x_m))
@@ -84,11 +94,21 @@ def line_of(cat: CatenaryParams) -> Line:
             D.append(float(cat.presag_design_m if r.presag_design_m is None
                            else r.presag_design_m))
             idx.append(i)
+            j = len(L) - 1  # the span's first support
+            G.append(sides.get(r.stagger_side, 1.0 if j % 2 == 0 else -1.0))
     lengths = np.array(L)
     return Line(span_length_m=lengths, dropper_x_m=tuple(X),
                 support_x_m=np.concatenate([[0.0], np.cumsum(lengths)]),
                 contact_height_m=np.array(H + H[-1:]), encumbrance_m=np.array(E + E[-1:]),
-                stagger_m=np.array(S + S[-1:]), presag_m=np.array(D), entry=np.array(idx))
+                stagger_m=np.array(S + S[-1:]), presag_m=np.array(D), entry=np.array(idx),
+                stagger_sign=_last_support_sign(cat.spans[-1].stagger_side, G))
+
+
+def _last_support_sign(side: str, first: list[float]) -> np.ndarray:
+    """Per support from the per-span first-support sides ``first``: the line's last support
+    is on the last span's side, or on the zig-zag's next side when that alternates."""
+    last = {"left": 1.0, "right": -1.0}.get(side, 1.0 if len(first) % 2 == 0 else -1.0)
+    return np.array(first + [last])
 
 
 def span_name(cat: CatenaryParams, span: int) -> str:
@@ -194,13 +214,15 @@ def span_window_m(cat: CatenaryParams, first: int, last: int) -> tuple[float, fl
 
 
 def lateral_on_line(line: Line, x_m):
-    """Zig-zag of the contact wire on a line given span by span: +stagger at even supports,
-    -stagger at odd ones (each support its own stagger), straight in between (m)."""
+    """The contact wire's lateral position on a line given span by span (m, to the left):
+    at each support its stagger on its side (:meth:`Line.stagger_signs`: the zig-zag, +stagger
+    at even supports and -stagger at odd ones, unless an entry's ``stagger_side`` puts it on
+    one side), straight in between."""
     k = line.span_of(x_m)
     x0, x1 = line.support_x_m[k], line.support_x_m[k + 1]
     t = (np.asarray(x_m, dtype=float) - x0) / (x1 - x0)
-    sign = np.where(k % 2 == 0, 1.0, -1.0)
-    y = sign * (line.stagger_m[k] * (1.0 - t) - line.stagger_m[k + 1] * t)
+    g = line.stagger_signs()
+    y = g[k] * line.stagger_m[k] * (1.0 - t) + g[k + 1] * line.stagger_m[k + 1] * t
     return float(y) if np.ndim(y) == 0 else y
 
 

@@ -123,9 +123,16 @@ class SpanRange:
                                              "height at the span's first support; not set: "
                                              "catenary.encumbrance_m.", check="positive")
     stagger_m: float | None = field_spec(None, unit="m", doc="Lateral offset of the contact "
-                                         "wire at the span's first support (the sign still "
-                                         "alternates from support to support); not set: "
-                                         "catenary.stagger_m.", check="nonnegative")
+                                         "wire at the span's first support (its side: "
+                                         "stagger_side); not set: catenary.stagger_m.",
+                                         check="nonnegative")
+    stagger_side: str = field_spec("alternate", unit="-", doc="Which side the wire is "
+                                   "registered on at the first support of each span of the "
+                                   "entry: 'alternate' (the zig-zag: left at even supports, "
+                                   "right at odd ones, counted from the line's first), 'left' "
+                                   "or 'right' of the running direction at every one (a "
+                                   "curve's stagger all to the outside: 'left' in a curve to "
+                                   "the right).", check="choice:alternate,left,right")
     presag_design_m: float | None = field_spec(None, unit="m", doc="Design presag of the "
                                                "span's contact wire (as catenary."
                                                "presag_design_m, e.g. length_m/2000); not "
@@ -288,6 +295,7 @@ class CatenaryParams:
                    and (r.dropper_x_m is None or tuple(r.dropper_x_m) == tuple(self.dropper_x_m))
                    and (r.encumbrance_m is None or r.encumbrance_m == self.encumbrance_m)
                    and (r.stagger_m is None or r.stagger_m == self.stagger_m)
+                   and r.stagger_side == "alternate"
                    and (r.presag_design_m is None
                         or r.presag_design_m == self.presag_design_m)
                    and r.contact_height_m == 0.0 for r in self.spans)
