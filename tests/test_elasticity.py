@@ -175,3 +175,89 @@ def test_clamp_masses_on_their_own_wires():
     # the messenger carries both clamps of every dropper: half of a span's to each support
     assert d1.reaction_A_N - d0.reaction_A_N == pytest.approx(
         (mm + mc) * base.gravity_m_s2 * base.n_droppers / 2, rel=1e-9)
+
+
+# ---------------------------------------------------------------- a line with an overlap
+def _overlap_line(h=0.25):
+    """The paper's wires in 7 spans, a 3-span overlap at spans 3-5 (100-250 m), the default
+    rise (both wires in running over the middle span, 150-200 m)."""
+    from catenary_fe.params import OverlapParams
+
+    cat = load_scenario(None).catenary
+    return replace(cat, n_spans=7, element_length_m=h,
+                   overlap=OverlapParams(first_span=3, n_spans=3, rise_m=()))
+
+
+def test_overlap_path_on_one_wire_is_the_single_line_exactly():
+    """The overlap's head (catenary_fe.elasticity.overlap_elasticity) given the paper's line
+    with its one contact wire as the only wire: every figure equal to the single-line path,
+    at 145 N (slackened droppers re-solved) and at 1 N."""
+    from catenary_fe.elasticity import overlap_elasticity
+
+    cat = load_scenario(None).catenary
+    model, st, _ = static_catenary(cat)
+    n = model.mesh.n_nodes
+    one = replace(model, contact_wires=((0, n - 1, model.mesh.dof(np.arange(n), W_C),
+                                         np.zeros(n)),))
+    nodes = positions_in_spans(model, [cat.n_spans // 2], 0.25)
+    for force in (145.0, 1.0):
+        a = elasticity(model, nodes, force, st)
+        b = overlap_elasticity(one, nodes, force, st)
+        assert np.array_equal(a.elasticity_m_N, b.elasticity_m_N)
+        assert np.array_equal(a.nonlinear, b.nonlinear)
+        assert np.array_equal(a.slack_droppers, b.slack_droppers)
+        assert np.all(b.force_A_N == force) and np.all(b.wires_touched == 1)
+        assert a.nonlinear.any() == (force == 145.0)  # both branches exercised
+
+
+def test_overlap_head_on_two_wires_by_hand():
+    """In the overlap's middle span the head touches both contact wires. By hand from two
+    single-wire pushes (the wires' own elasticities e_A, e_B and rest heights z_A, z_B):
+    two springs under one rigid head, F_A = (F e_B + z_B - z_A)/(e_A + e_B), the head at
+    z_A + e_A F_A. And two equal catenaries in parallel: at the middle of the middle span
+    half the elasticity of a span of one section alone."""
+    cat = _overlap_line()
+    model, st, _ = static_catenary(cat)
+    per = int(round(cat.span_m / cat.element_length_m))
+    (loA, _, wA, rA), (loB, _, wB, rB) = model.contact_wires
+    F = 1.0
+    mid = 3 * per + per // 2  # 175 m, the middle of the overlap
+    for node in (3 * per + 33, mid, 4 * per - 21):  # 158.25, 175, 194.75 m
+        r = elasticity(model, np.array([node]), F, st)
+        assert r.wires_touched[0] == 2 and not r.nonlinear[0]
+        dA, dB = int(wA[node - loA]), int(wB[node - loB])
+        push = {}
+        for d in (dA, dB):
+            f = np.zeros(model.n_dof)
+            f[d] = F
+            push[d] = solve_static(model, f_ext=f, initial_active=st.active).u
+        eA = (push[dA][dA] - st.u[dA]) / F
+        eB = (push[dB][dB] - st.u[dB]) / F
+        assert abs(push[dA][dB] - st.u[dB]) < 1e-3 * eA * F  # the two sections are apart
+        zA, zB = rA[node - loA] + st.u[dA], rB[node - loB] + st.u[dB]
+        fA = (F * eB + zB - zA) / (eA + eB)
+        assert 0 < fA < F
+        assert r.force_A_N[0] == pytest.approx(fA, rel=1e-6)
+        assert r.elasticity_m_N[0] == pytest.approx((zA + eA * fA - min(zA, zB)) / F,
+                                                    rel=1e-6)
+    r = elasticity(model, np.array([mid, per + per // 2]), F, st)  # and span 2's middle
+    assert r.force_A_N[0] == pytest.approx(F / 2, rel=1e-6)  # the mirror: an equal share
+    assert r.elasticity_m_N[0] == pytest.approx(r.elasticity_m_N[1] / 2, rel=0.03)
+
+
+def test_overlap_elasticity_table_and_far_from_it():
+    """`pcsim elasticity` on an overlap line: the middle span counts its positions on both
+    wires; span 1, two spans from the overlap, is the single 7-span line's to 1 %."""
+    cat = _overlap_line()
+    model, st, _ = static_catenary(cat)
+    nodes = positions_in_spans(model, [0, 3], 0.25)
+    r = elasticity(model, nodes, 145.0, st)
+    s1, s4 = span_summary(r, 0, cat.span_m), span_summary(r, 3, cat.span_m)
+    assert s4["shared_positions"] == s4["positions"]  # both wires at running height
+    assert s1["shared_positions"] == 0
+    single = replace(cat, overlap=None)
+    m1, st1, _ = static_catenary(single)
+    r1 = elasticity(m1, positions_in_spans(m1, [0], 0.25), 145.0, st1)
+    e1 = span_summary(r1, 0, cat.span_m)
+    assert s1["e_max_mm_N"] == pytest.approx(e1["e_max_mm_N"], rel=0.01)
+    assert s1["non_uniformity"] == pytest.approx(e1["non_uniformity"], rel=0.01)

@@ -292,7 +292,11 @@ def register_elasticity(sub) -> None:
                        "the elasticity depends on F: a force above the loads of the droppers "
                        "near it slackens them. F defaults to the scenario's pantograph static "
                        "force (pantograph.static_force_N), the force the line carries in "
-                       "service. See docs/elasticity.md.")
+                       "service. On a line with an overlap the head pushes on every contact "
+                       "wire it reaches there, as in the run (one-sided contacts, the force "
+                       "shared so that the touched wires stand at the head's height), and the "
+                       "elasticity is the head's rise per unit force (docs/overlap.md). See "
+                       "docs/elasticity.md.")
     add_scenario_args(p)
     p.add_argument("--span", type=int, nargs="+", default=None, metavar="N",
                    help="span(s) to evaluate, 1-based (default: the middle span, as "
@@ -309,6 +313,8 @@ def register_elasticity(sub) -> None:
 
 def cmd_elasticity(args) -> dict:
     from pathlib import Path
+
+    import numpy as np
 
     from catenary_fe.elasticity import elasticity, positions_in_spans, span_summary
     from catenary_fe.errors import InputError
@@ -329,13 +335,18 @@ def cmd_elasticity(args) -> dict:
            "positions": len(nodes), "nonlinear_positions": int(r.nonlinear.sum()),
            "time_s": r.time_s, "x_m": r.x_m.tolist(),
            "elasticity_mm_N": (r.elasticity_m_N * 1e3).tolist()}
+    if r.force_A_N is not None:  # a line with an overlap: how the head's force is shared
+        out["force_on_A_N"] = r.force_A_N.tolist()
+        out["shared_positions"] = int(np.sum(r.wires_touched == 2))
     if args.plot is not None:
         from orchestrator.results.plots import plot_elasticity
 
         try:
             out["plot"] = str(plot_elasticity(args.plot, r.x_m, r.elasticity_m_N * 1e3,
                                               supports, force,
-                                              title=f"Static elasticity, {sc.name}"))
+                                              title=f"Static elasticity, {sc.name}",
+                                              share_A=(None if r.force_A_N is None
+                                                       else r.force_A_N / force)))
         except OSError as exc:
             raise InputError(f"--plot: cannot write {Path(args.plot)} ({exc.strerror})"
                              ) from None
@@ -345,12 +356,21 @@ def cmd_elasticity(args) -> dict:
 def table_elasticity(r: dict) -> str:
     rows = [[s["span"], s["e_max_mm_N"], s["x_max_m"], s["e_min_mm_N"], s["x_min_m"],
              s["non_uniformity"], s["nonlinear_positions"]] for s in r["spans"]]
-    t = format_table(["span", "e_max mm/N", "at x m", "e_min mm/N", "at x m",
-                      "non-uniformity", "slackened at"], rows)
+    head = ["span", "e_max mm/N", "at x m", "e_min mm/N", "at x m", "non-uniformity",
+            "slackened at"]
+    if "shared_positions" in r:  # a line with an overlap
+        head.append("both wires at")
+        for row, s in zip(rows, r["spans"]):
+            row.append(s["shared_positions"])
+    t = format_table(head, rows)
     s = (f"{t}\nupward force {r['force_N']:g} N ({r['force_from']}); {r['positions']} "
          f"positions every {r['step_m']:g} m, {r['nonlinear_positions']} with droppers "
          f"slackened (tension-only statics re-solved); {r['n_dof']} DOF, "
          f"{r['time_s']:.2f} s")
+    if "shared_positions" in r:
+        s += (f"\noverlap: the head pushes on every contact wire it reaches (one-sided "
+              f"contacts, as in the run); at {r['shared_positions']} positions it touches "
+              "both, and the elasticity is the head's rise per unit force")
     if "plot" in r:
         s += f"\nplot: {r['plot']}"
     return s

@@ -598,7 +598,8 @@ def plot_receptance(path: Path, p, peaks) -> Path:
 
 
 def plot_elasticity(path: Path, x_m: np.ndarray, elasticity_mm_N: np.ndarray,
-                    span_m: float, force_N: float, title: str = "Static elasticity") -> Path:
+                    span_m: float, force_N: float, title: str = "Static elasticity",
+                    share_A: np.ndarray | None = None) -> Path:
     """Static elasticity of the contact wire (mm/N) against position, the supports marked.
 
     Parameters
@@ -613,6 +614,9 @@ def plot_elasticity(path: Path, x_m: np.ndarray, elasticity_mm_N: np.ndarray,
     force_N : float
         The upward test force, for the legend (the droppers are tension-only, so the
         elasticity depends on it).
+    share_A : np.ndarray, optional
+        A line with an overlap: the share of the force on section A's contact wire at each
+        position (0..1), drawn on a second axis.
 
     Returns
     -------
@@ -633,6 +637,13 @@ def plot_elasticity(path: Path, x_m: np.ndarray, elasticity_mm_N: np.ndarray,
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
+    if share_A is not None:
+        ax2 = ax.twinx()
+        ax2.plot(x_m, np.asarray(share_A, dtype=float), color="tab:orange", linewidth=1.0,
+                 linestyle="--", label="share of the force on section A's wire")
+        ax2.set_ylim(-0.05, 1.05)
+        ax2.set_ylabel("share on A (dashed)")
+        ax2.legend(loc="lower left", fontsize=8)
     return save_figure(fig, path)
 
 
