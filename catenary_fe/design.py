@@ -298,12 +298,126 @@ def design_compound(cat: CatenaryParams) -> DropperDesign:
                          auxiliary_support_reaction_N=float(reac[0] + reac[-1]))
 
 
+def stitched_span_designs(cat: CatenaryParams, chord_slope: bool = False
+                          ) -> list[DropperDesign]:
+    """The design of every span of a stitched line given span by span (``catenary.spans``
+    with ``catenary.stitch``; level, one encumbrance E: catenary_fe/stitch.py checks it).
+
+    Span j (length S_j, its own droppers and presag) is designed as :func:`design_stitched`
+    designs an inner span, with what it really carries: its contact wire's presag and
+    dropper loads F_i from its own length; the stitch wire over support k (k = 1..n-1, a
+    string of tension T_s between its clamps at S_{k-1} - a in span k-1 and at a in span k,
+    a = L/2) carries span k-1's droppers beyond S_{k-1} - a (at t = x - (S_{k-1} - a)) and
+    span k's before a (at t = x + a), and its two clamp reactions load those two spans'
+    messengers; span j's messenger carries its own droppers and the clamp reactions at a
+    (from the stitch wire over its first support, none at the line's first) and at S_j - a
+    (over its last, none at the line's last). Each stitch wire's chord runs between the
+    messenger's heights at its two clamps. Lengths: messenger-hung ``E - c_i + d_i``,
+    stitch-hung ``chord(t_i) - s(t_i) + d_i``. Equal spans give
+    :func:`stitched_line_lengths` (the same formulas, summed in another order).
+
+    Like :func:`stitched_line_lengths`, the rule takes a stitch wire's clamp reactions as
+    those of a level string. Where its two clamps are at different heights (the messenger
+    sags differently at a and at S - a of two different spans, or of an end span and an
+    inner one), its tension moves ``T_s (h_r - h_l)/(2a)`` of its load from the lower clamp
+    to the higher one. ``chord_slope=True`` includes that term (a fixed point: the clamps'
+    heights follow the messenger's sag under the shifted reactions); docs/line.md gives
+    what it changes."""
+    g = cat.gravity_m_s2
+    st = cat.stitch
+    line = line_of(cat)
+    n, E, a = line.n_spans, float(cat.encumbrance_m), st.length_m / 2
+    w_c = cat.contact_wire.mass_per_length_kg_m * g
+    w_m = cat.messenger.mass_per_length_kg_m * g
+    w_s = st.mass_per_length_kg_m * g
+    w_clamp_c = cat.dropper_clamp_mass_contact_kg * g
+    w_clamp_m = cat.dropper_clamp_mass_messenger_kg * g
+    S = [float(v) for v in line.span_length_m]
+    X = [np.asarray(v, dtype=float) for v in line.dropper_x_m]
+    D = [contact_wire_presag(X[j], float(line.presag_m[j])) for j in range(n)]
+    F = [dropper_loads(X[j], S[j], w_c, cat.contact_wire.tension_N, D[j],
+                       cat.dropper_weight_N + w_clamp_c) for j in range(n)]
+    left = [(X[j] < a) if j >= 1 else np.zeros(len(X[j]), bool) for j in range(n)]
+    right = [(X[j] > S[j] - a) if j <= n - 2 else np.zeros(len(X[j]), bool)
+             for j in range(n)]
+    # the stitch wire over each inner support k: its loads, sag, clamp reactions
+    stitch = {}
+    for k in range(1, n):
+        tl = X[k - 1][right[k - 1]] - (S[k - 1] - a)
+        tr = X[k][left[k]] + a
+        t = np.concatenate([tl, tr])
+        P = np.concatenate([F[k - 1][right[k - 1]], F[k][left[k]]]) + w_clamp_m
+        sag, R_l = string_sag(np.concatenate([t, [a]]), t, 2 * a, w_s, st.tension_N, P)
+        R_r = w_s * 2 * a + float(np.sum(P)) - R_l
+        stitch[k] = (sag[:len(tl)], sag[len(tl):-1], float(sag[-1]), R_l, R_r)
+    def messengers(shift):
+        out_ = []
+        for j in range(n):
+            hung = ~(left[j] | right[j])
+            xl, Fl = list(X[j][hung]), list(F[j][hung] + w_clamp_m)
+            if j >= 1:  # the stitch wire over this span's first support: right clamp at a
+                xl.append(a)
+                Fl.append(stitch[j][4] + shift.get(j, 0.0))
+            if j <= n - 2:  # over its last support: its left clamp at S_j - a
+                xl.append(S[j] - a)
+                Fl.append(stitch[j + 1][3] - shift.get(j + 1, 0.0))
+            c, R_A = string_sag(np.concatenate([X[j], [a, S[j] - a]]), xl, S[j], w_m,
+                                cat.messenger.tension_N, Fl)
+            out_.append((c[:-2], float(c[-2]), float(c[-1]), R_A))
+        return out_
+
+    shift: dict = {}
+    msg = messengers(shift)
+    for _ in range(100 if chord_slope else 0):
+        # the stitch wire's chord slope (h_r - h_l)/(2a) moves T_s * slope of its load
+        # from the left clamp to the right one; the clamps' heights follow the messenger
+        new = {k: st.tension_N * ((E - msg[k][1]) - (E - msg[k - 1][2])) / (2 * a)
+               for k in range(1, n)}
+        done = all(abs(new[k] - shift.get(k, 0.0)) < 1e-9 for k in new)
+        shift = new
+        msg = messengers(shift)
+        if done:
+            break
+    out = []
+    for j in range(n):
+        c, c_a, c_b, R_A = msg[j]
+        length = E - c + D[j]
+        sag = np.full(len(X[j]), np.nan)
+        for sel, k, part, t in ((left[j], j, 1, X[j] + a), (right[j], j + 1, 0,
+                                                              X[j] - (S[j] - a))):
+            if not sel.any():
+                continue
+            h_l, h_r = E - msg[k - 1][2], E - msg[k][1]  # the messenger at the two clamps
+            chord = h_l + (h_r - h_l) * t[sel] / (2 * a)
+            sag[sel] = stitch[k][part]
+            length[sel] = chord - sag[sel] + D[j][sel]
+        nxt = stitch.get(j + 1)
+        if nxt is None:
+            s_sup = R = below = float("nan")
+            R = (R, R)
+        else:
+            s_sup, R = nxt[2], (nxt[3], nxt[4])
+            h_l, h_r = E - c_b, E - msg[j + 1][1]
+            below = float(E - ((h_l + h_r) / 2 - s_sup))
+        out.append(DropperDesign(
+            x_m=X[j], presag_m=D[j], load_N=F[j], messenger_sag_m=c, length_m=length,
+            reaction_A_N=R_A, encumbrance_m=E, presag_design_m=float(line.presag_m[j]),
+            on_stitch=left[j] | right[j], stitch_sag_m=sag, messenger_hung_length_m=E - c
+            + D[j], stitch_clamp_x_m=(a, S[j] - a), messenger_sag_at_clamps_m=(c_a, c_b),
+            stitch_reactions_N=(float(R[0]), float(R[1])), stitch_sag_at_support_m=s_sup,
+            stitch_below_messenger_at_support_m=below))
+    return out
+
+
 def span_designs(cat: CatenaryParams) -> list[DropperDesign]:
     """The design of every span of the line, in order (one per span; identical spans share
     one design, computed once). Without ``catenary.spans``: the nominal design n_spans
-    times."""
+    times. A stitched line given span by span: :func:`stitched_span_designs` (each span
+    designed with its neighbours' stitch wires)."""
     if not cat.spans:
         return [design_droppers(cat)] * cat.n_spans
+    if getattr(cat, "stitch", None) is not None:
+        return stitched_span_designs(cat)
     line = line_of(cat)
     cache: dict[tuple, DropperDesign] = {}
     out = []

@@ -19,7 +19,7 @@ from .dofmap import DofMap
 from .line import check_line, line_of
 from .overlap import check_overlap, extra_wires, layout, section_wires
 from .params import CatenaryParams
-from .stitch import check_stitch, dropper_hangers, stitch_wires
+from .stitch import check_stitch, check_stitch_line, dropper_hangers, stitch_wires
 
 DOF_PER_NODE = 4
 W_M, TH_M, W_C, TH_C = 0, 1, 2, 3
@@ -43,11 +43,13 @@ def check_geometry(cat: CatenaryParams) -> list[str]:
         if p_ov:
             return p_ov
     if getattr(cat, "spans", ()):
-        both = [k for k in ("stitch", "auxiliary") if getattr(cat, k, None) is not None]
-        if both:  # the stitch and compound designs assume identical spans
-            return [f"catenary.spans with catenary.{k}: a line given span by span cannot "
-                    f"have {k} wires yet (give n_spans equal spans of span_m)" for k in both]
-        return check_line(cat)
+        if getattr(cat, "auxiliary", None) is not None:  # the compound design: equal spans
+            return ["catenary.spans with catenary.auxiliary: a line given span by span cannot "
+                    "have auxiliary wires yet (give n_spans equal spans of span_m)"]
+        p = check_line(cat)
+        if getattr(cat, "stitch", None) is not None:
+            p += check_stitch_line(cat)
+        return p
     p: list[str] = []
     x = np.asarray(cat.dropper_x_m, dtype=float)
     if len(x) == 0:
@@ -160,10 +162,13 @@ def _build_span_mesh(cat: CatenaryParams) -> Mesh:
     counts = np.array([len(v) for v in local])
     spans = np.repeat(np.arange(line.n_spans), counts)
     nodes = np.concatenate([s0 + v for s0, v in zip(support[:-1], local)])
+    extra = stitch_wires(cat, support)  # a stitch wire at every inner support, if any
     return Mesh(element_length_m=h, n_elements=int(support[-1]), span_m=cat.span_m,
                 n_spans=line.n_spans, dropper_nodes=nodes, dropper_span=spans,
                 dropper_in_span=np.concatenate([np.arange(c) for c in counts]),
-                support_nodes=support)
+                support_nodes=support,
+                dofmap=DofMap(int(support[-1]) + 1, extra) if extra else None,
+                dropper_wire=dropper_hangers(extra, nodes) if extra else None)
 
 
 def _build_overlap_mesh(cat: CatenaryParams) -> Mesh:

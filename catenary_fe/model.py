@@ -460,6 +460,9 @@ def _line_references(cat: CatenaryParams, mesh: Mesh, dropper_lengths_m
         elif n_d == len(given) * mesh.n_spans and \
                 np.all(np.bincount(mesh.dropper_span) == len(given)):
             lengths = np.tile(given, mesh.n_spans)
+            if cat.stitch is not None:  # each span's design against the inner span's
+                lengths += (np.concatenate([d.length_m for d in span_designs(cat)])
+                            - np.tile(design_droppers(cat).length_m, mesh.n_spans))
         else:
             raise InputError(f"dropper lengths: {len(given)} given, the line has {n_d} "
                              f"droppers in {mesh.n_spans} spans of different layouts")

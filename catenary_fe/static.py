@@ -103,7 +103,14 @@ def corrected_dropper_lengths(cat: CatenaryParams, mode: str | None = None, *,
         raise InputError("catenary.dropper_length_correction: 'iterate' corrects one span's "
                          "lengths against the middle span and is not supported yet on a line "
                          "of different spans (catenary.spans); use 'none' or 'stretch'")
-    if cat.spans and not cat.uniform:  # every span its own design, every dropper's length
+    if cat.spans and cat.stitch is not None and mode == "iterate":
+        raise InputError("catenary.dropper_length_correction: 'iterate' corrects one span's "
+                         "lengths against the middle span and is not supported yet on a "
+                         "stitched line given span by span (catenary.spans with "
+                         "catenary.stitch); use 'none' or 'stretch'")
+    if cat.spans and (not cat.uniform or cat.stitch is not None):
+        # every span its own design (a stitched span with its neighbours' stitch wires),
+        # every dropper's length
         designs = span_designs(cat)
         kd = cat.dropper_stiffness_N_m
         return (np.concatenate([d.length_m - (d.load_N / kd if mode == "stretch" else 0.0)

@@ -291,3 +291,120 @@ def test_compound_inputs_refused_with_their_keys(tmp_path):
         apply_overrides(sc, {"catenary.stitch": {"length_m": 9.0, "tension_N": 2800.0,
                                                  "mass_per_length_kg_m": 0.31,
                                                  "bending_stiffness_N_m2": 0.01}})
+
+
+# ------------------------------------------------------- stitch wires on a line span by span
+SHORT_X = (2.5, 7.0, 13.0, 19.0, 25.0, 31.0, 37.0, 43.0, 47.5)
+
+
+def _uneven(**kw) -> CatenaryParams:
+    """_line()'s wires in 5 spans: 65, 65, a 50 m span with its own droppers, 65, 65 m."""
+    from catenary_fe.params import SpanRange
+
+    spans = (SpanRange(count=2), SpanRange(length_m=50.0, dropper_x_m=SHORT_X, **kw),
+             SpanRange(count=2))
+    return _line(n_spans=5, spans=spans)
+
+
+@pytest.mark.parametrize("mode", ["none", "stretch"])
+def test_equal_spans_as_a_list_are_the_stitched_line(mode):
+    """[[catenary.spans]] describing the stitched line's 4 equal spans: the same model
+    (matrices, every dropper's length and wire) and static state, to round-off."""
+    from catenary_fe.params import SpanRange
+    from catenary_fe.static import static_catenary
+
+    flat = replace(_line(), dropper_length_correction=mode)
+    lst = replace(flat, spans=(SpanRange(count=4),))
+    ma, sa, _ = static_catenary(flat)
+    mb, sb, _ = static_catenary(lst)
+    assert mb.mesh.has_extra_wires and len(mb.mesh.dofmap.extra) == 3
+    assert np.array_equal(ma.dropper_m_dof, mb.dropper_m_dof)
+    assert ma.half_bandwidth == mb.half_bandwidth == 7
+    np.testing.assert_allclose(mb.dropper_length_m, ma.dropper_length_m, rtol=0, atol=1e-12)
+    assert abs(ma.K - mb.K).max() < 1e-9 * abs(ma.K).max()
+    assert abs(ma.M - mb.M).max() < 1e-12 * abs(ma.M).max()
+    np.testing.assert_allclose(sb.u, sa.u, rtol=0, atol=1e-12)
+    assert np.max(np.abs(sa.u)) > 0.1  # the comparison is not of zeros
+
+
+def test_stitch_wires_on_uneven_spans_by_hand():
+    """The stitch wire over the support between the second 65 m span and the 50 m span
+    carries the 65 m span's droppers at 58 and 62.5 m (t = 2, 6.5 m along it) and the 50 m
+    span's at 2.5 and 7 m (t = 11.5, 16 m): its left clamp reaction is that of a string of
+    18 m, w_s a + sum P (18 - t)/18. Each span's droppers within 9 m of an inner support
+    hang from a stitch wire (none at the line's two ends)."""
+    from catenary_fe.design import span_designs
+
+    cat = _uneven()
+    ds = span_designs(cat)
+    g = cat.gravity_m_s2
+    w_s = cat.stitch.mass_per_length_kg_m * g
+    P = np.array([ds[1].load_N[-2], ds[1].load_N[-1], ds[2].load_N[0], ds[2].load_N[1]])
+    P = P + cat.dropper_clamp_mass_messenger_kg * g
+    t = np.array([2.0, 6.5, 11.5, 16.0])
+    R_l = w_s * 9.0 + float(np.sum(P * (18.0 - t) / 18.0))
+    assert ds[1].stitch_reactions_N[0] == pytest.approx(R_l, rel=1e-12)
+    assert ds[1].stitch_reactions_N[1] == pytest.approx(w_s * 18 + P.sum() - R_l, rel=1e-12)
+    assert list(ds[2].on_stitch) == [True, True] + [False] * 5 + [True, True]
+    assert list(ds[0].on_stitch) == [False] * 8 + [True, True]  # the anchor side: messenger
+    assert list(ds[4].on_stitch) == [True, True] + [False] * 8
+    # the 50 m span's own loads: its contact wire from its length (not the 65 m design)
+    assert np.sum(ds[2].load_N) < 0.85 * np.sum(ds[1].load_N)
+    mesh = build_model(cat).mesh
+    assert len(mesh.dofmap.extra) == 4
+    assert int(np.sum(mesh.dropper_wire >= 0)) == sum(int(d.on_stitch.sum()) for d in ds)
+
+
+def test_stitch_wires_on_uneven_spans_keep_the_contact_wire_level():
+    """The FE with each span's design lengths keeps the level contact wire at every dropper
+    within the droppers' stretch max F/k_d (1.6 mm), as on equal spans (the test above on
+    _line()), once the design takes the stitch wires' chord slope (chord_slope=True): the
+    clamps of the stitch wires beside the 50 m span differ in height by centimetres, and
+    the level-string reactions of the default rule leave 3 mm there."""
+    from catenary_fe.design import span_designs, stitched_span_designs
+
+    cat = _uneven()
+    bound = max(np.max(d.load_N) for d in span_designs(cat)) / cat.dropper_stiffness_N_m
+    z = {}
+    for slope in (False, True):
+        lengths = np.concatenate([d.length_m for d in stitched_span_designs(cat, slope)])
+        model = build_model(cat, lengths)
+        st = solve_static(model)
+        assert np.all(st.active)
+        z[slope] = st.u[model.mesh.dof(model.mesh.dropper_nodes, W_C)]
+    assert np.max(np.abs(z[True])) < bound
+    assert np.max(np.abs(z[False])) > bound  # the term matters on this line
+
+
+def test_stitch_on_a_span_list_refuses_what_it_does_not_model():
+    from catenary_fe.mesh import check_geometry
+
+    assert check_geometry(_uneven()) == []
+    p = check_geometry(_uneven(contact_height_m=-0.01))  # within the gradient limits
+    assert p == [m for m in p if "catenary.spans[2].contact_height_m: span 3 "
+                 "(catenary.spans[2])" in m and "level" in m] and len(p) == 1
+    p = check_geometry(_uneven(encumbrance_m=1.5))
+    assert p and p[0].startswith("catenary.spans[2].encumbrance_m")
+    p = check_geometry(_line(n_spans=5, stitch=True, spans=_uneven().spans[:1] + (
+        replace(_uneven().spans[1], length_m=16.0, dropper_x_m=(4.0, 12.0)),)))
+    assert any("catenary.spans[2].length_m: span 3" in m and "longer than" in m for m in p)
+    p = check_geometry(replace(_uneven(), spans=_uneven().spans[:1] + (
+        replace(_uneven().spans[1], dropper_x_m=(2.5, 9.0, 25.0, 47.5)),)
+        + _uneven().spans[2:]))
+    assert any(m.startswith("catenary.spans[2].dropper_x_m: span 3") and "clamp" in m
+               for m in p)
+
+
+def test_cli_droppers_on_a_stitched_span_list(capsys):
+    from orchestrator.cli import main
+
+    assert main(["droppers", "scenarios/stitched.toml", "--json", "--set",
+                 "catenary.n_spans=5", "--set", "simulation.eval_first_span=2", "--set",
+                 "simulation.eval_last_span=4", "--set",
+                 "catenary.spans=[{count=2},{length_m=50.0,dropper_x_m=[2.5,7.0,13.0,19.0,"
+                 "25.0,31.0,37.0,43.0,47.5]},{count=2}]"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    sp = r["spans"]
+    assert [s["length_m"] for s in sp] == [65.0, 65.0, 50.0, 65.0, 65.0]
+    assert sp[2]["stitch"]["hung_from_stitch"] == [True, True] + [False] * 5 + [True, True]
+    assert sp[4]["stitch"]["clamp_reactions_N"] == [None, None]  # no stitch wire at the end

@@ -55,9 +55,10 @@ def _droppers_of(d, cat) -> dict:
             "stitch_sag_m": [None if v != v else float(v) for v in d.stitch_sag_m],
             "clamp_x_m": list(d.stitch_clamp_x_m),
             "messenger_sag_at_clamps_m": list(d.messenger_sag_at_clamps_m),
-            "clamp_reactions_N": list(d.stitch_reactions_N),
-            "sag_at_support_m": d.stitch_sag_at_support_m,
-            "below_messenger_at_support_m": d.stitch_below_messenger_at_support_m}}),
+            # the stitch wire over the span's last support (none after a line's last span)
+            "clamp_reactions_N": [_finite(v) for v in d.stitch_reactions_N],
+            "sag_at_support_m": _finite(d.stitch_sag_at_support_m),
+            "below_messenger_at_support_m": _finite(d.stitch_below_messenger_at_support_m)}}),
         **({} if d.hanger_x_m is None else {"auxiliary": {
             "height_m": cat.auxiliary.height_m,
             "sag_at_droppers_m": d.auxiliary_sag_m.tolist(),
@@ -68,6 +69,10 @@ def _droppers_of(d, cat) -> dict:
                                                    d.hanger_load_N,
                                                    d.messenger_sag_at_hangers_m)]}}),
     }
+
+
+def _finite(v):
+    return None if v is None or v != v else float(v)
 
 
 def table_droppers(r: dict) -> str:
@@ -103,11 +108,17 @@ def table_droppers(r: dict) -> str:
               f"stitch wire sags {st['sag_at_support_m'] * 1e3:.1f} mm below its chord, "
               f"{st['below_messenger_at_support_m'] * 1e3:.1f} mm below the messenger")
     if r.get("spans"):  # a line given span by span: each span's lengths
-        rows = [[sp["span"], sp["from_m"], sp["length_m"], sp["encumbrance_m"],
-                 " ".join(f"{d['length_m']:.4f}" for d in sp["droppers"])] for sp in r["spans"]]
-        s += ("\n\nper span (catenary.spans; encumbrance at its first support):\n"
-                + format_table(["span", "from m", "length m", "encumbrance m",
-                                "dropper lengths m"], rows))
+        def lengths(sp):
+            on = sp.get("stitch", {}).get("hung_from_stitch", [False] * len(sp["droppers"]))
+            return " ".join(f"{d['length_m']:.4f}{'s' if o else ''}"
+                            for d, o in zip(sp["droppers"], on))
+
+        rows = [[sp["span"], sp["from_m"], sp["length_m"], sp["encumbrance_m"], lengths(sp)]
+                for sp in r["spans"]]
+        s += ("\n\nper span (catenary.spans; encumbrance at its first support"
+              + ("; s: hung from a stitch wire" if st is not None else "") + "):\n"
+              + format_table(["span", "from m", "length m", "encumbrance m",
+                              "dropper lengths m"], rows))
     return s
 
 
