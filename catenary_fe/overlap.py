@@ -39,6 +39,10 @@ from .dofmap import DofMap, ExtraWire
 from .params import CatenaryParams
 
 DEFAULT_RISE_M = 0.5  # the out-of-running wire at its anchor-side support (docs/overlap.md)
+# the hard-spot check's default: a wire may be met up to this design height above the
+# running height, the UIC 799 OR uplift limit at a support (orchestrator.results.stats,
+# UIC799_UPLIFT_MAX_MM; docs/overlap.md says why)
+DEFAULT_PICKUP_HEIGHT_M = 0.12
 SECTIONS = ("A", "B")
 
 
@@ -175,3 +179,68 @@ def contact_rise(cat: CatenaryParams, lay: OverlapLayout, wire: Wire, x_m) -> np
     r = ra if wire.section == 0 else rb
     xs = (lay.first_support + np.arange(len(r))) * cat.span_m
     return np.interp(np.asarray(x_m, dtype=float), xs, r)
+
+
+def pickup_height(cat: CatenaryParams) -> tuple[float, str]:
+    """The hard-spot check's height (m) and where it comes from."""
+    h = getattr(cat.overlap, "pickup_height_m", None)
+    if h is None:
+        return DEFAULT_PICKUP_HEIGHT_M, "default: UIC 799 OR uplift limit at a support"
+    return float(h), "catenary.overlap.pickup_height_m"
+
+
+def pickup_zones(cat: CatenaryParams, height_m: float) -> tuple[float, float]:
+    """Where the overlap's design lets the pantograph meet each contact wire: section A's
+    up to the last position where its design height is at most ``height_m`` above the
+    running height (A rises, so beyond it A is higher), section B's from the first such
+    position (B comes down). Both straight between the overlap's supports
+    (:func:`support_rise`). Returns (A's last, B's first), m along the line."""
+    ra, rb = support_rise(cat)
+    s0 = (cat.overlap.first_span - 1) * cat.span_m
+    xs = s0 + np.arange(len(ra)) * cat.span_m
+
+    def last_within(r):  # r non-decreasing from 0: the last x with r(x) <= height_m
+        k = int(np.searchsorted(r, height_m, side="right"))
+        if k >= len(r):
+            return float(xs[-1])
+        return float(xs[k - 1] + (height_m - r[k - 1]) / (r[k] - r[k - 1]) * cat.span_m)
+
+    a_last = last_within(ra)
+    b_first = float(xs[0] + xs[-1] - last_within(rb[::-1]))  # B is A's mirror
+    return a_last, b_first
+
+
+def pickup_check(cat: CatenaryParams, x_m, force_A_N, force_B_N,
+                 height_m: float | None = None) -> dict:
+    """The hard-spot check of a run through the overlap: section B's contact wire met no
+    earlier than its zone begins, section A's no later than its zone ends
+    (:func:`pickup_zones`), from the positions ``x_m`` and each wire's contact force (a
+    sample with force > 0 is a contact). Each wire's entry gives where it was met first
+    (B) or last (A), its design height above the running height there, how far beyond its
+    zone edge that is (0 within it) and whether it passed."""
+    source = "argument"
+    if height_m is None:
+        height_m, source = pickup_height(cat)
+    a_last, b_first = pickup_zones(cat, height_m)
+    lay = layout(cat)
+    x = np.asarray(x_m, dtype=float)
+    wires = []
+    for k, (name, F) in enumerate((("A", force_A_N), ("B", force_B_N))):
+        on = np.flatnonzero(np.nan_to_num(np.asarray(F, dtype=float)) > 0)
+        edge = a_last if k == 0 else b_first
+        if not len(on):
+            wires.append({"wire": name, "zone_edge_m": edge, "met_m": None,
+                          "design_height_m": None, "beyond_m": 0.0, "passed": True})
+            continue
+        met = float(x[on[-1]]) if k == 0 else float(x[on[0]])
+        beyond = max(0.0, met - edge) if k == 0 else max(0.0, edge - met)
+        w = Wire(name, k, 0, 0, np.zeros(0))
+        wires.append({"wire": name, "zone_edge_m": edge, "met_m": met,
+                      "design_height_m": float(contact_rise(cat, lay, w, met)),
+                      "beyond_m": beyond, "passed": bool(beyond <= 1e-9)})
+    return {"height_m": float(height_m), "height_from": source, "A_last_m": a_last,
+            "B_first_m": b_first,
+            # the design leaves a stretch where neither wire is within the height: the head
+            # cannot pass from A to B without meeting one of them beyond its zone
+            "design_gap_m": max(0.0, b_first - a_last),
+            "wires": wires, "passed": all(w["passed"] for w in wires)}

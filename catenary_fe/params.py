@@ -160,6 +160,16 @@ class OverlapParams:
                                            "support but the last, 0.5 m there (both wires at "
                                            "running height in the inner spans, each rising "
                                            "0.5 m over the outer span to its anchor).")
+    pickup_height_m: float | None = field_spec(None, unit="m", doc="The hard-spot check: a "
+                                               "contact wire may be met only where its design "
+                                               "height above the running height is at most "
+                                               "this (section B's from where it comes down to "
+                                               "it, section A's up to where it rises above "
+                                               "it); a run reports each wire's pass or fail "
+                                               "with where it was met. Not set: 0.12 m, the "
+                                               "UIC 799 OR uplift limit at a support that the "
+                                               "run checks (docs/overlap.md).",
+                                               check="positive")
 
 
 @dataclass(frozen=True)

@@ -98,8 +98,8 @@ class Head:
         self.z += self.v * dt
 
 
-def run_through(paper, h, v_kmh=250.0, x_from=60.0, x_to=290.0):
-    cat = overlap_line(paper, h=h)
+def run_through(paper, h, v_kmh=250.0, x_from=60.0, x_to=290.0, rise=()):
+    cat = overlap_line(paper, h=h, rise=rise)
     m = build_model(cat)
     st = solve_static(m)
     dt = 2.5e-4
@@ -226,6 +226,9 @@ def test_two_sections_runs_in_the_cli(tmp_path, capsys):
     assert abs(r["mean_N"] - 145.0) < 0.03 * 145.0 and r["active_set_failures"] == 0
     parts = [p["part"] for p in r["overlap"]["per_section"]]
     assert parts == ["A", "overlap", "B"]
+    pk = r["overlap"]["pickup"]  # the hard-spot check, at its default height
+    assert pk["passed"] and pk["height_m"] == 0.12 and pk["height_from"].startswith("default")
+    assert [w["wire"] for w in pk["wires"]] == ["A", "B"]
     (run,) = list(out_dir.iterdir())
     with open(run / "timeseries.csv") as fh:
         rows = list(csv.reader(fh))
@@ -272,10 +275,12 @@ def test_a_start_inside_the_overlap_is_refused(paper):
         prepare(sc)
 
 
-def test_static_cli_reports_one_wire_and_elasticity_is_refused(capsys):
+def test_static_cli_reports_one_wire_and_elasticity_pushes_both(capsys):
     """``pcsim static`` on the overlap's middle span (span 19 of two_sections.toml) lists
-    the main contact wire's 8 droppers, not both sections' 16; ``pcsim elasticity``, which
-    would push one wire where the head lifts two, refuses cleanly naming the table."""
+    the main contact wire's 8 droppers, not both sections' 16; ``pcsim elasticity`` there
+    (its default span) has the head on both wires at every position (both at running
+    height), and the mid-span figure is half a single span's: two equal catenaries side by
+    side (the paper's 0.431 mm/N, docs/elasticity.md; within 3 %)."""
     import json
 
     from orchestrator.cli import main
@@ -287,8 +292,72 @@ def test_static_cli_reports_one_wire_and_elasticity_is_refused(capsys):
     r = json.loads(out.out)
     assert r["span_evaluated"] == 19 and len(r["dropper_lengths_m"]) == 8
     assert r["slack_droppers"] == 0
-    code = main(["elasticity", "scenarios/two_sections.toml",
+    code = main(["elasticity", "scenarios/two_sections.toml", "--json", "--step", "1",
                  "--set", "catenary.element_length_m=0.25"])
     out = capsys.readouterr()
-    assert code != 0 and "catenary.overlap: the elasticity" in out.err
-    assert "Traceback" not in out.err
+    assert code == 0, out.err
+    r = json.loads(out.out)
+    (sp,) = r["spans"]
+    assert sp["span"] == 19 and sp["shared_positions"] == sp["positions"] == 51
+    assert sp["x_max_m"] == 925.0
+    assert sp["e_max_mm_N"] == pytest.approx(0.431 / 2, rel=0.03)
+    assert r["force_on_A_N"][25] == pytest.approx(145.0 / 2, rel=1e-6)
+
+
+
+# ------------------------------------------------------------------ the hard-spot check
+def test_pickup_zones_by_hand(paper):
+    """The overlap of spans 3-5 (100-250 m), default rise (0.5 m over each outer span):
+    A may be met up to where it has risen 0.12 m, 200 + 50 * 0.12/0.5 = 212 m; B from
+    150 - 12 = 138 m. With rise_m [0, 0, 0.3, 0.5] A rises 0.3 m over the middle span:
+    A's zone ends at 150 + 50 * 0.12/0.3 = 170 m, B's begins at 180 m, a gap of 10 m."""
+    from catenary_fe.overlap import DEFAULT_PICKUP_HEIGHT_M, pickup_zones
+    from orchestrator.results.stats import UIC799_UPLIFT_MAX_MM
+
+    assert DEFAULT_PICKUP_HEIGHT_M == UIC799_UPLIFT_MAX_MM / 1000  # the default's source
+    assert pickup_zones(overlap_line(paper), 0.12) == pytest.approx((212.0, 138.0))
+    assert pickup_zones(overlap_line(paper, rise=(0.0, 0.0, 0.3, 0.5)), 0.12) == \
+        pytest.approx((170.0, 180.0))
+    assert pickup_zones(overlap_line(paper, rise=(0.0, 0.0, 0.0, 0.05)), 0.12) == \
+        pytest.approx((250.0, 100.0))  # never above 0.12 m: the whole overlap
+
+
+def test_pickup_check_passes_the_design_and_fails_a_tighter_height(paper, through):
+    """The run through the default overlap (250 km/h): B is first met some centimetres up
+    (the head rides above the running height), within the 0.12 m default; A is left within
+    its zone. Declared 0.03 m, below the height where the head met B, the check fails on
+    wire B and says where and how far beyond its zone."""
+    from catenary_fe.overlap import pickup_check
+
+    x, F, FA, FB = through.T
+    cat = overlap_line(paper)
+    ok = pickup_check(cat, x, FA, FB)
+    assert ok["passed"] and ok["height_m"] == 0.12 and ok["design_gap_m"] == 0.0
+    a, b = ok["wires"]
+    assert 0.01 < b["design_height_m"] < 0.12 and b["met_m"] < 150.0  # in the rising span
+    assert b["met_m"] == pytest.approx(150.0 - 50.0 * b["design_height_m"] / 0.5)
+    bad = pickup_check(cat, x, FA, FB, 0.03)
+    assert not bad["passed"]
+    wb = bad["wires"][1]
+    assert wb["wire"] == "B" and not wb["passed"] and wb["met_m"] == b["met_m"]
+    assert wb["zone_edge_m"] == pytest.approx(150.0 - 3.0)
+    assert wb["beyond_m"] == pytest.approx(147.0 - b["met_m"])
+
+
+def test_pickup_check_fails_a_too_steep_rise(paper):
+    """rise_m [0, 0, 0.3, 0.5]: the leaving wire rises 0.3 m already over the middle span,
+    so the two wires cross 0.15 m above the running height and the pantograph is handed
+    over there, beyond both zones of the 0.12 m default (A's ends at 170 m, B's begins at
+    180 m): the check fails, naming the wire met beyond its zone and where."""
+    from catenary_fe.overlap import pickup_check
+
+    run = run_through(paper, 0.25, x_to=260.0, rise=(0.0, 0.0, 0.3, 0.5))
+    x, F, FA, FB = run.T
+    assert np.max(np.abs(FA + FB - F)) < 1e-9 * np.max(F)
+    pk = pickup_check(overlap_line(paper, rise=(0.0, 0.0, 0.3, 0.5)), x, FA, FB)
+    assert not pk["passed"] and pk["design_gap_m"] == pytest.approx(10.0)
+    failed = [w for w in pk["wires"] if not w["passed"]]
+    assert failed and all(w["design_height_m"] > 0.12 and w["beyond_m"] > 0 for w in failed)
+    for w in failed:  # A left after 170 m or B met before 180 m
+        assert (w["wire"] == "A" and w["met_m"] > 170.0) or \
+            (w["wire"] == "B" and w["met_m"] < 180.0)

@@ -280,7 +280,29 @@ def _table_overlap(r: dict) -> list[str]:
             format_table(["part", "x m", "mean N", "std N", "max N", "min N"], rows),
             "\neach section's contact wire (unfiltered):",
             format_table(["wire", "in contact x m", "max N", "into its rising span m"],
-                         wires)]
+                         wires)] + _table_pickup(ov.get("pickup"))
+
+
+def _table_pickup(pk: dict | None) -> list[str]:
+    """The hard-spot check of the overlap (summary ``overlap.pickup``)."""
+    if not pk:
+        return []
+    lines = [f"\nhard-spot check: each wire met only where its design height is within "
+             f"{pk['height_m'] * 1e3:.0f} mm of the running height ({pk['height_from']}): "
+             f"A up to {pk['A_last_m']:.1f} m, B from {pk['B_first_m']:.1f} m"]
+    for w in pk["wires"]:
+        mark = "pass" if w["passed"] else "FAIL"
+        if w["met_m"] is None:
+            lines.append(f"  {mark:4}  wire {w['wire']}: never met")
+            continue
+        which = "left at" if w["wire"] == "A" else "first met at"
+        lines.append(f"  {mark:4}  wire {w['wire']} {which} {w['met_m']:.1f} m, design height "
+                     f"{w['design_height_m'] * 1e3:.0f} mm there"
+                     + (f", {w['beyond_m']:.1f} m beyond its zone" if not w["passed"] else ""))
+    if pk["design_gap_m"] > 0:
+        lines.append(f"  the design leaves {pk['design_gap_m']:.1f} m where neither wire is "
+                     "within the height: the head cannot pass from A to B inside the zones")
+    return lines
 
 
 def _table_checks(criteria: list[dict]) -> list[str]:

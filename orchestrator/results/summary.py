@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from catenary_fe.errors import PcsimError
+from catenary_fe.overlap import pickup_check
 from orchestrator.coupling import RunResult, RunSetup
 from orchestrator.coupling.guards import ENERGY_WARN_SHARE, bounds_for
 from orchestrator.results.stats import (
@@ -161,7 +162,10 @@ def overlap_statistics(setup: RunSetup, r: RunResult, i: int = 0) -> dict[str, A
     last position of a sample with force > 0, unfiltered), its largest force, and
     ``beyond_design_m``: how far that stretch reaches into the outer span where the wire
     rises to its anchor (section A's last span, section B's first; 0 when the pantograph
-    left or met it within the overlap's inner spans), the hard spot the check looks for."""
+    left or met it within the overlap's inner spans); and ``pickup``, the hard-spot check
+    (catenary_fe.overlap.pickup_check): each wire met only where its design height above
+    the running height is within catenary.overlap.pickup_height_m, pass or fail with where
+    and which wire."""
     sc = setup.scenario
     cat = sc.catenary
     ov = cat.overlap
@@ -193,7 +197,10 @@ def overlap_statistics(setup: RunSetup, r: RunResult, i: int = 0) -> dict[str, A
         beyond = max(0.0, b - inner[1]) if k == 0 else max(0.0, inner[0] - a)
         wires.append({"wire": name, "from_m": a, "to_m": b,
                       "max_N": float(np.nanmax(Fw)), "beyond_design_m": beyond})
-    return {"from_m": s0, "to_m": s1, "per_section": per, "wires": wires}
+    forces = [r.col(c if len(r.pantograph_names) == 1 else f"{r.pantograph_names[i]}.{c}")
+              for c in ("contact_force_A_N", "contact_force_B_N")]
+    return {"from_m": s0, "to_m": s1, "per_section": per, "wires": wires,
+            "pickup": pickup_check(cat, x, forces[0], forces[1])}
 
 
 def _reached(x: np.ndarray, setup: RunSetup) -> bool:
