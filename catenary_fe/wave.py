@@ -2,7 +2,9 @@
 
 A short force pulse hits the middle of the contact wire; displacement histories at three
 probes give the arrival time of the pulse at each, and the speed is the probe distance over
-the arrival-time difference, as the paper computes it: (P3 - P1)/(t3 - t1).
+the arrival-time difference, as the paper computes it: (P3 - P1)/(t3 - t1). On a line with
+an overlap the test is run in each tension section's own stretch
+(:func:`wave_speed_sections`).
 
 Arrival is the time of the first peak of the probe's displacement pulse: the first local
 maximum (in the impact's direction) that exceeds half of that probe's largest excursion,
@@ -57,12 +59,17 @@ def wave_speed_test(cat: CatenaryParams, *, dt_s: float = 2e-4, force_N: float =
     default: the droppers stay taut, so messenger and contact wire carry the wave together
     as the UIC formula assumes (an upward 10 kN pulse slackens them; see docs).
     """
-    if getattr(cat, "overlap", None) is not None:
-        raise ModelError("catenary.overlap: the wave propagation test runs on one tension "
-                         "section; give a line without [catenary.overlap]")
     L = cat.length_m
     x0 = L / 2 if impact_x_m is None else impact_x_m
     probes = np.asarray(probes_m, dtype=float)
+    if getattr(cat, "overlap", None) is not None:  # within one section's own stretch
+        inside = [n for n, a, b in own_stretches(cat)
+                  if a < x0 < b and np.all((probes > a) & (probes < b))]
+        if not inside:
+            raise ModelError(f"catenary.overlap: the impact ({x0:g} m) and the probes "
+                             f"{[float(p) for p in probes]} must lie in one section's own "
+                             "spans, clear of the overlap: "
+                             + ", ".join(f"{n} {a:g}-{b:g} m" for n, a, b in own_stretches(cat)))
     if np.any(probes <= x0) or np.any(probes >= L) or np.any(np.diff(probes) <= 0):
         raise ModelError(f"probes {[float(p) for p in probes]} must increase and lie between "
                          f"the impact ({x0:g} m) and the line end ({L:g} m)")
@@ -95,6 +102,33 @@ def wave_speed_test(cat: CatenaryParams, *, dt_s: float = 2e-4, force_N: float =
             "direction": "down" if downward else "up", "dt_s": dt_s,
             "element_length_m": h, "n_dof": model.n_dof,
             "peak_uplift_m": rec.max(axis=0).tolist()}
+
+
+def own_stretches(cat: CatenaryParams) -> list[tuple[str, float, float]]:
+    """On a line with an overlap, each tension section's own stretch (name, from, to in m):
+    section A from the line's start to the overlap, section B from the overlap's end to
+    the line's end. There only the section's own wires are present."""
+    ov = cat.overlap
+    s0 = (ov.first_span - 1) * cat.span_m
+    s1 = s0 + ov.n_spans * cat.span_m
+    return [("A", 0.0, s0), ("B", s1, cat.length_m)]
+
+
+def wave_speed_sections(cat: CatenaryParams, offsets_m: tuple[float, ...] = (25.0, 75.0, 125.0),
+                        **kw) -> list[dict]:
+    """The wave test of each tension section of a line with an overlap, on the whole line's
+    model: the impact at the middle of the section's own stretch (:func:`own_stretches`),
+    the probes ``offsets_m`` after it (default: the paper's probes' distances from its
+    impact, 275-250, 325-250 and 375-250 m). The wave runs on the section's own wires, the
+    overlap and the line's ends far enough away that their reflections arrive after the
+    first peaks (the test refuses probes outside the stretch)."""
+    out = []
+    for name, a, b in own_stretches(cat):
+        x0 = 0.5 * (a + b)
+        r = wave_speed_test(cat, impact_x_m=x0, probes_m=tuple(x0 + o for o in offsets_m),
+                            **kw)
+        out.append({"section": name, "from_m": a, "to_m": b, **r})
+    return out
 
 
 def wire_only(cat: CatenaryParams) -> CatenaryParams:

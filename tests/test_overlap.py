@@ -361,3 +361,30 @@ def test_pickup_check_fails_a_too_steep_rise(paper):
     for w in failed:  # A left after 170 m or B met before 180 m
         assert (w["wire"] == "A" and w["met_m"] > 170.0) or \
             (w["wire"] == "B" and w["met_m"] < 180.0)
+
+
+# ------------------------------------------------------------------ the wave test per section
+def test_wave_speed_per_section_is_the_single_line_s(paper):
+    """`pcsim wave-speed` on a line with an overlap runs once per tension section, the
+    impact in the middle of the section's own spans. 13 spans, the overlap at spans 6-8
+    (250-400 m): A's own stretch is 0-250 m, B's 400-650 m. Each section's first peaks come
+    before any wave reflected at the overlap reaches its probes (125 m to the overlap and
+    back, against 15-75 m to the probes), so they are those of the line without the
+    overlap, struck and probed at the same points."""
+    from catenary_fe.errors import ModelError
+    from catenary_fe.wave import wave_speed_sections, wave_speed_test
+
+    cat = overlap_line(paper, n_spans=13, first=6)
+    kw = dict(dt_s=5e-4, force_N=100.0, pulse_s=0.02)
+    a, b = wave_speed_sections(cat, (15.0, 45.0, 75.0), **kw)
+    assert (a["section"], a["impact_x_m"], b["section"], b["impact_x_m"]) == \
+        ("A", 125.0, "B", 525.0)
+    single = dataclasses.replace(cat, overlap=None)
+    for r in (a, b):
+        x0 = r["impact_x_m"]
+        s = wave_speed_test(single, impact_x_m=x0, probes_m=(x0 + 15, x0 + 45, x0 + 75),
+                            **kw)
+        np.testing.assert_allclose(r["peak_times_s"], s["peak_times_s"], rtol=1e-9)
+        assert r["speed_m_s"] == pytest.approx(s["reference_m_s"], rel=0.05)
+    with pytest.raises(ModelError, match="one section's own spans"):
+        wave_speed_test(cat, impact_x_m=300.0, probes_m=(320.0, 340.0, 360.0), **kw)

@@ -224,7 +224,9 @@ def register_wave(sub) -> None:
                        "peak of the displacement pulse at each probe (first local maximum above "
                        "half the probe's largest excursion, parabola-refined); speed = "
                        "(P3 - P1)/(t3 - t1) as in the paper. Also runs the contact wire alone "
-                       "(no bending, no droppers) against sqrt(T/rho).")
+                       "(no bending, no droppers) against sqrt(T/rho). On a line with an "
+                       "overlap, once per tension section: the impact at the middle of the "
+                       "section's own spans, clear of the overlap (docs/overlap.md).")
     add_scenario_args(p)
     p.add_argument("--time-step", type=float, default=2e-4, metavar="S",
                    help="time step (s), default 2e-4 (resolves the 10 ms pulse)")
@@ -234,29 +236,48 @@ def register_wave(sub) -> None:
                    help="half-sine pulse length (s), default 0.01")
     p.add_argument("--up", action="store_true",
                    help="strike upward (slackens droppers) instead of downward")
-    p.add_argument("--probes", type=float, nargs="+", default=[275.0, 325.0, 375.0],
-                   metavar="X", help="probe positions (m), default 275 325 375")
+    p.add_argument("--probes", type=float, nargs="+", default=None, metavar="X",
+                   help="probe positions (m), default 275 325 375; on a line with an "
+                   "overlap the distances of the probes after each section's impact, "
+                   "default 25 75 125")
     p.add_argument("--no-wire-check", action="store_true",
                    help="skip the bending-free contact-wire check")
     p.set_defaults(func=cmd_wave, table=table_wave)
 
 
 def cmd_wave(args) -> dict:
-    import math
-
     from catenary_fe.errors import InputError, ModelError
-    from catenary_fe.wave import wave_speed_test, wire_only
+    from catenary_fe.wave import wave_speed_sections, wave_speed_test, wire_only
 
     sc = scenario_from_args(args)
     cat = sc.catenary
     if args.time_step <= 0 or args.pulse <= 0 or args.force <= 0:
         raise InputError("--time-step, --pulse and --force must be > 0")
     kw = dict(dt_s=args.time_step, force_N=args.force, pulse_s=args.pulse,
-              downward=not args.up, probes_m=tuple(args.probes))
+              downward=not args.up)
+    if cat.overlap is not None:  # each tension section in its own stretch
+        offsets = (25.0, 75.0, 125.0) if args.probes is None else tuple(args.probes)
+        try:
+            rs = wave_speed_sections(cat, offsets, **kw)
+            ws = (None if args.no_wire_check
+                  else wave_speed_sections(wire_only(cat), offsets, **kw))
+        except ModelError as exc:
+            raise InputError(f"wave-speed: {exc}") from None
+        return {"sections": [{"section": r["section"], "from_m": r["from_m"],
+                              "to_m": r["to_m"], **_wave_out(r, cat, w)}
+                             for r, w in zip(rs, ws or [None] * len(rs))]}
+    kw["probes_m"] = tuple([275.0, 325.0, 375.0] if args.probes is None else args.probes)
     try:
         r = wave_speed_test(cat, **kw)
+        w = None if args.no_wire_check else wave_speed_test(wire_only(cat), **kw)
     except ModelError as exc:
         raise InputError(f"wave-speed: {exc}") from None
+    return _wave_out(r, cat, w)
+
+
+def _wave_out(r: dict, cat, w: dict | None) -> dict:
+    import math
+
     uic = r["reference_m_s"] * 3.6
     fe = r["speed_m_s"] * 3.6
     out = {"uic_kmh": uic, "fe_kmh": fe, "error_pct": 100 * (fe - uic) / uic,
@@ -266,8 +287,7 @@ def cmd_wave(args) -> dict:
                         "speed (P3-P1)/(t3-t1)",
            **{k: r[k] for k in ("impact_x_m", "force_N", "pulse_s", "direction", "dt_s",
                                 "element_length_m", "n_dof")}}
-    if not args.no_wire_check:
-        w = wave_speed_test(wire_only(cat), **kw)
+    if w is not None:
         c = cat.contact_wire
         theory = math.sqrt(c.tension_N / c.mass_per_length_kg_m) * 3.6
         out["wire_only"] = {"fe_kmh": w["speed_m_s"] * 3.6, "theory_kmh": theory,
@@ -276,6 +296,9 @@ def cmd_wave(args) -> dict:
 
 
 def table_wave(r: dict) -> str:
+    if "sections" in r:  # a line with an overlap: each tension section
+        return "\n\n".join(f"section {s['section']} ({s['from_m']:g}-{s['to_m']:g} m, its "
+                             f"own spans):\n{table_wave(s)}" for s in r["sections"])
     rows = [[x, t] for x, t in zip(r["probe_x_m"], r["peak_times_s"])]
     t = format_table(["probe m", "peak time s"], rows)
     s = (f"{t}\nFE wave speed {r['fe_kmh']:.1f} km/h (P3-P1), UIC 799 {r['uic_kmh']:.1f} km/h, "
