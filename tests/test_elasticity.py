@@ -261,3 +261,32 @@ def test_overlap_elasticity_table_and_far_from_it():
     e1 = span_summary(r1, 0, cat.span_m)
     assert s1["e_max_mm_N"] == pytest.approx(e1["e_max_mm_N"], rel=0.01)
     assert s1["non_uniformity"] == pytest.approx(e1["non_uniformity"], rel=0.01)
+
+
+def test_overlap_head_on_two_wires_with_slackened_droppers():
+    """1500 N at two points of the overlap's middle span slackens droppers under both
+    wires: the share is then found by regula falsi on tension-only static solves. Check the
+    answer by one more static solve with that share: both wires at the head's height (to
+    1e-9 m), the head's rise the reported elasticity times F, and the share inside (0, F)."""
+    cat = _overlap_line()
+    model, st, _ = static_catenary(cat)
+    per = int(round(cat.span_m / cat.element_length_m))
+    (loA, _, wA, rA), (loB, _, wB, rB) = model.contact_wires
+    F = 1500.0
+    nodes = np.array([3 * per + per // 2, 3 * per + 37])  # 175 m, 159.25 m
+    r = elasticity(model, nodes, F, st)
+    assert r.nonlinear.all() and np.all(r.wires_touched == 2) and np.all(r.slack_droppers > 0)
+    for i, node in enumerate(nodes):
+        dA, dB = int(wA[node - loA]), int(wB[node - loB])
+        fA = r.force_A_N[i]
+        assert 0 < fA < F
+        f = np.zeros(model.n_dof)
+        f[dA], f[dB] = fA, F - fA
+        sol = solve_static(model, f_ext=f, initial_active=st.active)
+        zA = rA[node - loA] + sol.u[dA]
+        zB = rB[node - loB] + sol.u[dB]
+        assert abs(zA - zB) < 1e-9
+        z0 = min(rA[node - loA] + st.u[dA], rB[node - loB] + st.u[dB])
+        assert r.elasticity_m_N[i] * F == pytest.approx(zA - z0, rel=1e-6)
+    r1 = elasticity(model, nodes, 1.0, st)  # all droppers taut
+    assert np.all(r.elasticity_m_N > r1.elasticity_m_N)  # slack droppers soften the line
