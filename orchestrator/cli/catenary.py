@@ -55,9 +55,10 @@ def _droppers_of(d, cat) -> dict:
             "stitch_sag_m": [None if v != v else float(v) for v in d.stitch_sag_m],
             "clamp_x_m": list(d.stitch_clamp_x_m),
             "messenger_sag_at_clamps_m": list(d.messenger_sag_at_clamps_m),
-            "clamp_reactions_N": list(d.stitch_reactions_N),
-            "sag_at_support_m": d.stitch_sag_at_support_m,
-            "below_messenger_at_support_m": d.stitch_below_messenger_at_support_m}}),
+            # the stitch wire over the span's last support (none after a line's last span)
+            "clamp_reactions_N": [_finite(v) for v in d.stitch_reactions_N],
+            "sag_at_support_m": _finite(d.stitch_sag_at_support_m),
+            "below_messenger_at_support_m": _finite(d.stitch_below_messenger_at_support_m)}}),
         **({} if d.hanger_x_m is None else {"auxiliary": {
             "height_m": cat.auxiliary.height_m,
             "sag_at_droppers_m": d.auxiliary_sag_m.tolist(),
@@ -68,6 +69,10 @@ def _droppers_of(d, cat) -> dict:
                                                    d.hanger_load_N,
                                                    d.messenger_sag_at_hangers_m)]}}),
     }
+
+
+def _finite(v):
+    return None if v is None or v != v else float(v)
 
 
 def table_droppers(r: dict) -> str:
@@ -103,11 +108,17 @@ def table_droppers(r: dict) -> str:
               f"stitch wire sags {st['sag_at_support_m'] * 1e3:.1f} mm below its chord, "
               f"{st['below_messenger_at_support_m'] * 1e3:.1f} mm below the messenger")
     if r.get("spans"):  # a line given span by span: each span's lengths
-        rows = [[sp["span"], sp["from_m"], sp["length_m"], sp["encumbrance_m"],
-                 " ".join(f"{d['length_m']:.4f}" for d in sp["droppers"])] for sp in r["spans"]]
-        s += ("\n\nper span (catenary.spans; encumbrance at its first support):\n"
-                + format_table(["span", "from m", "length m", "encumbrance m",
-                                "dropper lengths m"], rows))
+        def lengths(sp):
+            on = sp.get("stitch", {}).get("hung_from_stitch", [False] * len(sp["droppers"]))
+            return " ".join(f"{d['length_m']:.4f}{'s' if o else ''}"
+                            for d, o in zip(sp["droppers"], on))
+
+        rows = [[sp["span"], sp["from_m"], sp["length_m"], sp["encumbrance_m"], lengths(sp)]
+                for sp in r["spans"]]
+        s += ("\n\nper span (catenary.spans; encumbrance at its first support"
+              + ("; s: hung from a stitch wire" if st is not None else "") + "):\n"
+              + format_table(["span", "from m", "length m", "encumbrance m",
+                              "dropper lengths m"], rows))
     return s
 
 
@@ -213,7 +224,9 @@ def register_wave(sub) -> None:
                        "peak of the displacement pulse at each probe (first local maximum above "
                        "half the probe's largest excursion, parabola-refined); speed = "
                        "(P3 - P1)/(t3 - t1) as in the paper. Also runs the contact wire alone "
-                       "(no bending, no droppers) against sqrt(T/rho).")
+                       "(no bending, no droppers) against sqrt(T/rho). On a line with an "
+                       "overlap, once per tension section: the impact at the middle of the "
+                       "section's own spans, clear of the overlap (docs/overlap.md).")
     add_scenario_args(p)
     p.add_argument("--time-step", type=float, default=2e-4, metavar="S",
                    help="time step (s), default 2e-4 (resolves the 10 ms pulse)")
@@ -223,29 +236,48 @@ def register_wave(sub) -> None:
                    help="half-sine pulse length (s), default 0.01")
     p.add_argument("--up", action="store_true",
                    help="strike upward (slackens droppers) instead of downward")
-    p.add_argument("--probes", type=float, nargs="+", default=[275.0, 325.0, 375.0],
-                   metavar="X", help="probe positions (m), default 275 325 375")
+    p.add_argument("--probes", type=float, nargs="+", default=None, metavar="X",
+                   help="probe positions (m), default 275 325 375; on a line with an "
+                   "overlap the distances of the probes after each section's impact, "
+                   "default 25 75 125")
     p.add_argument("--no-wire-check", action="store_true",
                    help="skip the bending-free contact-wire check")
     p.set_defaults(func=cmd_wave, table=table_wave)
 
 
 def cmd_wave(args) -> dict:
-    import math
-
     from catenary_fe.errors import InputError, ModelError
-    from catenary_fe.wave import wave_speed_test, wire_only
+    from catenary_fe.wave import wave_speed_sections, wave_speed_test, wire_only
 
     sc = scenario_from_args(args)
     cat = sc.catenary
     if args.time_step <= 0 or args.pulse <= 0 or args.force <= 0:
         raise InputError("--time-step, --pulse and --force must be > 0")
     kw = dict(dt_s=args.time_step, force_N=args.force, pulse_s=args.pulse,
-              downward=not args.up, probes_m=tuple(args.probes))
+              downward=not args.up)
+    if cat.overlap is not None:  # each tension section in its own stretch
+        offsets = (25.0, 75.0, 125.0) if args.probes is None else tuple(args.probes)
+        try:
+            rs = wave_speed_sections(cat, offsets, **kw)
+            ws = (None if args.no_wire_check
+                  else wave_speed_sections(wire_only(cat), offsets, **kw))
+        except ModelError as exc:
+            raise InputError(f"wave-speed: {exc}") from None
+        return {"sections": [{"section": r["section"], "from_m": r["from_m"],
+                              "to_m": r["to_m"], **_wave_out(r, cat, w)}
+                             for r, w in zip(rs, ws or [None] * len(rs))]}
+    kw["probes_m"] = tuple([275.0, 325.0, 375.0] if args.probes is None else args.probes)
     try:
         r = wave_speed_test(cat, **kw)
+        w = None if args.no_wire_check else wave_speed_test(wire_only(cat), **kw)
     except ModelError as exc:
         raise InputError(f"wave-speed: {exc}") from None
+    return _wave_out(r, cat, w)
+
+
+def _wave_out(r: dict, cat, w: dict | None) -> dict:
+    import math
+
     uic = r["reference_m_s"] * 3.6
     fe = r["speed_m_s"] * 3.6
     out = {"uic_kmh": uic, "fe_kmh": fe, "error_pct": 100 * (fe - uic) / uic,
@@ -255,8 +287,7 @@ def cmd_wave(args) -> dict:
                         "speed (P3-P1)/(t3-t1)",
            **{k: r[k] for k in ("impact_x_m", "force_N", "pulse_s", "direction", "dt_s",
                                 "element_length_m", "n_dof")}}
-    if not args.no_wire_check:
-        w = wave_speed_test(wire_only(cat), **kw)
+    if w is not None:
         c = cat.contact_wire
         theory = math.sqrt(c.tension_N / c.mass_per_length_kg_m) * 3.6
         out["wire_only"] = {"fe_kmh": w["speed_m_s"] * 3.6, "theory_kmh": theory,
@@ -265,6 +296,9 @@ def cmd_wave(args) -> dict:
 
 
 def table_wave(r: dict) -> str:
+    if "sections" in r:  # a line with an overlap: each tension section
+        return "\n\n".join(f"section {s['section']} ({s['from_m']:g}-{s['to_m']:g} m, its "
+                             f"own spans):\n{table_wave(s)}" for s in r["sections"])
     rows = [[x, t] for x, t in zip(r["probe_x_m"], r["peak_times_s"])]
     t = format_table(["probe m", "peak time s"], rows)
     s = (f"{t}\nFE wave speed {r['fe_kmh']:.1f} km/h (P3-P1), UIC 799 {r['uic_kmh']:.1f} km/h, "
@@ -292,7 +326,11 @@ def register_elasticity(sub) -> None:
                        "the elasticity depends on F: a force above the loads of the droppers "
                        "near it slackens them. F defaults to the scenario's pantograph static "
                        "force (pantograph.static_force_N), the force the line carries in "
-                       "service. See docs/elasticity.md.")
+                       "service. On a line with an overlap the head pushes on every contact "
+                       "wire it reaches there, as in the run (one-sided contacts, the force "
+                       "shared so that the touched wires stand at the head's height), and the "
+                       "elasticity is the head's rise per unit force (docs/overlap.md). See "
+                       "docs/elasticity.md.")
     add_scenario_args(p)
     p.add_argument("--span", type=int, nargs="+", default=None, metavar="N",
                    help="span(s) to evaluate, 1-based (default: the middle span, as "
@@ -309,6 +347,8 @@ def register_elasticity(sub) -> None:
 
 def cmd_elasticity(args) -> dict:
     from pathlib import Path
+
+    import numpy as np
 
     from catenary_fe.elasticity import elasticity, positions_in_spans, span_summary
     from catenary_fe.errors import InputError
@@ -329,13 +369,18 @@ def cmd_elasticity(args) -> dict:
            "positions": len(nodes), "nonlinear_positions": int(r.nonlinear.sum()),
            "time_s": r.time_s, "x_m": r.x_m.tolist(),
            "elasticity_mm_N": (r.elasticity_m_N * 1e3).tolist()}
+    if r.force_A_N is not None:  # a line with an overlap: how the head's force is shared
+        out["force_on_A_N"] = r.force_A_N.tolist()
+        out["shared_positions"] = int(np.sum(r.wires_touched == 2))
     if args.plot is not None:
         from orchestrator.results.plots import plot_elasticity
 
         try:
             out["plot"] = str(plot_elasticity(args.plot, r.x_m, r.elasticity_m_N * 1e3,
                                               supports, force,
-                                              title=f"Static elasticity, {sc.name}"))
+                                              title=f"Static elasticity, {sc.name}",
+                                              share_A=(None if r.force_A_N is None
+                                                       else r.force_A_N / force)))
         except OSError as exc:
             raise InputError(f"--plot: cannot write {Path(args.plot)} ({exc.strerror})"
                              ) from None
@@ -345,12 +390,21 @@ def cmd_elasticity(args) -> dict:
 def table_elasticity(r: dict) -> str:
     rows = [[s["span"], s["e_max_mm_N"], s["x_max_m"], s["e_min_mm_N"], s["x_min_m"],
              s["non_uniformity"], s["nonlinear_positions"]] for s in r["spans"]]
-    t = format_table(["span", "e_max mm/N", "at x m", "e_min mm/N", "at x m",
-                      "non-uniformity", "slackened at"], rows)
+    head = ["span", "e_max mm/N", "at x m", "e_min mm/N", "at x m", "non-uniformity",
+            "slackened at"]
+    if "shared_positions" in r:  # a line with an overlap
+        head.append("both wires at")
+        for row, s in zip(rows, r["spans"]):
+            row.append(s["shared_positions"])
+    t = format_table(head, rows)
     s = (f"{t}\nupward force {r['force_N']:g} N ({r['force_from']}); {r['positions']} "
          f"positions every {r['step_m']:g} m, {r['nonlinear_positions']} with droppers "
          f"slackened (tension-only statics re-solved); {r['n_dof']} DOF, "
          f"{r['time_s']:.2f} s")
+    if "shared_positions" in r:
+        s += (f"\noverlap: the head pushes on every contact wire it reaches (one-sided "
+              f"contacts, as in the run); at {r['shared_positions']} positions it touches "
+              "both, and the elasticity is the head's rise per unit force")
     if "plot" in r:
         s += f"\nplot: {r['plot']}"
     return s
