@@ -229,6 +229,8 @@ def test_two_sections_runs_in_the_cli(tmp_path, capsys):
     pk = r["overlap"]["pickup"]  # the hard-spot check, at its default height
     assert pk["passed"] and pk["height_m"] == 0.12 and pk["height_from"].startswith("default")
     assert [w["wire"] for w in pk["wires"]] == ["A", "B"]
+    (crit,) = [c for c in r["criteria"] if c["name"].startswith("overlap:")]  # counted
+    assert crit["passed"] and crit["value"] == 0.0
     (run,) = list(out_dir.iterdir())
     with open(run / "timeseries.csv") as fh:
         rows = list(csv.reader(fh))
@@ -361,6 +363,13 @@ def test_pickup_check_fails_a_too_steep_rise(paper):
     for w in failed:  # A left after 170 m or B met before 180 m
         assert (w["wire"] == "A" and w["met_m"] > 170.0) or \
             (w["wire"] == "B" and w["met_m"] < 180.0)
+    # as a run's criterion: failed, its value the largest distance beyond a zone edge, and
+    # the run fails with it although every force criterion passes
+    from orchestrator.results.stats import criteria_passed, pickup_criterion
+
+    c = pickup_criterion(pk)
+    assert not c["passed"] and c["value"] == max(w["beyond_m"] for w in failed) > 0
+    assert not criteria_passed([{"passed": True}, c])
 
 
 # ------------------------------------------------------------------ the wave test per section

@@ -38,6 +38,7 @@ __all__ = [
     "criteria_passed",
     "uplift_criterion",
     "lateral_criterion",
+    "pickup_criterion",
     "worst_of",
     "WORST",
     "result_warnings",
@@ -391,6 +392,19 @@ def uplift_criterion(uplift_max_mm: float) -> dict:
     return _record("uplift at the registration arm", "UIC 799 OR", uplift_max_mm,
                    UIC799_UPLIFT_MAX_MM, "mm", bool(uplift_max_mm < UIC799_UPLIFT_MAX_MM),
                    "largest uplift of the supports in the window < 120 mm")
+
+
+def pickup_criterion(pickup: dict) -> dict:
+    """The overlap's hard-spot check as a criterion: each contact wire met only inside its
+    design zone (catenary_fe.overlap.pickup_check, from ``pickup``); the value is the
+    largest distance (m) a wire was met beyond its zone edge, the limit 0."""
+    beyond = max((w["beyond_m"] for w in pickup["wires"]), default=0.0)
+    return {"name": "overlap: each contact wire met within its design zone",
+            "standard": "overlap design (catenary.overlap.pickup_height_m)",
+            "value": float(beyond), "limit": 0.0, "unit": "m",
+            "passed": bool(pickup["passed"]),
+            "note": f"wire met no higher than {pickup['height_m']:g} m above the running "
+                    "height (no hard spot)"}
 
 
 def lateral_criterion(lateral_max_m: float, half_width_m: float) -> dict:

@@ -19,6 +19,7 @@ from orchestrator.results.stats import (
     criteria,
     criteria_passed,
     lateral_criterion,
+    pickup_criterion,
     result_warnings,
     samples_warning,
     support_uplift,
@@ -75,6 +76,8 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
             out["per_span"] = per_span_statistics(setup, t, x_lead, r.pcol(0, "contact_force_N"))
         if fig is not None and sc.catenary.overlap is not None:
             out["overlap"] = overlap_statistics(setup, r)
+            out["criteria"].append(pickup_criterion(out["overlap"]["pickup"]))
+            out["passed"] = criteria_passed(out["criteria"])
         out["warnings"] = run_warnings(setup, r, fig["n_samples"] if fig else None)
     else:
         figs = [_pantograph_figures(setup, r, i, speed_kmh, None) for i in range(len(names))]
@@ -91,6 +94,8 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
                                                         r.pcol(i, "contact_force_N"))
                 if sc.catenary.overlap is not None:
                     e["overlap"] = overlap_statistics(setup, r, i)
+                    e["criteria"].append(pickup_criterion(e["overlap"]["pickup"]))
+                    e["passed"] = criteria_passed(e["criteria"])
             entries.append(e)
         out["pantographs"] = entries
         if up is not None:
