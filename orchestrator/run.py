@@ -232,7 +232,6 @@ def _run_and_write(run_dir, base, setup, sc, port, z_off, reference, source, pro
                    bar) -> dict[str, Any]:
     """The run itself, writing timeseries.csv as it goes: its summary (the plots written)."""
     from orchestrator.coupling.effects import active_effects
-    from orchestrator.results.plots import write_plots
     from orchestrator.results.store import RunWriter
     from orchestrator.results.summary import summarize
 
@@ -255,7 +254,9 @@ def _run_and_write(run_dir, base, setup, sc, port, z_off, reference, source, pro
                 summary["vehicle"] = vehicle_summary(sc, setup, r, port)
             summary["run_dir"] = str(run_dir)
             summary["fmu"] = base["fmu"]
-            if sc.output.plots:
+            if sc.output.plots:  # matplotlib imported only then (0.3-0.8 s)
+                from orchestrator.results.plots import write_plots
+
                 summary["plots"] = write_plots(run_dir, setup, r, summary)
         except (KeyboardInterrupt, PcsimError) as exc:
             if isinstance(exc, KeyboardInterrupt):

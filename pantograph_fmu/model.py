@@ -35,7 +35,6 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.optimize import minimize_scalar
 
 __all__ = [
     "PantographParams",
@@ -367,6 +366,8 @@ def receptance_peaks(p: PantographParams, f_min: float = 0.5, f_max: float = 40.
     (f1, f2) : tuple of float
         The two lowest peaks; if fewer than two exist (heavily damped), ``nan`` fills.
     """
+    from scipy.optimize import minimize_scalar  # here: a run needs no optimize (0.3 s)
+
     f = np.geomspace(f_min, f_max, n_grid)
     a = np.abs(receptance(p, f))
     idx = [i for i in range(1, n_grid - 1) if a[i] >= a[i - 1] and a[i] > a[i + 1]]

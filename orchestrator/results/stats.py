@@ -120,20 +120,25 @@ def lowpass_zero_phase(y: np.ndarray, fs_hz: float, cutoff_hz: float,
     if not (math.isfinite(cutoff_hz) and cutoff_hz >= 0):
         raise InputError(f"low-pass filter: cut-off must be >= 0 Hz (0 = no filter), "
                          f"got {cutoff_hz!r}")
-    if order < 1:
-        raise InputError(f"low-pass filter: order must be >= 1, got {order!r}")
+    if order < 1 or order != int(order):
+        raise InputError(f"low-pass filter: order must be an integer >= 1, got {order!r}")
     if cutoff_hz == 0 or cutoff_hz >= fs_hz / 2:
         return y.copy()
-    from scipy import signal  # not at the top: the CLI reads the keys above without SciPy
+    # not at the top: the CLI reads the keys above without numba; SciPy's signal module is
+    # not used at all (0.5-1 s to import), its butter and sosfiltfilt restated to the bit
+    from orchestrator.results.butterworth import butter_sos, sosfiltfilt
 
-    sos = signal.butter(order, cutoff_hz, btype="low", output="sos", fs=fs_hz)
+    sos = butter_sos(int(order), float(cutoff_hz), float(fs_hz))
     # sosfiltfilt pads each end by up to this many samples (its default, less for an odd
-    # order); a shorter signal would make it raise a bare ValueError, so say what is wrong.
+    # order); a shorter signal could not be padded, so say what is wrong.
     padlen = 3 * (2 * len(sos) + 1)
     if y.shape[-1] <= padlen:
         raise InputError(f"low-pass filter: need more than {padlen} samples for a "
                          f"{order}th-order filter, got {y.shape[-1]}")
-    return signal.sosfiltfilt(sos, y)
+    if y.ndim == 1:
+        return sosfiltfilt(sos, y)
+    rows = y.reshape(-1, y.shape[-1])  # each signal along the last axis on its own
+    return np.stack([sosfiltfilt(sos, r) for r in rows]).reshape(y.shape)
 
 
 def _sampling_frequency(t_s: np.ndarray) -> float:
