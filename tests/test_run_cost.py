@@ -83,3 +83,25 @@ def test_a_runs_path_imports_no_plotting_signal_or_optimize_module():
                        cwd=ROOT, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "LOADED []" in p.stdout, p.stdout
+
+
+def test_band_members_draw_no_plots(paper_scenario):
+    """The band's members are internal re-simulations: the band plot shows them, so none
+    of them draws the run's three PNGs, whatever the scenario's output.plots says."""
+    from orchestrator.scenario import apply_overrides
+    from orchestrator.workflows.sweep.band import member_scenarios
+
+    sc = apply_overrides(paper_scenario, {"band.members": 3, "output.plots": True})
+    ms = member_scenarios(sc, 305.0)
+    assert sc.output.plots and len(ms) == 3
+    assert [m.output.plots for m in ms] == [False] * 3
+    assert [m.name for m in ms] == [f"{sc.name}_m0{i}" for i in (1, 2, 3)]
+
+
+def test_the_calibrations_simulator_draws_no_plots():
+    """The calibration re-simulates through run_cosim, never execute_run (which writes a
+    run folder and its plots): its module does not reach the plotting module."""
+    import orchestrator.workflows.calibration.simulate as simulate
+
+    src = Path(simulate.__file__).read_text()
+    assert "execute_run" not in src and "write_plots" not in src and "run_cosim" in src

@@ -97,7 +97,9 @@ def check_band_inputs(sc: Scenario, *, reference: bool = False) -> None:
 
 def member_scenarios(sc: Scenario, speed_kmh: float | None = None) -> list[Scenario]:
     """Each member's scenario, checked like a file (every problem at once), named
-    ``<name>_mNN`` so that its run folder says which member it is."""
+    ``<name>_mNN`` so that its run folder says which member it is. A member draws no
+    plots (``output.plots`` false): the band's own plot shows them all, and three PNGs a
+    member would cost about as much as its statistics and files together."""
     problems: list[str] = []
     out = []
     for i, over in enumerate(band_members(sc, speed_kmh), start=1):
@@ -106,7 +108,8 @@ def member_scenarios(sc: Scenario, speed_kmh: float | None = None) -> list[Scena
         except InputError as exc:
             problems.extend(p for p in exc.problems if p not in problems)
             continue
-        out.append(replace(m, name=f"{sc.name}_m{i:02d}"))
+        out.append(replace(m, name=f"{sc.name}_m{i:02d}",
+                           output=replace(m.output, plots=False)))
     if problems:
         raise InputError(problems)
     return out
