@@ -48,6 +48,19 @@ def _figure(**kwargs) -> Figure:
     return fig
 
 
+def _legend_below(fig: Figure, ncol: int, top_in: float = 0.4, left_in: float = 0.62) -> None:
+    """The figure's legend below its one axes, in margins of fixed size (inches) and the
+    legend's own height: the layout a run's three plots need, without the constrained
+    layout's extra pass over every text of the figure (a third of a plot's time)."""
+    leg = fig.legend(loc="lower center", bbox_to_anchor=(0.5, 0.01), ncol=ncol, fontsize=8,
+                     frameon=False)
+    legend_in = leg.get_window_extent(fig.canvas.get_renderer()).height / fig.dpi
+    w_in, h_in = fig.get_size_inches()
+    # the x tick labels and the x label take 0.62 in, the y tick labels and label left_in
+    fig.subplots_adjust(left=left_in / w_in, right=1.0 - 0.15 / w_in,
+                        bottom=(legend_in + 0.62) / h_in, top=1.0 - top_in / h_in)
+
+
 def save_figure(fig: Figure, path: Path, dpi: float = _DPI, **kwargs) -> Path:
     """Write ``fig`` to ``path`` (PNG at ``dpi``; further ``savefig`` arguments in
     ``kwargs``) and return the path."""
@@ -146,7 +159,7 @@ def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float
                np.asarray(ff, dtype=float)) for n, x, f, ff in traces]
     x_lo = min(float(np.nanmin(x)) for _, x, _, _ in traces)
     x_hi = max(float(np.nanmax(x)) for _, x, _, _ in traces)
-    fig = _figure(figsize=(12, 5), layout="constrained")
+    fig = _figure(figsize=(12, 5))
     ax = fig.subplots()
     ax.axvspan(*window_m, **_WINDOW_STYLE, label=f"evaluation window "
                f"{window_m[0]:g}-{window_m[1]:g} m")
@@ -185,8 +198,9 @@ def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float
     ax.set_ylabel("contact force (N)")
     ax.set_title(title, pad=18)
     ax.grid(True, axis="y", alpha=0.3)
-    # Below the axes: inside, it would hide the 350 N line or the force peaks.
-    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    # Below the axes: inside, it would hide the 350 N line or the force peaks. Above them
+    # the title and, under it, the span numbers.
+    _legend_below(fig, ncol=3, top_in=0.55)
     return save_figure(fig, path)
 
 
@@ -226,7 +240,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     x_m = np.asarray(x_m, dtype=float)
     uplift_mm = np.asarray(uplift_mm, dtype=float).reshape(x_m.size, -1)
     support_x_m = np.atleast_1d(np.asarray(support_x_m, dtype=float))
-    fig = _figure(figsize=(12, 5), layout="constrained")
+    fig = _figure(figsize=(12, 5))
     ax = fig.subplots()
     if window_m is not None and not time_axis:
         ax.axvspan(*window_m, **_WINDOW_STYLE, label="evaluation window")
@@ -250,8 +264,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     # Below the axes, as for the force: inside, it would hide the 120 mm line.
-    fig.legend(loc="outside lower center", ncol=4 if support_x_m.size > 6 else 2, fontsize=8,
-               frameon=False)
+    _legend_below(fig, ncol=4 if support_x_m.size > 6 else 2)
     return save_figure(fig, path)
 
 
@@ -281,7 +294,7 @@ def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
     """
     f = np.asarray(force_N_in_window, dtype=float)
     mean, std = float(stats["mean_N"]), float(stats["std_N"])
-    fig = _figure(figsize=(9, 5), layout="constrained")
+    fig = _figure(figsize=(9, 5))
     ax = fig.subplots()
     ax.hist(f, bins=bins, density=True, color="tab:blue", alpha=0.55, edgecolor="white",
             linewidth=0.4, label=f"force samples (n = {f.size})")
@@ -303,7 +316,7 @@ def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
     ax.set_ylabel("probability density (1/N)")
     ax.set_title(f"{title}\nσ = {std:.1f} N")
     ax.grid(True, alpha=0.3)
-    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    _legend_below(fig, ncol=3, top_in=0.62, left_in=0.82)  # a title of two lines
     return save_figure(fig, path)
 
 
