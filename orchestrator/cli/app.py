@@ -93,6 +93,21 @@ def print_problems(problems: list[str]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: this process's own, ``sys.argv[1:]``) and
+    return its exit code."""
+    code = _main(argv)
+    if argv is None:
+        # the process's own command line: what it made lives until the exit, and the
+        # interpreter's last garbage collection over it all (numba's and matplotlib's
+        # objects too) took 0.1-0.5 s of a short run; frozen, that collection skips it.
+        # Files and FMUs are closed by then (with-blocks, explicit close), not by it.
+        import gc
+
+        gc.freeze()
+    return code
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
