@@ -64,7 +64,7 @@ def _legend_below(fig: Figure, ncol: int, top_in: float = 0.4, left_in: float = 
 def save_figure(fig: Figure, path: Path, dpi: float = _DPI, **kwargs) -> Path:
     """Write ``fig`` to ``path`` (PNG at ``dpi``; further ``savefig`` arguments in
     ``kwargs``) and return the path. A PNG is compressed at zlib level 1, not PIL's 6: the
-    file is about a sixth larger and encoded in half the time (0.1 s of a run's plot)."""
+    file is up to a sixth larger and encoded in 60 % of the time (docs/benchmarks.md)."""
     path = Path(path)
     if path.suffix.lower() == ".png" and "pil_kwargs" not in kwargs:
         kwargs["pil_kwargs"] = {"compress_level": 1}
