@@ -105,3 +105,22 @@ def test_the_calibrations_simulator_draws_no_plots():
 
     src = Path(simulate.__file__).read_text()
     assert "execute_run" not in src and "write_plots" not in src and "run_cosim" in src
+
+
+def test_the_command_line_freezes_its_objects_before_exit_and_a_caller_keeps_its_own():
+    """`pcsim` as the process's command line (argv None) leaves its objects to the exit,
+    frozen so that the interpreter's last collection skips them; a caller that passes argv
+    (a test, a script) keeps an ordinary collector."""
+    code = ("import gc, io, sys, contextlib\n"
+            "from orchestrator.cli.app import main\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    rc = main(['scenario-show'])\n"
+            "    print(rc, gc.get_freeze_count(), file=sys.stderr)\n"
+            "    sys.argv[1:] = ['scenario-show']\n"
+            "    rc = main()\n"
+            "print(rc, gc.get_freeze_count() > 0, file=sys.stderr)\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stderr.split("\n")[-3:-1] == ["0 0", "0 True"], p.stderr[-2000:]
