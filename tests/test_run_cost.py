@@ -124,3 +124,26 @@ def test_the_command_line_freezes_its_objects_before_exit_and_a_caller_keeps_its
                        cwd=ROOT, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stderr.split("\n")[-3:-1] == ["0 0", "0 True"], p.stderr[-2000:]
+
+
+def test_envelope_keeps_every_runs_extremes_and_leaves_short_lines_alone():
+    from orchestrator.results.plots import envelope
+
+    x = np.linspace(0.0, 400.0, 5531)
+    y = np.sin(x)
+    assert all(a is b for a, b in zip(envelope(x, y), (x, y)))  # the paper's runs: whole
+    rng = np.random.default_rng(3)
+    n, bins = 40_003, 100
+    x = np.cumsum(rng.random(n))
+    y = rng.standard_normal(n)
+    y[12_345] = np.nan
+    xs, ys = envelope(x, y, bins=bins)
+    assert len(ys) <= 2 * (bins + 1) + 2 and np.all(np.diff(xs) > 0)  # thinned, in order
+    assert xs[0] == x[0] and xs[-1] == x[-1] and np.isnan(ys).sum() == 1
+    k = -(-n // bins)
+    for i in range(0, n, k):  # each run's largest and smallest value are drawn, where they are
+        seg, xseg = y[i:i + k], x[i:i + k]
+        if np.isnan(seg).any():
+            continue
+        for j in (np.argmax(seg), np.argmin(seg)):
+            assert xseg[j] in xs and ys[np.searchsorted(xs, xseg[j])] == seg[j]

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 __all__ = ["plot_contact_force", "plot_contact_forces", "plot_uplift", "plot_force_histogram",
            "write_plots", "plot_sweep", "plot_range_positions", "plot_calibration_series",
            "plot_residual_spectrum", "plot_mean_force_against_speed", "plot_receptance",
-           "plot_elasticity", "plot_band", "save_figure", "file_safe"]
+           "plot_elasticity", "plot_band", "save_figure", "file_safe", "envelope"]
 
 _DPI = 150
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
@@ -46,6 +46,40 @@ def _figure(**kwargs) -> Figure:
     fig = Figure(**kwargs)
     FigureCanvasAgg(fig)
     return fig
+
+
+#: Samples per line above which a line is drawn through the extremes of each of this many
+#: runs of samples (two per pixel column of a 12 in figure at 150 dpi), not every sample.
+_ENVELOPE_BINS = 3600
+
+
+def envelope(x: np.ndarray, y: np.ndarray, bins: int = _ENVELOPE_BINS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` thinned for drawing: unchanged up to ``2 * bins`` samples; longer, the
+    samples are cut into ``bins`` runs of consecutive samples and each run keeps its
+    smallest and largest ``y``, in their order, with the first and last sample. A run
+    spans at most about half a pixel column at a constant speed (less in a speed ramp,
+    nothing while the pantograph stands), and each pixel column of the drawn line spans
+    the same range of ``y`` as the full line's: no peak is hidden, and a NaN stays
+    (``argmax`` finds it; its run is drawn as a gap). The paper's runs (5 500 samples) are
+    drawn whole."""
+    x, y = np.asarray(x), np.asarray(y)
+    n = y.shape[0]
+    if n <= 2 * bins:
+        return x, y
+    k = -(-n // bins)  # samples per run
+    m = (n // k) * k
+    runs = y[:m].reshape(-1, k)
+    base = np.arange(0, m, k)
+    lo, hi = base + np.argmin(runs, axis=1), base + np.argmax(runs, axis=1)
+    keep = [np.zeros(1, dtype=np.intp), np.stack((np.minimum(lo, hi), np.maximum(lo, hi)),
+                                                 axis=1).ravel()]
+    if m < n:  # the last, shorter run
+        tail = y[m:]
+        keep.append(np.sort(m + np.array([np.argmin(tail), np.argmax(tail)])))
+    keep.append(np.array([n - 1]))
+    idx = np.unique(np.concatenate(keep))
+    return x[idx], y[idx]
 
 
 def _legend_below(fig: Figure, ncol: int, top_in: float = 0.4, left_in: float = 0.62) -> None:
@@ -186,8 +220,8 @@ def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float
             raw_style = {"color": c, "linewidth": 0.5, "alpha": 0.35}
             flt_style = {"color": c, "linewidth": 1.3}
             who = f"{name}: "
-        ax.plot(x, f, **raw_style, label=f"{who}contact force, raw")
-        ax.plot(x, ff, **flt_style, label=f"{who}contact force, {flt}")
+        ax.plot(*envelope(x, f), **raw_style, label=f"{who}contact force, raw")
+        ax.plot(*envelope(x, ff), **flt_style, label=f"{who}contact force, {flt}")
     ax.axhline(EN50119_STAT_MAX_N, **_LIMIT_STYLE,
                label=f"{EN50119_STAT_MAX_N:g} N: EN 50119 limit of mean + 3σ")
     ax.axhline(EN50119_STAT_MIN_N, color="k", linewidth=1.0,
@@ -250,7 +284,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     colours = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.9, support_x_m.size))
     for j, (xs, c) in enumerate(zip(support_x_m, colours)):
         inside = window_m is None or window_m[0] <= xs <= window_m[1]
-        ax.plot(x_m, uplift_mm[:, j], color=c, linewidth=1.4 if inside else 0.7,
+        ax.plot(*envelope(x_m, uplift_mm[:, j]), color=c, linewidth=1.4 if inside else 0.7,
                 alpha=1.0 if inside else 0.5,
                 label=f"support at {xs:g} m, peak {np.nanmax(uplift_mm[:, j]):.1f} mm")
         # Where the pantograph passes this support, on a position axis.
