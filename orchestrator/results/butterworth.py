@@ -5,16 +5,16 @@ module.
 and ``scipy.interpolate``), more than the rest of a short run's statistics by far, and a
 run needs only ``butter(..., output="sos")`` and ``sosfiltfilt`` from it. This module is
 those two steps restated operation for operation, so the result is the same to the last
-bit (tests/test_butterworth.py compares them with SciPy's over orders, cut-offs, sampling
+bit (tests/test_run_cost.py compares them with SciPy's over orders, cut-offs, sampling
 rates and signals):
 
 - :func:`butter_sos`: the analogue prototype's poles, the pre-warped cut-off, the
   bilinear transform and the pairing of poles and zeros into second-order sections
   ("nearest", the worst-damped section last), as ``scipy.signal.butter`` does them;
-- :func:`sosfiltfilt`: odd extension at both ends by ``3 * (2 * sections + 1)`` samples
-  less the sections whose last coefficients vanish, each pass started in the steady
-  state of the first sample (``sosfilt_zi``), forward then backward, the cascade of
-  direct-form II transposed sections in :func:`_sections`, compiled.
+- :func:`sosfiltfilt`: odd extension at both ends by :func:`padding` samples (SciPy's
+  default ``padlen``), each pass started in the steady state of its first sample
+  (``sosfilt_zi``), forward then backward, the cascade of direct-form II transposed
+  sections in :func:`_sections`, compiled.
 """
 
 from __future__ import annotations
