@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 __all__ = ["plot_contact_force", "plot_contact_forces", "plot_uplift", "plot_force_histogram",
            "write_plots", "plot_sweep", "plot_range_positions", "plot_calibration_series",
            "plot_residual_spectrum", "plot_mean_force_against_speed", "plot_receptance",
-           "plot_elasticity", "plot_band", "save_figure", "file_safe"]
+           "plot_elasticity", "plot_band", "save_figure", "file_safe", "envelope"]
 
 _DPI = 150
 _LIMIT_STYLE = {"color": "tab:red", "linestyle": "--", "linewidth": 1.2}
@@ -48,10 +48,60 @@ def _figure(**kwargs) -> Figure:
     return fig
 
 
+#: Samples per line above which a line is drawn through the extremes of each of this many
+#: runs of samples (two per pixel column of a 12 in figure at 150 dpi), not every sample.
+_ENVELOPE_BINS = 3600
+
+
+def envelope(x: np.ndarray, y: np.ndarray, bins: int = _ENVELOPE_BINS
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """``(x, y)`` thinned for drawing: unchanged up to ``2 * bins`` samples; longer, the
+    samples are cut into ``bins`` runs of consecutive samples and each run keeps its
+    smallest and largest ``y``, in their order, with the first and last sample. A run
+    spans at most about half a pixel column at a constant speed (less in a speed ramp,
+    nothing while the pantograph stands), and each pixel column of the drawn line spans
+    the same range of ``y`` as the full line's: no peak is hidden, and a NaN stays
+    (``argmax`` finds it; its run is drawn as a gap). The paper's runs (5 500 samples) are
+    drawn whole."""
+    x, y = np.asarray(x), np.asarray(y)
+    n = y.shape[0]
+    if n <= 2 * bins:
+        return x, y
+    k = -(-n // bins)  # samples per run
+    m = (n // k) * k
+    runs = y[:m].reshape(-1, k)
+    base = np.arange(0, m, k)
+    lo, hi = base + np.argmin(runs, axis=1), base + np.argmax(runs, axis=1)
+    keep = [np.zeros(1, dtype=np.intp), np.stack((np.minimum(lo, hi), np.maximum(lo, hi)),
+                                                 axis=1).ravel()]
+    if m < n:  # the last, shorter run
+        tail = y[m:]
+        keep.append(np.sort(m + np.array([np.argmin(tail), np.argmax(tail)])))
+    keep.append(np.array([n - 1]))
+    idx = np.unique(np.concatenate(keep))
+    return x[idx], y[idx]
+
+
+def _legend_below(fig: Figure, ncol: int, top_in: float = 0.4, left_in: float = 0.62) -> None:
+    """The figure's legend below its one axes, in margins of fixed size (inches) and the
+    legend's own height: the layout a run's three plots need, without the constrained
+    layout's extra pass over every text of the figure (a third of a plot's time)."""
+    leg = fig.legend(loc="lower center", bbox_to_anchor=(0.5, 0.01), ncol=ncol, fontsize=8,
+                     frameon=False)
+    legend_in = leg.get_window_extent(fig.canvas.get_renderer()).height / fig.dpi
+    w_in, h_in = fig.get_size_inches()
+    # the x tick labels and the x label take 0.62 in, the y tick labels and label left_in
+    fig.subplots_adjust(left=left_in / w_in, right=1.0 - 0.15 / w_in,
+                        bottom=(legend_in + 0.62) / h_in, top=1.0 - top_in / h_in)
+
+
 def save_figure(fig: Figure, path: Path, dpi: float = _DPI, **kwargs) -> Path:
     """Write ``fig`` to ``path`` (PNG at ``dpi``; further ``savefig`` arguments in
-    ``kwargs``) and return the path."""
+    ``kwargs``) and return the path. A PNG is compressed at zlib level 1, not PIL's 6: the
+    file is up to a sixth larger and encoded in 60 % of the time (docs/benchmarks.md)."""
     path = Path(path)
+    if path.suffix.lower() == ".png" and "pil_kwargs" not in kwargs:
+        kwargs["pil_kwargs"] = {"compress_level": 1}
     fig.savefig(path, dpi=dpi, **kwargs)
     return path
 
@@ -146,7 +196,7 @@ def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float
                np.asarray(ff, dtype=float)) for n, x, f, ff in traces]
     x_lo = min(float(np.nanmin(x)) for _, x, _, _ in traces)
     x_hi = max(float(np.nanmax(x)) for _, x, _, _ in traces)
-    fig = _figure(figsize=(12, 5), layout="constrained")
+    fig = _figure(figsize=(12, 5))
     ax = fig.subplots()
     ax.axvspan(*window_m, **_WINDOW_STYLE, label=f"evaluation window "
                f"{window_m[0]:g}-{window_m[1]:g} m")
@@ -170,8 +220,8 @@ def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float
             raw_style = {"color": c, "linewidth": 0.5, "alpha": 0.35}
             flt_style = {"color": c, "linewidth": 1.3}
             who = f"{name}: "
-        ax.plot(x, f, **raw_style, label=f"{who}contact force, raw")
-        ax.plot(x, ff, **flt_style, label=f"{who}contact force, {flt}")
+        ax.plot(*envelope(x, f), **raw_style, label=f"{who}contact force, raw")
+        ax.plot(*envelope(x, ff), **flt_style, label=f"{who}contact force, {flt}")
     ax.axhline(EN50119_STAT_MAX_N, **_LIMIT_STYLE,
                label=f"{EN50119_STAT_MAX_N:g} N: EN 50119 limit of mean + 3σ")
     ax.axhline(EN50119_STAT_MIN_N, color="k", linewidth=1.0,
@@ -185,8 +235,9 @@ def plot_contact_forces(path: Path, traces, span_m: float, window_m: tuple[float
     ax.set_ylabel("contact force (N)")
     ax.set_title(title, pad=18)
     ax.grid(True, axis="y", alpha=0.3)
-    # Below the axes: inside, it would hide the 350 N line or the force peaks.
-    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    # Below the axes: inside, it would hide the 350 N line or the force peaks. Above them
+    # the title and, under it, the span numbers.
+    _legend_below(fig, ncol=3, top_in=0.55)
     return save_figure(fig, path)
 
 
@@ -226,14 +277,14 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     x_m = np.asarray(x_m, dtype=float)
     uplift_mm = np.asarray(uplift_mm, dtype=float).reshape(x_m.size, -1)
     support_x_m = np.atleast_1d(np.asarray(support_x_m, dtype=float))
-    fig = _figure(figsize=(12, 5), layout="constrained")
+    fig = _figure(figsize=(12, 5))
     ax = fig.subplots()
     if window_m is not None and not time_axis:
         ax.axvspan(*window_m, **_WINDOW_STYLE, label="evaluation window")
     colours = matplotlib.colormaps["viridis"](np.linspace(0.0, 0.9, support_x_m.size))
     for j, (xs, c) in enumerate(zip(support_x_m, colours)):
         inside = window_m is None or window_m[0] <= xs <= window_m[1]
-        ax.plot(x_m, uplift_mm[:, j], color=c, linewidth=1.4 if inside else 0.7,
+        ax.plot(*envelope(x_m, uplift_mm[:, j]), color=c, linewidth=1.4 if inside else 0.7,
                 alpha=1.0 if inside else 0.5,
                 label=f"support at {xs:g} m, peak {np.nanmax(uplift_mm[:, j]):.1f} mm")
         # Where the pantograph passes this support, on a position axis.
@@ -250,8 +301,7 @@ def plot_uplift(path: Path, x_m: np.ndarray, uplift_mm: np.ndarray, support_x_m:
     ax.set_title(title)
     ax.grid(True, alpha=0.3)
     # Below the axes, as for the force: inside, it would hide the 120 mm line.
-    fig.legend(loc="outside lower center", ncol=4 if support_x_m.size > 6 else 2, fontsize=8,
-               frameon=False)
+    _legend_below(fig, ncol=4 if support_x_m.size > 6 else 2)
     return save_figure(fig, path)
 
 
@@ -281,7 +331,7 @@ def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
     """
     f = np.asarray(force_N_in_window, dtype=float)
     mean, std = float(stats["mean_N"]), float(stats["std_N"])
-    fig = _figure(figsize=(9, 5), layout="constrained")
+    fig = _figure(figsize=(9, 5))
     ax = fig.subplots()
     ax.hist(f, bins=bins, density=True, color="tab:blue", alpha=0.55, edgecolor="white",
             linewidth=0.4, label=f"force samples (n = {f.size})")
@@ -303,7 +353,7 @@ def plot_force_histogram(path: Path, force_N_in_window: np.ndarray, stats: dict,
     ax.set_ylabel("probability density (1/N)")
     ax.set_title(f"{title}\nσ = {std:.1f} N")
     ax.grid(True, alpha=0.3)
-    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    _legend_below(fig, ncol=3, top_in=0.62, left_in=0.82)  # a title of two lines
     return save_figure(fig, path)
 
 
