@@ -10,7 +10,13 @@ spans, 1850 m, one tension section: the same length as the next), ``two_sections
 and 32 spans with a 3-span overlap at spans 29-31, 3000 m).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/overlap_cost.py [--element-length 0.25]
-        [--steps 2000] [--repeat 3] [--cases paper two_sections 3km]
+        [--steps 2000] [--repeat 3] [--cases paper two_sections 3km] [--whole-band]
+
+The banded sweeps and right-hand side run by segments of rows, each at the width its rows
+need (catenary_fe/kernels.py, "variable band"); ``--whole-band`` adds, for every case
+with an overlap, a twin ``<case>/whole`` run the way it was before: one segment at the
+widest half-bandwidth over the whole line (the same numbers to round-off), so that one
+invocation measures both.
 
 Memory is the process's peak resident set after each case's set-up (ru_maxrss, growing:
 read the increase from case to case) and the model's matrices and stepper's arrays
@@ -51,12 +57,25 @@ def scenario(case: str, h: float):
     return sc.with_overrides(element_length_m=h)
 
 
+def whole_band(s) -> None:
+    """One segment at the stored half-bandwidth over the whole line (before the segment
+    tables: every row at the widest width)."""
+    kern = s._kern
+    one = (np.array([0, kern.n], dtype=np.int64), np.array([kern.Lb.shape[1]], dtype=np.int64))
+    kern.segments = one
+    kern.m_segments = (one[0], np.array([kern.Dm.shape[0] - 1], dtype=np.int64))
+    if kern.Dk is not None:
+        kern.k_segments = (one[0], np.array([kern.Dk.shape[0] - 1], dtype=np.int64))
+
+
 def prepare(case: str, h: float, dt: float):
-    sc = scenario(case, h)
+    sc = scenario(case.split("/")[0], h)
     t = time.perf_counter()
     model, st, _ = static_catenary(sc.catenary)
     s = Stepper(model, dt, st.u, contact=sc.contact)
     setup_s = time.perf_counter() - t
+    if case.endswith("/whole"):
+        whole_band(s)
     F = sc.pantograph.static_force_N
     nbytes = sum(A.data.nbytes + A.indices.nbytes + A.indptr.nbytes
                  for A in (model.K, model.K_wires, model.M)) + s._cb.nbytes \
@@ -86,10 +105,15 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--element-length", type=float, default=0.25)
     ap.add_argument("--dt", type=float, default=0.00025)
+    ap.add_argument("--whole-band", action="store_true",
+                    help="also run each overlap case at one width over the whole line")
     a = ap.parse_args(argv)
+    if a.whole_band:
+        a.cases = [c for case in a.cases for c in
+                   ([case] if case in ("paper", "one_section") else [case, case + "/whole"])]
     states = {c: prepare(c, a.element_length, a.dt) for c in a.cases}
     v = 300.0 / 3.6
-    where = {c: [("A", 120.0)] + ([] if c in ("paper", "one_section") else [
+    where = {c: [("A", 120.0)] + ([] if c.split("/")[0] in ("paper", "one_section") else [
         ("overlap", (states[c][0].catenary.overlap.first_span) * 50.0 + 5.0)])
         for c in a.cases}
     best = {(c, w): np.inf for c in a.cases for w, _ in where[c]}

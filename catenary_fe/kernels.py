@@ -408,6 +408,442 @@ def _newmark(u, q, r, c4, ca, use_ca):
             r[i] = c4 * qi - r[i]
 
 
+# ---------------------------------------------------------------- variable band, by segments
+# A line with extra wires over some node ranges (an overlap's second wires, stitch wires) has
+# a variable profile: the rows there couple DOFs up to 9 apart, the rest only 5. The
+# Cholesky factor fills only inside the envelope of its matrix, so outside those ranges the
+# factor's diagonals beyond the narrow width are exact zeros, and so are the mass and
+# damping matrices'. The sweeps and the right-hand side then run by segments of rows, each
+# with the narrowest unrolled kernel its rows need (a segment table: ``starts[s] :
+# starts[s+1]`` at width ``widths[s]``; :func:`band_segments`, computed once from the
+# factor's and the matrices' zeros, never assumed). A table of one segment runs the
+# whole-width kernels above, unchanged.
+
+SEGMENT_WIDTHS = (5, 7, 9)  # the unrolled widths; any other runs the general loops
+MIN_SEGMENT_ROWS = 32  # a shorter run of rows joins a wider neighbour (the zeros are exact)
+
+
+def factor_row_widths(Lb: np.ndarray) -> np.ndarray:
+    """Per row i, the band width the sweeps need there: the largest k with ``V[i, i+k]``
+    (the backward sweep's row) or ``V[i-k, i]`` (the forward sweep's column) not exactly
+    zero; ``Lb[i, k-1] = V[i, i+k]`` (:class:`BandedSolver`)."""
+    n, kd = Lb.shape
+    need = np.zeros(n, dtype=np.int64)
+    nz = Lb != 0.0
+    for k in range(1, kd + 1):
+        col = nz[:, k - 1]
+        need[col] = k  # rows' own entries, k increasing
+        rows = np.flatnonzero(col[: max(n - k, 0)]) + k
+        need[rows] = np.maximum(need[rows], k)
+    return need
+
+
+def diagonal_row_widths(D: np.ndarray) -> np.ndarray:
+    """Per row i of a symmetric band matrix held by its diagonals ``D[k, i] = A[i, i+k]``:
+    the largest k with ``A[i, i+k]`` or ``A[i, i-k]`` not exactly zero."""
+    kd1, n = D.shape
+    need = np.zeros(n, dtype=np.int64)
+    for k in range(1, kd1):
+        nz = D[k] != 0.0
+        need[nz] = k
+        rows = np.flatnonzero(nz[: max(n - k, 0)]) + k
+        need[rows] = np.maximum(need[rows], k)
+    return need
+
+
+def band_segments(need: np.ndarray, kd: int, min_rows: int = MIN_SEGMENT_ROWS
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The segment table ``(starts, widths)`` for rows needing ``need[i]`` (at most ``kd``,
+    the stored half-bandwidth): each row gets the narrowest of :data:`SEGMENT_WIDTHS` (up
+    to ``kd``) that covers it, else ``kd`` (the general loops); runs of equal width are
+    segments, and a run shorter than ``min_rows`` that is not wider than both neighbours
+    joins them at the wider width (a wider kernel only adds exact zeros)."""
+    need = np.asarray(need, dtype=np.int64)
+    n = len(need)
+    if n == 0:
+        return np.array([0, 0], dtype=np.int64), np.array([kd], dtype=np.int64)
+    if np.any(need > kd):
+        raise ValueError(f"row widths up to {int(need.max())} beyond the stored {kd}")
+    width = np.full(n, kd, dtype=np.int64)
+    for w in sorted((w for w in SEGMENT_WIDTHS if w <= kd), reverse=True):
+        width[need <= w] = w
+    cut = np.flatnonzero(np.diff(width)) + 1
+    starts = [0, *cut.tolist(), n]
+    widths = width[starts[:-1]].tolist()
+    merged = True
+    while merged and len(widths) > 1:
+        merged = False
+        for s in range(len(widths)):
+            if starts[s + 1] - starts[s] >= min_rows:
+                continue
+            nb = [widths[t] for t in (s - 1, s + 1) if 0 <= t < len(widths)]
+            if max(nb) < widths[s]:
+                continue  # a narrow peak: its own segment
+            widths[s] = max(nb)
+            keep = [t for t in range(len(widths)) if t == 0 or widths[t] != widths[t - 1]]
+            starts = [starts[t] for t in keep] + [n]
+            widths = [widths[t] for t in keep]
+            merged = True
+            break
+    return np.array(starts, dtype=np.int64), np.array(widths, dtype=np.int64)
+
+
+@_jit
+def _forward5s(b, LT, z, a, e, d0):
+    """:func:`_forward5` on the local rows ``a:e`` of ``b``, ``z`` (the rows before already
+    solved), the factor transposed, ``LT[k-1, i] = V[i, i+k]``, at global row ``i + d0``:
+    each of the ``5`` diagonals read is one contiguous stream, so a narrow segment reads
+    no more than its width."""
+    for i in range(a, min(5, e)):  # the band starts inside the matrix (or the window)
+        s = b[i]
+        for k in range(i, 0, -1):
+            s -= LT[k - 1, i - k + d0] * z[i - k]
+        z[i] = s
+    a = max(a, 5)
+    if e > a:
+        z1 = z[a - 1]
+        z2 = z[a - 2]
+        z3 = z[a - 3]
+        z4 = z[a - 4]
+        z5 = z[a - 5]
+        L0 = LT[0, a - 1 + d0:]
+        L1 = LT[1, a - 2 + d0:]
+        L2 = LT[2, a - 3 + d0:]
+        L3 = LT[3, a - 4 + d0:]
+        L4 = LT[4, a - 5 + d0:]
+        b0, z0 = b[a:], z[a:]
+        for j in range(e - a):
+            t = L4[j] * z5 + L3[j] * z4 + L2[j] * z3 + L1[j] * z2
+            zi = (b0[j] - t) - L0[j] * z1
+            z0[j] = zi
+            z5, z4, z3, z2, z1 = z4, z3, z2, z1, zi
+
+@_jit
+def _forward7s(b, LT, z, a, e, d0):
+    """:func:`_forward7` on the local rows ``a:e`` of ``b``, ``z`` (the rows before already
+    solved), the factor transposed, ``LT[k-1, i] = V[i, i+k]``, at global row ``i + d0``:
+    each of the ``7`` diagonals read is one contiguous stream, so a narrow segment reads
+    no more than its width."""
+    for i in range(a, min(7, e)):  # the band starts inside the matrix (or the window)
+        s = b[i]
+        for k in range(i, 0, -1):
+            s -= LT[k - 1, i - k + d0] * z[i - k]
+        z[i] = s
+    a = max(a, 7)
+    if e > a:
+        z1 = z[a - 1]
+        z2 = z[a - 2]
+        z3 = z[a - 3]
+        z4 = z[a - 4]
+        z5 = z[a - 5]
+        z6 = z[a - 6]
+        z7 = z[a - 7]
+        L0 = LT[0, a - 1 + d0:]
+        L1 = LT[1, a - 2 + d0:]
+        L2 = LT[2, a - 3 + d0:]
+        L3 = LT[3, a - 4 + d0:]
+        L4 = LT[4, a - 5 + d0:]
+        L5 = LT[5, a - 6 + d0:]
+        L6 = LT[6, a - 7 + d0:]
+        b0, z0 = b[a:], z[a:]
+        for j in range(e - a):
+            t = (L6[j] * z7 + L5[j] * z6 + L4[j] * z5) + (L3[j] * z4 + L2[j] * z3
+                                                         + L1[j] * z2)
+            zi = (b0[j] - t) - L0[j] * z1
+            z0[j] = zi
+            z7, z6, z5, z4, z3, z2, z1 = z6, z5, z4, z3, z2, z1, zi
+
+@_jit
+def _forward9s(b, LT, z, a, e, d0):
+    """:func:`_forward9` on the local rows ``a:e`` of ``b``, ``z`` (the rows before already
+    solved), the factor transposed, ``LT[k-1, i] = V[i, i+k]``, at global row ``i + d0``:
+    each of the ``9`` diagonals read is one contiguous stream, so a narrow segment reads
+    no more than its width."""
+    for i in range(a, min(9, e)):  # the band starts inside the matrix (or the window)
+        s = b[i]
+        for k in range(i, 0, -1):
+            s -= LT[k - 1, i - k + d0] * z[i - k]
+        z[i] = s
+    a = max(a, 9)
+    if e > a:
+        z1 = z[a - 1]
+        z2 = z[a - 2]
+        z3 = z[a - 3]
+        z4 = z[a - 4]
+        z5 = z[a - 5]
+        z6 = z[a - 6]
+        z7 = z[a - 7]
+        z8 = z[a - 8]
+        z9 = z[a - 9]
+        L0 = LT[0, a - 1 + d0:]
+        L1 = LT[1, a - 2 + d0:]
+        L2 = LT[2, a - 3 + d0:]
+        L3 = LT[3, a - 4 + d0:]
+        L4 = LT[4, a - 5 + d0:]
+        L5 = LT[5, a - 6 + d0:]
+        L6 = LT[6, a - 7 + d0:]
+        L7 = LT[7, a - 8 + d0:]
+        L8 = LT[8, a - 9 + d0:]
+        b0, z0 = b[a:], z[a:]
+        for j in range(e - a):
+            t = ((L8[j] * z9 + L7[j] * z8 + L6[j] * z7) + (L5[j] * z6 + L4[j] * z5
+                                                          + L3[j] * z4)
+                 + (L2[j] * z3 + L1[j] * z2))
+            zi = (b0[j] - t) - L0[j] * z1
+            z0[j] = zi
+            z9, z8, z7, z6, z5, z4, z3, z2, z1 = z8, z7, z6, z5, z4, z3, z2, z1, zi
+
+@_jit
+def _backward5s(z, rd2, LT, x, a, e, d0):
+    """:func:`_backward5` on the local rows ``a:e`` (the rows after already solved; zero
+    beyond the array), the factor transposed as in :func:`_forward5s`."""
+    n = z.shape[0]
+    x1 = x[e + 0] if e + 0 < n else 0.0
+    x2 = x[e + 1] if e + 1 < n else 0.0
+    x3 = x[e + 2] if e + 2 < n else 0.0
+    x4 = x[e + 3] if e + 3 < n else 0.0
+    x5 = x[e + 4] if e + 4 < n else 0.0
+    for i in range(e - 1, a - 1, -1):
+        g = i + d0
+        t = LT[4, g] * x5 + LT[3, g] * x4 + LT[2, g] * x3 + LT[1, g] * x2
+        xi = (z[i] * rd2[i] - t) - LT[0, g] * x1
+        x[i] = xi
+        x5, x4, x3, x2, x1 = x4, x3, x2, x1, xi
+
+@_jit
+def _backward7s(z, rd2, LT, x, a, e, d0):
+    """:func:`_backward7` on the local rows ``a:e`` (the rows after already solved; zero
+    beyond the array), the factor transposed as in :func:`_forward7s`."""
+    n = z.shape[0]
+    x1 = x[e + 0] if e + 0 < n else 0.0
+    x2 = x[e + 1] if e + 1 < n else 0.0
+    x3 = x[e + 2] if e + 2 < n else 0.0
+    x4 = x[e + 3] if e + 3 < n else 0.0
+    x5 = x[e + 4] if e + 4 < n else 0.0
+    x6 = x[e + 5] if e + 5 < n else 0.0
+    x7 = x[e + 6] if e + 6 < n else 0.0
+    for i in range(e - 1, a - 1, -1):
+        g = i + d0
+        t = (LT[6, g] * x7 + LT[5, g] * x6 + LT[4, g] * x5) + (LT[3, g] * x4 + LT[2, g] * x3
+                                                             + LT[1, g] * x2)
+        xi = (z[i] * rd2[i] - t) - LT[0, g] * x1
+        x[i] = xi
+        x7, x6, x5, x4, x3, x2, x1 = x6, x5, x4, x3, x2, x1, xi
+
+@_jit
+def _backward9s(z, rd2, LT, x, a, e, d0):
+    """:func:`_backward9` on the local rows ``a:e`` (the rows after already solved; zero
+    beyond the array), the factor transposed as in :func:`_forward9s`."""
+    n = z.shape[0]
+    x1 = x[e + 0] if e + 0 < n else 0.0
+    x2 = x[e + 1] if e + 1 < n else 0.0
+    x3 = x[e + 2] if e + 2 < n else 0.0
+    x4 = x[e + 3] if e + 3 < n else 0.0
+    x5 = x[e + 4] if e + 4 < n else 0.0
+    x6 = x[e + 5] if e + 5 < n else 0.0
+    x7 = x[e + 6] if e + 6 < n else 0.0
+    x8 = x[e + 7] if e + 7 < n else 0.0
+    x9 = x[e + 8] if e + 8 < n else 0.0
+    for i in range(e - 1, a - 1, -1):
+        g = i + d0
+        t = ((LT[8, g] * x9 + LT[7, g] * x8 + LT[6, g] * x7)
+             + (LT[5, g] * x6 + LT[4, g] * x5 + LT[3, g] * x4)
+             + (LT[2, g] * x3 + LT[1, g] * x2))
+        xi = (z[i] * rd2[i] - t) - LT[0, g] * x1
+        x[i] = xi
+        x9, x8, x7, x6, x5, x4, x3, x2, x1 = x8, x7, x6, x5, x4, x3, x2, x1, xi
+
+@_jit
+def _forward_gs(b, LT, z, a, e, d0, w):
+    """:func:`_forward_g` on the local rows ``a:e`` at half-bandwidth ``w`` (``LT`` as in
+    :func:`_forward5s`)."""
+    for i in range(a, e):
+        s = b[i]
+        for k in range(min(i, w), 0, -1):
+            s -= LT[k - 1, i - k + d0] * z[i - k]
+        z[i] = s
+
+
+@_jit
+def _backward_gs(z, rd2, LT, x, a, e, d0, w):
+    """:func:`_backward_g` on the local rows ``a:e`` at half-bandwidth ``w``."""
+    n = z.shape[0]
+    for i in range(e - 1, a - 1, -1):
+        s = z[i] * rd2[i]
+        for k in range(1, min(w, n - 1 - i) + 1):
+            s -= LT[k - 1, i + d0] * x[i + k]
+        x[i] = s
+
+
+@_jit
+def _rhs5s(f, D, r, b, a, e):
+    """:func:`_rhs5` on the rows ``a:e`` (their band within half-width 5)."""
+    n = f.shape[0]
+    lo, hi = max(a, 5), min(e, n - 5)
+    if hi > lo:
+        d0, d1, d2, d3, d4, d5 = D[0, lo:], D[1, lo:], D[2, lo:], D[3, lo:], D[4, lo:], \
+            D[5, lo:]
+        e1, e2, e3, e4, e5 = D[1, lo - 1:], D[2, lo - 2:], D[3, lo - 3:], D[4, lo - 4:], \
+            D[5, lo - 5:]
+        r0, rp1, rp2, rp3, rp4, rp5 = r[lo:], r[lo + 1:], r[lo + 2:], r[lo + 3:], \
+            r[lo + 4:], r[lo + 5:]
+        rm1, rm2, rm3, rm4, rm5 = r[lo - 1:], r[lo - 2:], r[lo - 3:], r[lo - 4:], r[lo - 5:]
+        f0, b0 = f[lo:], b[lo:]
+        for j in range(hi - lo):
+            b0[j] = (f0[j] + d0[j] * r0[j]
+                     + (d1[j] * rp1[j] + d2[j] * rp2[j] + d3[j] * rp3[j] + d4[j] * rp4[j]
+                        + d5[j] * rp5[j])
+                     + (e1[j] * rm1[j] + e2[j] * rm2[j] + e3[j] * rm3[j] + e4[j] * rm4[j]
+                        + e5[j] * rm5[j]))
+    for i in range(a, min(e, lo)):
+        b[i] = _edge_row_g(i, f, D, r, 5)
+    for i in range(max(a, lo, hi), e):
+        b[i] = _edge_row_g(i, f, D, r, 5)
+
+
+@_jit
+def _rhs7s(f, D, r, b, a, e):
+    """:func:`_rhs7` on the rows ``a:e``."""
+    n = f.shape[0]
+    lo, hi = max(a, 7), min(e, n - 7)
+    if hi > lo:
+        d0, d1, d2, d3 = D[0, lo:], D[1, lo:], D[2, lo:], D[3, lo:]
+        d4, d5, d6, d7 = D[4, lo:], D[5, lo:], D[6, lo:], D[7, lo:]
+        e1, e2, e3, e4 = D[1, lo - 1:], D[2, lo - 2:], D[3, lo - 3:], D[4, lo - 4:]
+        e5, e6, e7 = D[5, lo - 5:], D[6, lo - 6:], D[7, lo - 7:]
+        r0, rp1, rp2, rp3, rp4 = r[lo:], r[lo + 1:], r[lo + 2:], r[lo + 3:], r[lo + 4:]
+        rp5, rp6, rp7 = r[lo + 5:], r[lo + 6:], r[lo + 7:]
+        rm1, rm2, rm3, rm4 = r[lo - 1:], r[lo - 2:], r[lo - 3:], r[lo - 4:]
+        rm5, rm6, rm7 = r[lo - 5:], r[lo - 6:], r[lo - 7:]
+        f0, b0 = f[lo:], b[lo:]
+        for j in range(hi - lo):
+            b0[j] = (f0[j] + d0[j] * r0[j]
+                     + (d1[j] * rp1[j] + d2[j] * rp2[j] + d3[j] * rp3[j] + d4[j] * rp4[j]
+                        + d5[j] * rp5[j] + d6[j] * rp6[j] + d7[j] * rp7[j])
+                     + (e1[j] * rm1[j] + e2[j] * rm2[j] + e3[j] * rm3[j] + e4[j] * rm4[j]
+                        + e5[j] * rm5[j] + e6[j] * rm6[j] + e7[j] * rm7[j]))
+    for i in range(a, min(e, lo)):
+        b[i] = _edge_row_g(i, f, D, r, 7)
+    for i in range(max(a, lo, hi), e):
+        b[i] = _edge_row_g(i, f, D, r, 7)
+
+
+@_jit
+def _rhs9s(f, D, r, b, a, e):
+    """:func:`_rhs9` on the rows ``a:e``."""
+    n = f.shape[0]
+    lo, hi = max(a, 9), min(e, n - 9)
+    if hi > lo:
+        d0, d1, d2, d3, d4 = D[0, lo:], D[1, lo:], D[2, lo:], D[3, lo:], D[4, lo:]
+        d5, d6, d7, d8, d9 = D[5, lo:], D[6, lo:], D[7, lo:], D[8, lo:], D[9, lo:]
+        e1, e2, e3, e4, e5 = D[1, lo - 1:], D[2, lo - 2:], D[3, lo - 3:], D[4, lo - 4:], \
+            D[5, lo - 5:]
+        e6, e7, e8, e9 = D[6, lo - 6:], D[7, lo - 7:], D[8, lo - 8:], D[9, lo - 9:]
+        r0, rp1, rp2, rp3, rp4 = r[lo:], r[lo + 1:], r[lo + 2:], r[lo + 3:], r[lo + 4:]
+        rp5, rp6, rp7, rp8, rp9 = r[lo + 5:], r[lo + 6:], r[lo + 7:], r[lo + 8:], r[lo + 9:]
+        rm1, rm2, rm3, rm4, rm5 = r[lo - 1:], r[lo - 2:], r[lo - 3:], r[lo - 4:], r[lo - 5:]
+        rm6, rm7, rm8, rm9 = r[lo - 6:], r[lo - 7:], r[lo - 8:], r[lo - 9:]
+        f0, b0 = f[lo:], b[lo:]
+        for j in range(hi - lo):
+            b0[j] = (f0[j] + d0[j] * r0[j]
+                     + (d1[j] * rp1[j] + d2[j] * rp2[j] + d3[j] * rp3[j] + d4[j] * rp4[j]
+                        + d5[j] * rp5[j] + d6[j] * rp6[j] + d7[j] * rp7[j] + d8[j] * rp8[j]
+                        + d9[j] * rp9[j])
+                     + (e1[j] * rm1[j] + e2[j] * rm2[j] + e3[j] * rm3[j] + e4[j] * rm4[j]
+                        + e5[j] * rm5[j] + e6[j] * rm6[j] + e7[j] * rm7[j] + e8[j] * rm8[j]
+                        + e9[j] * rm9[j]))
+    for i in range(a, min(e, lo)):
+        b[i] = _edge_row_g(i, f, D, r, 9)
+    for i in range(max(a, lo, hi), e):
+        b[i] = _edge_row_g(i, f, D, r, 9)
+
+
+@_jit
+def _rhs_gs(f, D, r, b, a, e, w):
+    """:func:`_rhs_g` on the rows ``a:e`` at half-bandwidth ``w``."""
+    for i in range(a, e):
+        b[i] = _edge_row_g(i, f, D, r, w)
+
+
+@_jit
+def _rhs_t(f, D, r, b, starts, widths):
+    """:func:`_rhs` by the segment table ``starts``, ``widths`` (one segment: :func:`_rhs`
+    itself)."""
+    ns = widths.shape[0]
+    if ns == 1:
+        _rhs(f, D, r, b)
+        return
+    for s in range(ns):
+        a, e, w = starts[s], starts[s + 1], widths[s]
+        if w == 5:
+            _rhs5s(f, D, r, b, a, e)
+        elif w == 7:
+            _rhs7s(f, D, r, b, a, e)
+        elif w == 9:
+            _rhs9s(f, D, r, b, a, e)
+        else:
+            _rhs_gs(f, D, r, b, a, e, w)
+
+
+@_jit
+def _forward_t(b, Lw, LT, z, starts, widths, d0):
+    """:func:`_forward` on the rows ``d0 : d0 + len(b)`` of the factor by its segment table:
+    one segment, the whole-width kernel on ``Lw`` (the rows' slice of the row table);
+    several, each segment's kernel on ``LT``, the whole factor transposed."""
+    ns = widths.shape[0]
+    if ns == 1:
+        _forward(b, Lw, z)
+        return
+    m = b.shape[0]
+    for s in range(ns):
+        a = max(starts[s], d0) - d0
+        e = min(starts[s + 1], d0 + m) - d0
+        if a >= e:
+            continue
+        w = widths[s]
+        if w == 5:
+            _forward5s(b, LT, z, a, e, d0)
+        elif w == 7:
+            _forward7s(b, LT, z, a, e, d0)
+        elif w == 9:
+            _forward9s(b, LT, z, a, e, d0)
+        else:
+            _forward_gs(b, LT, z, a, e, d0, w)
+
+
+@_jit
+def _backward_t(z, rd2, Lw, LT, x, starts, widths, d0):
+    """:func:`_backward` by the segment table (as :func:`_forward_t`), last segment first;
+    ``rd2`` the rows' slice."""
+    ns = widths.shape[0]
+    if ns == 1:
+        _backward(z, rd2, Lw, x)
+        return
+    m = z.shape[0]
+    for s in range(ns - 1, -1, -1):
+        a = max(starts[s], d0) - d0
+        e = min(starts[s + 1], d0 + m) - d0
+        if a >= e:
+            continue
+        w = widths[s]
+        if w == 5:
+            _backward5s(z, rd2, LT, x, a, e, d0)
+        elif w == 7:
+            _backward7s(z, rd2, LT, x, a, e, d0)
+        elif w == 9:
+            _backward9s(z, rd2, LT, x, a, e, d0)
+        else:
+            _backward_gs(z, rd2, LT, x, a, e, d0, w)
+
+
+@_jit
+def _rhs_solve_t(f, D, r, rd2, Lb, LT, x, rs, rw, ss, sw):
+    """:func:`_rhs_solve` by segment tables: ``rs, rw`` for D, ``ss, sw`` for the factor."""
+    _rhs_t(f, D, r, x, rs, rw)
+    _forward_t(x, Lb, LT, x, ss, sw, 0)
+    _backward_t(x, rd2, Lb, LT, x, ss, sw, 0)
+
+
 _COMPILE_S: float | None = None
 
 
@@ -420,10 +856,13 @@ def _compile() -> float:
             v = np.zeros(n)
             D = np.zeros((KD + 1, n))
             L = np.zeros((n, KD))
-            _rhs(v, D, v, v.copy())
-            _rhs_solve(v, D, v, v, L, v.copy())
-            _forward(v, L, v.copy())
-            _backward(v, v, L, v.copy())
+            ss, sw = band_segments(np.full(n, KD), KD)
+            _rhs_t(v, D, v, v.copy(), ss, sw)
+            LT = np.ascontiguousarray(L.T)
+            for ts, tw in ((ss, sw), (np.array([0, 2, n]), np.array([KD, KD]))):
+                _rhs_solve_t(v, D, v, v, L, LT, v.copy(), ts, tw, ts, tw)
+                _forward_t(v, L, LT, v.copy(), ts, tw, 0)
+                _backward_t(v, v, L, LT, v.copy(), ts, tw, 0)
             _newmark(v.copy(), v.copy(), v.copy(), 1.0, v, True)
         _warm_step()
         _COMPILE_S = time.perf_counter() - t
@@ -466,12 +905,29 @@ class BandedSolver:
         self.n = n
         self.Dm = band_diagonals(M_band) if M_band is not None else None
         self.Dk = band_diagonals(Kb_band) if Kb_band is not None else None
+        # the segment tables (module section "variable band"): of the factor, for the
+        # sweeps, and of each matrix, for the right-hand side
+        self.segments = band_segments(factor_row_widths(self.Lb), self.Lb.shape[1])
+        self.m_segments = self._segments_of(self.Dm)
+        self.k_segments = self._segments_of(self.Dk)
+        # several segments: their kernels read the factor transposed, ``LT[k-1, i] = V[i,
+        # i+k]``, one contiguous stream a diagonal, so that a narrow segment reads only its
+        # width of it (the row table's rows hold every diagonal side by side)
+        self.LT = (np.ascontiguousarray(self.Lb.T) if len(self.segments[1]) > 1
+                   else np.zeros((0, 0)))
+
+    @staticmethod
+    def _segments_of(D):
+        if D is None:
+            return None
+        return band_segments(diagonal_row_widths(D), D.shape[0] - 1)
 
     def solve(self, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``A0^-1 b``; ``out`` may be ``b`` (in place); a new array when None."""
         x = np.empty(self.n) if out is None else out
-        _forward(b, self.Lb, x)
-        _backward(x, self.rd2, self.Lb, x)
+        ss, sw = self.segments
+        _forward_t(b, self.Lb, self.LT, x, ss, sw, 0)
+        _backward_t(x, self.rd2, self.Lb, self.LT, x, ss, sw, 0)
         return x
 
     def solve_window(self, d0: int, b: np.ndarray) -> np.ndarray:
@@ -481,8 +937,9 @@ class BandedSolver:
         it in the backward sweep."""
         d1 = d0 + len(b)
         Lw, rw = self.Lb[d0:d1], self.rd2[d0:d1]
-        _forward(b, Lw, b)
-        _backward(b, rw, Lw, b)
+        ss, sw = self.segments
+        _forward_t(b, Lw, self.LT, b, ss, sw, d0)
+        _backward_t(b, rw, Lw, self.LT, b, ss, sw, d0)
         return b
 
     def rhs_solve(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray
@@ -490,17 +947,18 @@ class BandedSolver:
         """``out = A0^-1 (f + M r (+ Kb q))`` (with Kb, ``f + Kb q`` is formed first, in
         ``out``)."""
         if self.Dk is not None:
-            _rhs(f, self.Dk, q, out)
+            _rhs_t(f, self.Dk, q, out, *self.k_segments)
             f = out  # _rhs's row i reads f[i] before it writes out[i]
-        _rhs_solve(f, self.Dm, r, self.rd2, self.Lb, out)
+        _rhs_solve_t(f, self.Dm, r, self.rd2, self.Lb, self.LT, out, *self.m_segments,
+                     *self.segments)
         return out
 
     def rhs(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
         """``out = f + M r (+ Kb q)``, summed as :meth:`rhs_solve` sums it."""
         if self.Dk is not None:
-            _rhs(f, self.Dk, q, out)
+            _rhs_t(f, self.Dk, q, out, *self.k_segments)
             f = out
-        _rhs(f, self.Dm, r, out)
+        _rhs_t(f, self.Dm, r, out, *self.m_segments)
 
 
 def newmark_update(u: np.ndarray, q: np.ndarray, r: np.ndarray, c4: float,
@@ -677,10 +1135,11 @@ def _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, g
 
 
 @_plain
-def _contact_terms(y0, u, q, Lb, rd2, first, DP, vals, d0, d1, z, dm, dc, kc, cc, dt,
-                   z_head, v_head, g_head, zd):
+def _contact_terms(y0, u, q, Lb, LT, rd2, ss, sw, first, DP, vals, d0, d1, z, dm, dc, kc, cc,
+                   dt, z_head, v_head, g_head, zd):
     """One contact's terms of the Woodbury system: ``z = A_w^-1 n`` solved in place on the
-    window ``d0:d1`` (``z`` of that length) with the slice of the factor, the droppers'
+    window ``d0:d1`` (``z`` of that length) with the slice of the factor (its segment table
+    ``ss``, ``sw``, and ``LT``: :class:`BandedSolver`), the droppers'
     ``g^T z`` (``zd``), and returns ``(n^T z, n^T y0, k_eff, F0)`` as
     catenary_fe.dynamic.Stepper._step_contacts forms them. The row's DOFs are ``first,
     first+1, first+DP, first+DP+1``, ``DP`` the DOFs of the element's first node (4 on the
@@ -692,8 +1151,8 @@ def _contact_terms(y0, u, q, Lb, rd2, first, DP, vals, d0, d1, z, dm, dc, kc, cc
     z[i0 + DP] = vals[2]
     z[i0 + DP + 1] = vals[3]
     Lw, rw = Lb[d0:d1], rd2[d0:d1]
-    _forward(z, Lw, z)
-    _backward(z, rw, Lw, z)
+    _forward_t(z, Lw, LT, z, ss, sw, d0)
+    _backward_t(z, rw, Lw, LT, z, ss, sw, d0)
     c2 = 2.0 / dt
     nu_n = 0.0
     nv_n = 0.0
@@ -718,9 +1177,9 @@ def _contact_terms(y0, u, q, Lb, rd2, first, DP, vals, d0, d1, z, dm, dc, kc, cc
 
 
 @_plain
-def _contacts_step(y0, u, q, r, Lb, rd2, firsts, steps, vals, cd0, clen, cz, kc, cc, dt, zh,
-                   vh, gh, Zd, nz, ny0, keff, F0, dm, dc, pre, bkd, kd_eff, E_minus_l, glo,
-                   ghi, goff, gdata, zlo, zhi, zoff, zdata, slack, closed, F, info, ca,
+def _contacts_step(y0, u, q, r, Lb, LT, rd2, ss, sw, firsts, steps, vals, cd0, clen, cz, kc, cc,
+                   dt, zh, vh, gh, Zd, nz, ny0, keff, F0, dm, dc, pre, bkd, kd_eff, E_minus_l,
+                   glo, ghi, goff, gdata, zlo, zhi, zoff, zdata, slack, closed, F, info, ca,
                    use_ca, maxit):
     """The contacts' part of the step after the free solve ``y0`` in one call: each
     contact's terms (:func:`_contact_terms`), the contact-contact terms ``n_i^T A0^-1 n_j``
@@ -728,7 +1187,8 @@ def _contacts_step(y0, u, q, r, Lb, rd2, firsts, steps, vals, cd0, clen, cz, kc,
     nc = firsts.shape[0]
     for i in range(nc):
         nz[i, i], ny0[i], keff[i], F0[i] = _contact_terms(
-            y0, u, q, Lb, rd2, firsts[i], steps[i], vals[i], cd0[i], cd0[i] + clen[i],
+            y0, u, q, Lb, LT, rd2, ss, sw, firsts[i], steps[i], vals[i], cd0[i],
+            cd0[i] + clen[i],
             cz[i, :clen[i]], dm, dc, kc, cc, dt, zh[i], vh[i], gh[i], Zd[i])
     for i in range(nc if nc > 1 else 0):
         f = firsts[i]
@@ -797,7 +1257,8 @@ def _warm_step() -> None:
                      [np.zeros(1)])
     ka = contact_arrays(1, n)
     ka["clen"][0] = n
-    _Solver = type("_Solver", (), {"Lb": Lb, "rd2": rd2})
+    _Solver = type("_Solver", (), {"Lb": Lb, "rd2": rd2, "LT": np.zeros((0, 0)),
+                                   "segments": band_segments(np.full(n, KD), KD)})
     contacts_step(_Solver, v.copy(), v.copy(), v.copy(), v.copy(), ka,
                   type("_Contact", (), {"stiffness_N_m": 1.0, "damping_N_s_m": 0.0}), 1.0,
                   np.zeros((1, 1)), dd, np.zeros(1, dtype=bool), v, 30)
@@ -808,7 +1269,9 @@ def contacts_step(solver: BandedSolver, y0, u, q, r, ka: dict, contact, dt: floa
     """:func:`_contacts_step` with ``solver``'s factor, the per-contact arrays ``ka`` (see
     catenary_fe.dynamic.Stepper._set_contacts), the contact parameters and the droppers'
     data ``dd``; ``ca`` per DOF or None."""
-    _contacts_step(y0, u, q, r, solver.Lb, solver.rd2, ka["firsts"], ka["steps"], ka["vals"],
+    ss, sw = solver.segments
+    _contacts_step(y0, u, q, r, solver.Lb, solver.LT, solver.rd2, ss, sw, ka["firsts"], ka["steps"],
+                   ka["vals"],
                    ka["cd0"], ka["clen"], ka["cz"], contact.stiffness_N_m, contact.damping_N_s_m,
                    dt,
                    ka["zh"], ka["vh"], ka["gh"], Zd, ka["nz"], ka["ny0"], ka["keff"],
