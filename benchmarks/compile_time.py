@@ -41,13 +41,16 @@ dd = k.DropperData([0], [2], [0.0], 0.0, 1.0, [1.0], [0], [1], [np.zeros(1)], [0
                    [np.zeros(1)])
 ka = k.contact_arrays(1, nn)
 ka["clen"][0] = nn
-Solver = type("S", (), {"Lb": np.zeros((nn, KD)), "rd2": np.ones(nn)})
+ss, sw = k.band_segments(np.full(n, KD), KD)
+LT = np.zeros((0, 0))
+Solver = type("S", (), {"Lb": np.zeros((nn, KD)), "rd2": np.ones(nn), "LT": LT,
+                        "segments": k.band_segments(np.full(nn, KD), KD)})
 Contact = type("C", (), {"stiffness_N_m": 1.0, "damping_N_s_m": 0.0})
 steps = [
-    ("_rhs (+ _edge_row)", lambda: k._rhs(v, D, v, v.copy())),
-    ("_forward", lambda: k._forward(v, L, v.copy())),
-    ("_backward", lambda: k._backward(v, v, L, v.copy())),
-    ("_rhs_solve", lambda: k._rhs_solve(v, D, v, v, L, v.copy())),
+    ("_rhs_t (+ _rhs, _edge_row)", lambda: k._rhs_t(v, D, v, v.copy(), ss, sw)),
+    ("_forward_t (+ _forward)", lambda: k._forward_t(v, L, LT, v.copy(), ss, sw, 0)),
+    ("_backward_t (+ _backward)", lambda: k._backward_t(v, v, L, LT, v.copy(), ss, sw, 0)),
+    ("_rhs_solve_t", lambda: k._rhs_solve_t(v, D, v, v, L, LT, v.copy(), ss, sw, ss, sw)),
     ("_newmark", lambda: k._newmark(v.copy(), v.copy(), v.copy(), 1.0, v, True)),
     ("_active_set", lambda: k.active_set(vv.copy(), vv.copy(), vv.copy(), ka,
                                          np.zeros((1, 1)), dd, np.zeros(1, dtype=bool),

@@ -3,7 +3,8 @@
 Steps the FE catenary with one penalty contact moving at 305 km/h (the head held at the
 wire's static height under it plus F/k_contact, so that it stays in contact) and prints, for
 each case, the line length, DOFs, the best microseconds per step over ``--repeat`` batches of
-``--steps`` steps, and that per metre of line. Cases: ``paper`` (scenarios/paper.toml),
+``--steps`` steps, and that per metre of line (wall; and CPU time, the steadier figure on a
+loaded machine). Cases: ``paper`` (scenarios/paper.toml),
 ``ranged`` (the same line given as one [[catenary.spans]] range), ``bridge``
 (scenarios/bridge.toml: uneven spans and height changes, the heads shifted by the reference).
 
@@ -59,12 +60,12 @@ def batch(case_state, x0: float, v: float, n: int) -> float:
     state = s.save()
     dt = s.dt
     z = [s.wire_z(x0 + v * dt * k) + lift for k in range(1, n + 1)]  # heights (reference too)
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     for k in range(1, n + 1):
         s.step(x_m=x0 + v * dt * k, z_head=z[k - 1], v_head=0.0)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     s.restore(state)
-    return wall / n
+    return np.array([wall, cpu]) / n
 
 
 def main(argv=None) -> None:
@@ -76,17 +77,19 @@ def main(argv=None) -> None:
     ap.add_argument("--dt", type=float, default=0.00025)
     a = ap.parse_args(argv)
     states = {c: prepare(c, a.element_length, a.dt) for c in a.cases}
-    best = {c: np.inf for c in a.cases}
+    best = {c: np.full(2, np.inf) for c in a.cases}
     v = 305.0 / 3.6
     for _ in range(a.repeat):
         for c in a.cases:  # alternate the cases batch by batch
-            best[c] = min(best[c], batch(states[c], 120.0, v, a.steps))
-    print(f"{'case':8s} {'line m':>7s} {'DOF':>7s} {'us/step':>9s} {'ns/step/m':>10s}")
+            best[c] = np.minimum(best[c], batch(states[c], 120.0, v, a.steps))
+    print(f"{'case':8s} {'line m':>7s} {'DOF':>7s} {'us/step':>9s} {'ns/step/m':>10s} "
+          f"{'cpu ns/m':>9s}")
     for c in a.cases:
         sc, s, _, _ = states[c]
         L = sc.catenary.length_m
-        us = best[c] * 1e6
-        print(f"{c:8s} {L:7.0f} {s.model.n_dof:7d} {us:9.1f} {us * 1e3 / L:10.1f}")
+        us, cpu = best[c] * 1e6
+        print(f"{c:8s} {L:7.0f} {s.model.n_dof:7d} {us:9.1f} {us * 1e3 / L:10.1f} "
+              f"{cpu * 1e3 / L:9.1f}")
 
 
 if __name__ == "__main__":

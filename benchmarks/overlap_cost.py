@@ -1,13 +1,15 @@
 """Cost of a line of two tension sections with an overlap (catenary.overlap) against the
 paper's line: set-up wall time, memory, and the stepper's microseconds per step and per
-metre of line, with one penalty contact moving at 300 km/h (the head held at the wire's
+metre of line (wall, and CPU time: on a loaded machine the CPU figure is the steadier),
+with one penalty contact moving at 300 km/h (the head held at the wire's
 static height under it plus F/k_contact, as benchmarks/line_cost.py does), both in section
 A (one contact wire) and in the overlap's middle span (two contact wires, two contacts).
 
 Cases: ``paper`` (scenarios/paper.toml, 500 m), ``one_section`` (the paper's line in 37
 spans, 1850 m, one tension section: the same length as the next), ``two_sections``
 (scenarios/two_sections.toml, 1850 m), ``3km`` (the same wires in 60 spans, sections of 31
-and 32 spans with a 3-span overlap at spans 29-31, 3000 m).
+and 32 spans with a 3-span overlap at spans 29-31, 3000 m), ``3km_one`` (those 60 spans as
+one tension section: the 3 km line's cost without its overlap, same length and arrays).
 
     OPENBLAS_NUM_THREADS=1 python benchmarks/overlap_cost.py [--element-length 0.25]
         [--steps 2000] [--repeat 3] [--cases paper two_sections 3km] [--whole-band]
@@ -54,6 +56,8 @@ def scenario(case: str, h: float):
         if case == "3km":
             sc = replace(sc, catenary=replace(sc.catenary, n_spans=60, overlap=OverlapParams(
                 first_span=29, n_spans=3, rise_m=(0.0, 0.0, 0.0, 0.5))))
+        if case == "3km_one":
+            sc = replace(sc, catenary=replace(sc.catenary, n_spans=60, overlap=None))
     return sc.with_overrides(element_length_m=h)
 
 
@@ -89,12 +93,12 @@ def batch(state, x0: float, v: float, n: int) -> float:
     saved = s.save()
     dt = s.dt
     z = [s.wire_z(x0 + v * dt * k) + lift for k in range(1, n + 1)]
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     for k in range(1, n + 1):
         s.step(x_m=x0 + v * dt * k, z_head=z[k - 1], v_head=0.0)
-    wall = time.perf_counter() - t
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
     s.restore(saved)
-    return wall / n
+    return np.array([wall, cpu]) / n
 
 
 def main(argv=None) -> None:
@@ -110,28 +114,30 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     if a.whole_band:
         a.cases = [c for case in a.cases for c in
-                   ([case] if case in ("paper", "one_section") else [case, case + "/whole"])]
+                   ([case] if case in ("paper", "one_section", "3km_one")
+                    else [case, case + "/whole"])]
     states = {c: prepare(c, a.element_length, a.dt) for c in a.cases}
     v = 300.0 / 3.6
-    where = {c: [("A", 120.0)] + ([] if c.split("/")[0] in ("paper", "one_section") else [
+    plain = ("paper", "one_section", "3km_one")
+    where = {c: [("A", 120.0)] + ([] if c.split("/")[0] in plain else [
         ("overlap", (states[c][0].catenary.overlap.first_span) * 50.0 + 5.0)])
         for c in a.cases}
-    best = {(c, w): np.inf for c in a.cases for w, _ in where[c]}
+    best = {(c, w): np.full(2, np.inf) for c in a.cases for w, _ in where[c]}
     for _ in range(a.repeat):
         for c in a.cases:  # alternate the cases batch by batch
             for w, x0 in where[c]:
-                best[c, w] = min(best[c, w], batch(states[c], x0, v, a.steps))
+                best[c, w] = np.minimum(best[c, w], batch(states[c], x0, v, a.steps))
     print(f"element {a.element_length:g} m, dt {a.dt * 1e3:g} ms, best of {a.repeat} x "
           f"{a.steps} steps")
     print(f"{'case':13s} {'line m':>7s} {'DOF':>7s} {'set-up s':>9s} {'MB arrays':>9s} "
-          f"{'RSS MB':>7s} {'where':>8s} {'us/step':>9s} {'ns/step/m':>10s}")
+          f"{'RSS MB':>7s} {'where':>8s} {'us/step':>9s} {'ns/step/m':>10s} {'cpu ns/m':>9s}")
     for c in a.cases:
         sc, s, _, setup_s, nbytes, rss = states[c]
         L = sc.catenary.length_m
         for w, _ in where[c]:
-            us = best[c, w] * 1e6
+            us, cpu = best[c, w] * 1e6
             print(f"{c:13s} {L:7.0f} {s.model.n_dof:7d} {setup_s:9.2f} {nbytes / 1e6:9.1f} "
-                  f"{rss:7.0f} {w:>8s} {us:9.1f} {us * 1e3 / L:10.1f}")
+                  f"{rss:7.0f} {w:>8s} {us:9.1f} {us * 1e3 / L:10.1f} {cpu * 1e3 / L:9.1f}")
 
 
 if __name__ == "__main__":

@@ -29,6 +29,7 @@ compiles it (:func:`compile_seconds` reports how long that took in this process)
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -836,37 +837,99 @@ def _backward_t(z, rd2, Lw, LT, x, starts, widths, d0):
             _backward_gs(z, rd2, LT, x, a, e, d0, w)
 
 
-@_jit
-def _rhs_solve_t(f, D, r, rd2, Lb, LT, x, rs, rw, ss, sw):
-    """:func:`_rhs_solve` by segment tables: ``rs, rw`` for D, ``ss, sw`` for the factor."""
-    _rhs_t(f, D, r, x, rs, rw)
-    _forward_t(x, Lb, LT, x, ss, sw, 0)
-    _backward_t(x, rd2, Lb, LT, x, ss, sw, 0)
+# ---------------------------------------------------------------- kernels a solver needs
+# numba compiles a function with everything it calls, on its first call (or loads it from
+# the cache), and a branch on a value known only at run time compiles both sides. The entry
+# points below are therefore made per kind of table, the kind a closure constant (numba
+# prunes the branches on it before typing): a line on the main wires alone (one segment of
+# width 5, the paper's) compiles the width-5 kernels only; a line with extra wires, on its
+# first use, the segment dispatch with every width. The cache keys a closure by its
+# constants, so each kind is compiled once per machine.
+
+
+def is_narrow(table: tuple[np.ndarray, np.ndarray] | None) -> bool:
+    """Whether a segment table is one segment of width 5 (the main wires alone)."""
+    return table is not None and len(table[1]) == 1 and int(table[1][0]) == KD
+
+
+@functools.lru_cache(maxsize=None)
+def _rhs_kernel(narrow: bool):
+    """``b = f + A r`` by the table: :func:`_rhs5` on a narrow table, :func:`_rhs_t` else."""
+
+    @_jit
+    def rhs(f, D, r, b, starts, widths):
+        if narrow:
+            _rhs5(f, D, r, b)
+        else:
+            _rhs_t(f, D, r, b, starts, widths)
+
+    return rhs
+
+
+@functools.lru_cache(maxsize=None)
+def _sweeps_kernel(narrow: bool):
+    """Both sweeps on the rows ``d0 : d0 + len(z)`` (``Lw``, ``rw`` their slices): the
+    width-5 kernels on a narrow table, :func:`_forward_t` and :func:`_backward_t` else."""
+
+    @_jit
+    def sweeps(b, Lw, rw, LT, z, starts, widths, d0):
+        if narrow:
+            _forward5(b, Lw, z)
+            _backward5(z, rw, Lw, z)
+        else:
+            _forward_t(b, Lw, LT, z, starts, widths, d0)
+            _backward_t(z, rw, Lw, LT, z, starts, widths, d0)
+
+    return sweeps
+
+
+@functools.lru_cache(maxsize=None)
+def _rhs_solve_kernel(rhs_narrow: bool, narrow: bool):
+    """:func:`_rhs_solve` by the tables (``rs, rw`` of D, ``ss, sw`` of the factor): on the
+    paper's line exactly :func:`_rhs_solve`'s calls."""
+
+    @_jit
+    def rhs_solve(f, D, r, rd2, Lb, LT, x, rs, rw, ss, sw):
+        if rhs_narrow:
+            _rhs5(f, D, r, x)
+        else:
+            _rhs_t(f, D, r, x, rs, rw)
+        if narrow:
+            _forward5(x, Lb, x)
+            _backward5(x, rd2, Lb, x)
+        else:
+            _forward_t(x, Lb, LT, x, ss, sw, 0)
+            _backward_t(x, rd2, Lb, LT, x, ss, sw, 0)
+
+    return rhs_solve
 
 
 _COMPILE_S: float | None = None
 
 
-def _compile() -> float:
-    """Compile (or load from the cache) every kernel once; seconds it took."""
+def _compile(narrow: bool = True) -> float:
+    """Compile (or load from the cache) the kernels of a line on the main wires alone (and,
+    with ``narrow=False``, of a line with extra wires: the segment dispatch) once; seconds
+    it took in this process."""
     global _COMPILE_S
-    if _COMPILE_S is None:
+    key = "narrow" if narrow else "segments"
+    if key not in _COMPILED:
         t = time.perf_counter()
-        for n in (3, 2 * KD + 3):  # both paths of _rhs
-            v = np.zeros(n)
-            D = np.zeros((KD + 1, n))
-            L = np.zeros((n, KD))
-            ss, sw = band_segments(np.full(n, KD), KD)
-            _rhs_t(v, D, v, v.copy(), ss, sw)
-            LT = np.ascontiguousarray(L.T)
-            for ts, tw in ((ss, sw), (np.array([0, 2, n]), np.array([KD, KD]))):
-                _rhs_solve_t(v, D, v, v, L, LT, v.copy(), ts, tw, ts, tw)
-                _forward_t(v, L, LT, v.copy(), ts, tw, 0)
-                _backward_t(v, v, L, LT, v.copy(), ts, tw, 0)
-            _newmark(v.copy(), v.copy(), v.copy(), 1.0, v, True)
-        _warm_step()
-        _COMPILE_S = time.perf_counter() - t
+        n = 2 * KD + 3
+        v = np.zeros(n)
+        D = np.zeros((KD + 1, n))
+        L = np.zeros((n, KD))
+        LT = np.ascontiguousarray(L.T)
+        ss, sw = (np.array([0, n]), np.array([KD])) if narrow else \
+            (np.array([0, 2, n]), np.array([KD, KD]))
+        _rhs_solve_kernel(narrow, narrow)(v, D, v, v, L, LT, v.copy(), ss, sw, ss, sw)
+        _warm_step(narrow)
+        _COMPILED[key] = time.perf_counter() - t
+        _COMPILE_S = sum(_COMPILED.values())
     return _COMPILE_S
+
+
+_COMPILED: dict[str, float] = {}
 
 
 def compile_seconds() -> float | None:
@@ -915,6 +978,13 @@ class BandedSolver:
         # width of it (the row table's rows hold every diagonal side by side)
         self.LT = (np.ascontiguousarray(self.Lb.T) if len(self.segments[1]) > 1
                    else np.zeros((0, 0)))
+        if not (self.narrow and (self.Dm is None or is_narrow(self.m_segments))):
+            _compile(narrow=False)
+
+    @property
+    def narrow(self) -> bool:
+        """One segment of width 5: the main wires alone (the width-5 kernels only)."""
+        return is_narrow(self.segments)
 
     @staticmethod
     def _segments_of(D):
@@ -925,9 +995,7 @@ class BandedSolver:
     def solve(self, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``A0^-1 b``; ``out`` may be ``b`` (in place); a new array when None."""
         x = np.empty(self.n) if out is None else out
-        ss, sw = self.segments
-        _forward_t(b, self.Lb, self.LT, x, ss, sw, 0)
-        _backward_t(x, self.rd2, self.Lb, self.LT, x, ss, sw, 0)
+        _sweeps_kernel(self.narrow)(b, self.Lb, self.rd2, self.LT, x, *self.segments, 0)
         return x
 
     def solve_window(self, d0: int, b: np.ndarray) -> np.ndarray:
@@ -937,9 +1005,7 @@ class BandedSolver:
         it in the backward sweep."""
         d1 = d0 + len(b)
         Lw, rw = self.Lb[d0:d1], self.rd2[d0:d1]
-        ss, sw = self.segments
-        _forward_t(b, Lw, self.LT, b, ss, sw, d0)
-        _backward_t(b, rw, Lw, self.LT, b, ss, sw, d0)
+        _sweeps_kernel(self.narrow)(b, Lw, rw, self.LT, b, *self.segments, d0)
         return b
 
     def rhs_solve(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray
@@ -947,18 +1013,18 @@ class BandedSolver:
         """``out = A0^-1 (f + M r (+ Kb q))`` (with Kb, ``f + Kb q`` is formed first, in
         ``out``)."""
         if self.Dk is not None:
-            _rhs_t(f, self.Dk, q, out, *self.k_segments)
+            _rhs_kernel(is_narrow(self.k_segments))(f, self.Dk, q, out, *self.k_segments)
             f = out  # _rhs's row i reads f[i] before it writes out[i]
-        _rhs_solve_t(f, self.Dm, r, self.rd2, self.Lb, self.LT, out, *self.m_segments,
-                     *self.segments)
+        _rhs_solve_kernel(is_narrow(self.m_segments), self.narrow)(
+            f, self.Dm, r, self.rd2, self.Lb, self.LT, out, *self.m_segments, *self.segments)
         return out
 
     def rhs(self, f: np.ndarray, r: np.ndarray, q: np.ndarray, out: np.ndarray) -> None:
         """``out = f + M r (+ Kb q)``, summed as :meth:`rhs_solve` sums it."""
         if self.Dk is not None:
-            _rhs_t(f, self.Dk, q, out, *self.k_segments)
+            _rhs_kernel(is_narrow(self.k_segments))(f, self.Dk, q, out, *self.k_segments)
             f = out
-        _rhs_t(f, self.Dm, r, out, *self.m_segments)
+        _rhs_kernel(is_narrow(self.m_segments))(f, self.Dm, r, out, *self.m_segments)
 
 
 def newmark_update(u: np.ndarray, q: np.ndarray, r: np.ndarray, c4: float,
@@ -973,6 +1039,39 @@ def newmark_update(u: np.ndarray, q: np.ndarray, r: np.ndarray, c4: float,
 
 
 _plain = (_nb.njit(cache=True, boundscheck=False) if _nb else (lambda f: f))  # no fastmath
+
+# LAPACK's dgesv as numba's own np.linalg.solve calls it (the helper it links, which calls
+# SciPy's cython_lapack dgesv): the same routine on the same column-major copy, so the same
+# numbers to the bit (tests/test_kernels.py), without the generic checks and copies of
+# np.linalg.solve's implementation, which took more compile time than the rest of
+# _active_set (4.6 s against 0.7 s here, benchmarks/compile_time.py).
+_xgesv = (_nb.types.ExternalFunction("numba_xgesv", _nb.types.intc(
+    _nb.types.char, _nb.types.intp, _nb.types.intp, _nb.types.CPointer(_nb.types.float64),
+    _nb.types.intp, _nb.types.CPointer(_nb.types.intc), _nb.types.CPointer(_nb.types.float64),
+    _nb.types.intp)) if _nb else None)
+
+
+@_plain
+def _gesv(A, b):
+    """``A^-1 b`` for a small dense ``A`` (C order) by LAPACK dgesv, as np.linalg.solve:
+    LinAlgError for a matrix with infs or NaNs or singular to machine precision."""
+    m = A.shape[0]
+    Af = np.empty((m, m))  # column-major: Af[j, i] = A[i, j]
+    for i in range(m):
+        for j in range(m):
+            a = A[i, j]
+            if not np.isfinite(a):
+                raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+            Af[j, i] = a
+    x = b.copy()
+    for i in range(m):
+        if not np.isfinite(x[i]):
+            raise np.linalg.LinAlgError("Array must not contain infs or NaNs.")
+    ipiv = np.empty(m, dtype=np.intc)
+    info = _xgesv(100, m, 1, Af.ctypes, m, ipiv.ctypes, x.ctypes, m)  # 100: ord("d")
+    if info > 0:
+        raise np.linalg.LinAlgError("Matrix is singular to machine precision.")
+    return x
 
 
 @_plain
@@ -1077,7 +1176,7 @@ def _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, g
                     Cm[ns + p, ns + e] = nz[a, C[e]]
                 Cm[ns + p, ns + p] += 1.0 / keff[a]
                 UtY[ns + p] = ybar_n[a]
-            coef = np.linalg.solve(Cm, UtY)
+            coef = _gesv(Cm, UtY)
             u_d[:] = ybar_d - GZ @ coef[:ns]
             for p in range(ncl):
                 a = C[p]
@@ -1135,24 +1234,25 @@ def _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, g
 
 
 @_plain
-def _contact_terms(y0, u, q, Lb, LT, rd2, ss, sw, first, DP, vals, d0, d1, z, dm, dc, kc, cc,
-                   dt, z_head, v_head, g_head, zd):
-    """One contact's terms of the Woodbury system: ``z = A_w^-1 n`` solved in place on the
-    window ``d0:d1`` (``z`` of that length) with the slice of the factor (its segment table
-    ``ss``, ``sw``, and ``LT``: :class:`BandedSolver`), the droppers'
-    ``g^T z`` (``zd``), and returns ``(n^T z, n^T y0, k_eff, F0)`` as
-    catenary_fe.dynamic.Stepper._step_contacts forms them. The row's DOFs are ``first,
-    first+1, first+DP, first+DP+1``, ``DP`` the DOFs of the element's first node (4 on the
-    main wires alone, more where extra wires are: catenary_fe/dofmap.py)."""
+def _contact_load(z, first, DP, vals, d0):
+    """``z = n`` on the window at ``d0``: the contact row's four weights on its DOFs
+    ``first, first+1, first+DP, first+DP+1``, ``DP`` the DOFs of the element's first node
+    (4 on the main wires alone, more where extra wires are: catenary_fe/dofmap.py)."""
     z[:] = 0.0
     i0 = first - d0
     z[i0] = vals[0]
     z[i0 + 1] = vals[1]
     z[i0 + DP] = vals[2]
     z[i0 + DP + 1] = vals[3]
-    Lw, rw = Lb[d0:d1], rd2[d0:d1]
-    _forward_t(z, Lw, LT, z, ss, sw, d0)
-    _backward_t(z, rw, Lw, LT, z, ss, sw, d0)
+
+
+@_plain
+def _contact_terms(y0, u, q, first, DP, vals, d0, d1, z, dm, dc, kc, cc, dt, z_head, v_head,
+                   g_head, zd):
+    """One contact's terms of the Woodbury system from ``z = A_w^-1 n`` on the window
+    ``d0:d1`` (:func:`_contact_load`, then the sweeps): the droppers' ``g^T z`` (``zd``),
+    and returns ``(n^T z, n^T y0, k_eff, F0)`` as
+    catenary_fe.dynamic.Stepper._step_contacts forms them."""
     c2 = 2.0 / dt
     nu_n = 0.0
     nv_n = 0.0
@@ -1177,19 +1277,10 @@ def _contact_terms(y0, u, q, Lb, LT, rd2, ss, sw, first, DP, vals, d0, d1, z, dm
 
 
 @_plain
-def _contacts_step(y0, u, q, r, Lb, LT, rd2, ss, sw, firsts, steps, vals, cd0, clen, cz, kc, cc,
-                   dt, zh, vh, gh, Zd, nz, ny0, keff, F0, dm, dc, pre, bkd, kd_eff, E_minus_l,
-                   glo, ghi, goff, gdata, zlo, zhi, zoff, zdata, slack, closed, F, info, ca,
-                   use_ca, maxit):
-    """The contacts' part of the step after the free solve ``y0`` in one call: each
-    contact's terms (:func:`_contact_terms`), the contact-contact terms ``n_i^T A0^-1 n_j``
-    read off the overlap of the windows, then :func:`_active_set`."""
+def _contact_couplings(firsts, steps, vals, cd0, clen, cz, nz):
+    """The contact-contact terms ``n_i^T A0^-1 n_j``, read off the overlap of the windows
+    (zero where contact i's row is not inside contact j's window)."""
     nc = firsts.shape[0]
-    for i in range(nc):
-        nz[i, i], ny0[i], keff[i], F0[i] = _contact_terms(
-            y0, u, q, Lb, LT, rd2, ss, sw, firsts[i], steps[i], vals[i], cd0[i],
-            cd0[i] + clen[i],
-            cz[i, :clen[i]], dm, dc, kc, cc, dt, zh[i], vh[i], gh[i], Zd[i])
     for i in range(nc if nc > 1 else 0):
         f = firsts[i]
         p = steps[i]
@@ -1202,9 +1293,42 @@ def _contacts_step(y0, u, q, r, Lb, LT, rd2, ss, sw, firsts, steps, vals, cd0, c
                                 + vals[i, 2] * cz[j, o + p] + vals[i, 3] * cz[j, o + p + 1])
                 else:
                     nz[i, j] = 0.0
-    _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, gdata, zlo,
-                zhi, zoff, zdata, slack, closed, Zd, nz, ny0, keff, F0, cd0, clen, cz, F,
-                info, ca, use_ca, 4.0 / dt, maxit)
+
+
+@functools.lru_cache(maxsize=None)
+def _contacts_step_kernel(narrow: bool):
+    """The contacts' part of the step after the free solve ``y0`` in one call: each
+    contact's window solve (the sweeps of a narrow table or the segment dispatch, as
+    :func:`_sweeps_kernel`) and terms (:func:`_contact_terms`), the contact-contact terms
+    (:func:`_contact_couplings`), then :func:`_active_set`."""
+
+    @_plain
+    def contacts_step(y0, u, q, r, Lb, LT, rd2, ss, sw, firsts, steps, vals, cd0, clen, cz,
+                      kc, cc, dt, zh, vh, gh, Zd, nz, ny0, keff, F0, dm, dc, pre, bkd, kd_eff,
+                      E_minus_l, glo, ghi, goff, gdata, zlo, zhi, zoff, zdata, slack, closed,
+                      F, info, ca, use_ca, maxit):
+        nc = firsts.shape[0]
+        for i in range(nc):
+            d0 = cd0[i]
+            d1 = d0 + clen[i]
+            z = cz[i, :clen[i]]
+            _contact_load(z, firsts[i], steps[i], vals[i], d0)
+            Lw, rw = Lb[d0:d1], rd2[d0:d1]
+            if narrow:
+                _forward5(z, Lw, z)
+                _backward5(z, rw, Lw, z)
+            else:
+                _forward_t(z, Lw, LT, z, ss, sw, d0)
+                _backward_t(z, rw, Lw, LT, z, ss, sw, d0)
+            nz[i, i], ny0[i], keff[i], F0[i] = _contact_terms(
+                y0, u, q, firsts[i], steps[i], vals[i], d0, d1, z, dm, dc, kc, cc, dt, zh[i],
+                vh[i], gh[i], Zd[i])
+        _contact_couplings(firsts, steps, vals, cd0, clen, cz, nz)
+        _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, gdata,
+                    zlo, zhi, zoff, zdata, slack, closed, Zd, nz, ny0, keff, F0, cd0, clen, cz,
+                    F, info, ca, use_ca, 4.0 / dt, maxit)
+
+    return contacts_step
 
 
 class DropperData:
@@ -1247,9 +1371,10 @@ def contact_arrays(nc: int, window_len: int) -> dict:
             "F": np.zeros(nc), "info": np.zeros(2)}
 
 
-def _warm_step() -> None:
+def _warm_step(narrow: bool = True) -> None:
     """One call of the compiled step on a 3-node line with one dropper and one contact,
-    so that it is compiled (or loaded) with the types the stepper passes."""
+    so that it is compiled (or loaded) with the types the stepper passes (``narrow``: the
+    kernels of a line on the main wires alone, else the segment dispatch)."""
     n = 3 * 4
     v = np.zeros(n)
     Lb, rd2 = np.zeros((n, KD)), np.ones(n)
@@ -1257,8 +1382,10 @@ def _warm_step() -> None:
                      [np.zeros(1)])
     ka = contact_arrays(1, n)
     ka["clen"][0] = n
-    _Solver = type("_Solver", (), {"Lb": Lb, "rd2": rd2, "LT": np.zeros((0, 0)),
-                                   "segments": band_segments(np.full(n, KD), KD)})
+    table = (np.array([0, n]), np.array([KD])) if narrow else \
+        (np.array([0, n // 2, n]), np.array([KD, KD]))
+    _Solver = type("_Solver", (), {"Lb": Lb, "rd2": rd2, "LT": np.ascontiguousarray(Lb.T),
+                                   "segments": table, "narrow": narrow})
     contacts_step(_Solver, v.copy(), v.copy(), v.copy(), v.copy(), ka,
                   type("_Contact", (), {"stiffness_N_m": 1.0, "damping_N_s_m": 0.0}), 1.0,
                   np.zeros((1, 1)), dd, np.zeros(1, dtype=bool), v, 30)
@@ -1266,19 +1393,18 @@ def _warm_step() -> None:
 
 def contacts_step(solver: BandedSolver, y0, u, q, r, ka: dict, contact, dt: float, Zd,
                   dd: DropperData, slack, ca, maxit: int) -> None:
-    """:func:`_contacts_step` with ``solver``'s factor, the per-contact arrays ``ka`` (see
+    """The contacts' part of the step (:func:`_contacts_step_kernel` of ``solver``'s kind)
+    with its factor, the per-contact arrays ``ka`` (see
     catenary_fe.dynamic.Stepper._set_contacts), the contact parameters and the droppers'
     data ``dd``; ``ca`` per DOF or None."""
     ss, sw = solver.segments
-    _contacts_step(y0, u, q, r, solver.Lb, solver.LT, solver.rd2, ss, sw, ka["firsts"], ka["steps"],
-                   ka["vals"],
-                   ka["cd0"], ka["clen"], ka["cz"], contact.stiffness_N_m, contact.damping_N_s_m,
-                   dt,
-                   ka["zh"], ka["vh"], ka["gh"], Zd, ka["nz"], ka["ny0"], ka["keff"],
-                   ka["F0"], dd.dm, dd.dc, dd.pre, dd.bkd, dd.kd_eff, dd.E_minus_l, dd.glo,
-                   dd.ghi, dd.goff, dd.gdata, dd.zlo, dd.zhi, dd.zoff, dd.zdata, slack,
-                   ka["closed"], ka["F"], ka["info"], u if ca is None else ca,
-                   ca is not None, maxit)
+    _contacts_step_kernel(solver.narrow)(
+        y0, u, q, r, solver.Lb, solver.LT, solver.rd2, ss, sw, ka["firsts"], ka["steps"],
+        ka["vals"], ka["cd0"], ka["clen"], ka["cz"], contact.stiffness_N_m,
+        contact.damping_N_s_m, dt, ka["zh"], ka["vh"], ka["gh"], Zd, ka["nz"], ka["ny0"],
+        ka["keff"], ka["F0"], dd.dm, dd.dc, dd.pre, dd.bkd, dd.kd_eff, dd.E_minus_l, dd.glo,
+        dd.ghi, dd.goff, dd.gdata, dd.zlo, dd.zhi, dd.zoff, dd.zdata, slack, ka["closed"],
+        ka["F"], ka["info"], u if ca is None else ca, ca is not None, maxit)
 
 
 def active_set(y0, q, r, ka: dict, Zd, dd: DropperData, slack, ca, c4: float,

@@ -207,3 +207,21 @@ def test_compile_time_is_reported():
     is known, for benchmarks/speed.py."""
     kernels._compile()
     assert kernels.compile_seconds() is not None and kernels.compile_seconds() > 0
+
+
+def test_small_solve_is_lapack_dgesv_bit_for_bit():
+    """The active set's small dense solve calls dgesv as np.linalg.solve does, on the same
+    column-major copy: the same numbers to the bit (the stepper's results unchanged), and
+    the same LinAlgError for a singular matrix or one with a NaN (the stepper turns it into
+    a ModelError)."""
+    import numba
+
+    ref = numba.njit(lambda A, b: np.linalg.solve(A, b))
+    rng = np.random.default_rng(7)
+    for m in (1, 2, 3, 6, 11):
+        for _ in range(10):
+            A, b = rng.standard_normal((m, m)), rng.standard_normal(m)
+            np.testing.assert_array_equal(kernels._gesv(A, b), ref(A, b))
+    for bad in (np.zeros((2, 2)), np.array([[np.nan, 0.0], [0.0, 1.0]])):
+        with pytest.raises(np.linalg.LinAlgError):
+            kernels._gesv(bad, np.ones(2))
