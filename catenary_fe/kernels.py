@@ -761,19 +761,23 @@ def _rhs9s(f, D, r, b, a, e):
 
 @_jit
 def _rhs_gs(f, D, r, b, a, e, w):
-    """:func:`_rhs_g` on the rows ``a:e`` at half-bandwidth ``w``."""
+    """:func:`_rhs_g` on the rows ``a:e`` at half-bandwidth ``w`` (its sums, in its order)."""
+    n = f.shape[0]
     for i in range(a, e):
-        b[i] = _edge_row_g(i, f, D, r, w)
+        if w <= i < n - w:
+            s = f[i] + D[0, i] * r[i]
+            for k in range(1, w + 1):
+                s += D[k, i] * r[i + k] + D[k, i - k] * r[i - k]
+            b[i] = s
+        else:
+            b[i] = _edge_row_g(i, f, D, r, w)
 
 
 @_jit
 def _rhs_t(f, D, r, b, starts, widths):
-    """:func:`_rhs` by the segment table ``starts``, ``widths`` (one segment: :func:`_rhs`
-    itself)."""
+    """:func:`_rhs` by the segment table ``starts``, ``widths`` (one segment of width w:
+    the whole-width kernel's arithmetic, by the segment kernel)."""
     ns = widths.shape[0]
-    if ns == 1:
-        _rhs(f, D, r, b)
-        return
     for s in range(ns):
         a, e, w = starts[s], starts[s + 1], widths[s]
         if w == 5:
@@ -787,14 +791,11 @@ def _rhs_t(f, D, r, b, starts, widths):
 
 
 @_jit
-def _forward_t(b, Lw, LT, z, starts, widths, d0):
-    """:func:`_forward` on the rows ``d0 : d0 + len(b)`` of the factor by its segment table:
-    one segment, the whole-width kernel on ``Lw`` (the rows' slice of the row table);
-    several, each segment's kernel on ``LT``, the whole factor transposed."""
+def _forward_t(b, LT, z, starts, widths, d0):
+    """:func:`_forward` on the rows ``d0 : d0 + len(b)`` of the factor by its segment table,
+    each segment's kernel on ``LT``, the whole factor transposed (one segment of width w:
+    the whole-width kernel's arithmetic)."""
     ns = widths.shape[0]
-    if ns == 1:
-        _forward(b, Lw, z)
-        return
     m = b.shape[0]
     for s in range(ns):
         a = max(starts[s], d0) - d0
@@ -813,13 +814,10 @@ def _forward_t(b, Lw, LT, z, starts, widths, d0):
 
 
 @_jit
-def _backward_t(z, rd2, Lw, LT, x, starts, widths, d0):
+def _backward_t(z, rd2, LT, x, starts, widths, d0):
     """:func:`_backward` by the segment table (as :func:`_forward_t`), last segment first;
     ``rd2`` the rows' slice."""
     ns = widths.shape[0]
-    if ns == 1:
-        _backward(z, rd2, Lw, x)
-        return
     m = z.shape[0]
     for s in range(ns - 1, -1, -1):
         a = max(starts[s], d0) - d0
@@ -877,8 +875,8 @@ def _sweeps_kernel(narrow: bool):
             _forward5(b, Lw, z)
             _backward5(z, rw, Lw, z)
         else:
-            _forward_t(b, Lw, LT, z, starts, widths, d0)
-            _backward_t(z, rw, Lw, LT, z, starts, widths, d0)
+            _forward_t(b, LT, z, starts, widths, d0)
+            _backward_t(z, rw, LT, z, starts, widths, d0)
 
     return sweeps
 
@@ -898,8 +896,8 @@ def _rhs_solve_kernel(rhs_narrow: bool, narrow: bool):
             _forward5(x, Lb, x)
             _backward5(x, rd2, Lb, x)
         else:
-            _forward_t(x, Lb, LT, x, ss, sw, 0)
-            _backward_t(x, rd2, Lb, LT, x, ss, sw, 0)
+            _forward_t(x, LT, x, ss, sw, 0)
+            _backward_t(x, rd2, LT, x, ss, sw, 0)
 
     return rhs_solve
 
@@ -973,11 +971,11 @@ class BandedSolver:
         self.segments = band_segments(factor_row_widths(self.Lb), self.Lb.shape[1])
         self.m_segments = self._segments_of(self.Dm)
         self.k_segments = self._segments_of(self.Dk)
-        # several segments: their kernels read the factor transposed, ``LT[k-1, i] = V[i,
-        # i+k]``, one contiguous stream a diagonal, so that a narrow segment reads only its
-        # width of it (the row table's rows hold every diagonal side by side)
-        self.LT = (np.ascontiguousarray(self.Lb.T) if len(self.segments[1]) > 1
-                   else np.zeros((0, 0)))
+        # beyond one segment of width 5: the segment kernels read the factor transposed,
+        # ``LT[k-1, i] = V[i, i+k]``, one contiguous stream a diagonal, so that a narrow
+        # segment reads only its width of it (the row table's rows hold every diagonal side
+        # by side)
+        self.LT = np.zeros((0, 0)) if self.narrow else np.ascontiguousarray(self.Lb.T)
         if not (self.narrow and (self.Dm is None or is_narrow(self.m_segments))):
             _compile(narrow=False)
 
@@ -1049,6 +1047,28 @@ _xgesv = (_nb.types.ExternalFunction("numba_xgesv", _nb.types.intc(
     _nb.types.char, _nb.types.intp, _nb.types.intp, _nb.types.CPointer(_nb.types.float64),
     _nb.types.intp, _nb.types.CPointer(_nb.types.intc), _nb.types.CPointer(_nb.types.float64),
     _nb.types.intp)) if _nb else None)
+
+
+# BLAS dgemv as numba's ``A @ x`` calls it for a C-ordered A (the transposed product on
+# the column-major view): the same routine, the same numbers; the matrix product's generic
+# code and its array expression took half of _active_set's compile time
+_f8p = _nb.types.CPointer(_nb.types.float64) if _nb else None
+_xxgemv = (_nb.types.ExternalFunction("numba_xxgemv", _nb.types.intc(
+    _nb.types.char, _nb.types.char, _nb.types.intp, _nb.types.intp, _f8p, _f8p,
+    _nb.types.intp, _f8p, _f8p, _f8p)) if _nb else None)
+
+
+@_plain
+def _gemv(A, x, out):
+    """``out = A @ x[:A.shape[1]]`` for a C-ordered ``A``, as numba's ``@`` computes it
+    (zero without a call when A is empty)."""
+    nd, ns = A.shape
+    if ns == 0 or nd == 0:
+        out[:] = 0.0
+        return
+    one, zero = np.ones(1), np.zeros(1)
+    _xxgemv(100, 116, ns, nd, one.ctypes, A.ctypes, ns, x.ctypes, zero.ctypes,
+            out.ctypes)  # 100, 116: ord("d"), ord("t")
 
 
 @_plain
@@ -1148,7 +1168,11 @@ def _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, g
                 pre_S[c] = pre[j]
                 if bkd:  # a slack dropper also gives back its damping force
                     pre_S[c] = pre[j] - bkd * (q[dm[j]] - q[dc[j]])
-            ybar_d = y0_d + GZ @ pre_S
+            t_d = np.empty(nd)
+            _gemv(GZ, pre_S, t_d)  # GZ @ pre_S
+            ybar_d = np.empty(nd)
+            for j in range(nd):
+                ybar_d[j] = y0_d[j] + t_d[j]
             for i in range(nc):
                 t = 0.0
                 for c in range(ns):
@@ -1177,7 +1201,9 @@ def _active_set(y0, q, r, dm, dc, pre, bkd, kd_eff, E_minus_l, glo, ghi, goff, g
                 Cm[ns + p, ns + p] += 1.0 / keff[a]
                 UtY[ns + p] = ybar_n[a]
             coef = _gesv(Cm, UtY)
-            u_d[:] = ybar_d - GZ @ coef[:ns]
+            _gemv(GZ, coef, t_d)  # GZ @ coef[:ns]
+            for j in range(nd):
+                u_d[j] = ybar_d[j] - t_d[j]
             for p in range(ncl):
                 a = C[p]
                 for j in range(nd):
@@ -1318,8 +1344,8 @@ def _contacts_step_kernel(narrow: bool):
                 _forward5(z, Lw, z)
                 _backward5(z, rw, Lw, z)
             else:
-                _forward_t(z, Lw, LT, z, ss, sw, d0)
-                _backward_t(z, rw, Lw, LT, z, ss, sw, d0)
+                _forward_t(z, LT, z, ss, sw, d0)
+                _backward_t(z, rw, LT, z, ss, sw, d0)
             nz[i, i], ny0[i], keff[i], F0[i] = _contact_terms(
                 y0, u, q, firsts[i], steps[i], vals[i], d0, d1, z, dm, dc, kc, cc, dt, zh[i],
                 vh[i], gh[i], Zd[i])

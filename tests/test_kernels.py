@@ -225,3 +225,17 @@ def test_small_solve_is_lapack_dgesv_bit_for_bit():
     for bad in (np.zeros((2, 2)), np.array([[np.nan, 0.0], [0.0, 1.0]])):
         with pytest.raises(np.linalg.LinAlgError):
             kernels._gesv(bad, np.ones(2))
+
+
+def test_small_product_is_numbas_matmul_bit_for_bit():
+    """The active set's dropper-column product calls BLAS dgemv as numba's ``@`` does for
+    a C-ordered matrix: the same numbers to the bit, empty shapes included."""
+    import numba
+
+    ref = numba.njit(lambda A, x: A @ x)
+    rng = np.random.default_rng(8)
+    for nd, ns in ((1, 1), (7, 1), (40, 3), (40, 0), (0, 2), (33, 9)):
+        A, x = rng.standard_normal((nd, ns)), rng.standard_normal(ns + 2)
+        out = np.full(nd, np.nan)
+        kernels._gemv(A, x, out)  # reads the first ns entries of x
+        np.testing.assert_array_equal(out, ref(A, x[:ns].copy()))

@@ -206,3 +206,32 @@ def test_overlap_run_segmented_equals_whole_band_to_round_off(overlap, paper):
     assert fa == fb
     assert np.max(np.abs(Wa - Wb)) <= bound * np.max(np.abs(Wa))
     assert np.max(np.abs(ua - ub)) <= bound * np.max(np.abs(ua))
+
+
+@needs_numba
+@pytest.mark.parametrize("kd", [3, 5, 7, 9])
+def test_one_segment_is_the_whole_width_arithmetic(kd):
+    """A table of one segment run by the segment kernels (a line with extra wires whose
+    rows all need one width) does the whole-width kernels' arithmetic: the same numbers to
+    the bit, on the whole line and on a window, for the sweeps and the right-hand side."""
+    rng = np.random.default_rng(kd)
+    n = 97
+    Lb = rng.standard_normal((n, kd)) * 0.1
+    for k in range(kd):  # zero beyond the last row, as upper_band_rows leaves it
+        Lb[n - 1 - k:, k] = 0.0
+    rd2 = rng.uniform(0.5, 2.0, n)
+    LT = np.ascontiguousarray(Lb.T)
+    D = rng.standard_normal((kd + 1, n))
+    table = (np.array([0, n]), np.array([kd]))
+    b, f, r = (rng.standard_normal(n) for _ in range(3))
+    for d0, d1 in ((0, n), (20, 71)):
+        x_old, x_new = b[d0:d1].copy(), b[d0:d1].copy()
+        kernels._forward(x_old, Lb[d0:d1], x_old)
+        kernels._backward(x_old, rd2[d0:d1], Lb[d0:d1], x_old)
+        kernels._forward_t(x_new, LT, x_new, *table, d0)
+        kernels._backward_t(x_new, rd2[d0:d1], LT, x_new, *table, d0)
+        np.testing.assert_array_equal(x_new, x_old)
+    out_old, out_new = np.empty(n), np.empty(n)
+    kernels._rhs(f, D, r, out_old)
+    kernels._rhs_t(f, D, r, out_new, *table)
+    np.testing.assert_array_equal(out_new, out_old)
