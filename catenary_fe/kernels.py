@@ -23,8 +23,15 @@ inside the forward sweep was measured slower: see :func:`_rhs_solve`).
 Results agree with ``dpbtrs`` to round-off: both are backward stable, so they differ by
 a few units of ``eps * cond(A0)`` relative to ``max |x|`` (tests/test_kernels.py).
 
+A line with extra wires over some node ranges (an overlap, stitch wires) has a variable
+band: the sweeps and the right-hand side run by segments of rows, each at the width its
+rows need, read off the factor's exact zeros (section "variable band" below), so the
+overlap's half-bandwidth 9 is paid only on the overlap's rows.
+
 ``cache=True`` keeps the compiled code in ``__pycache__``; the first use on a machine
-compiles it (:func:`compile_seconds` reports how long that took in this process).
+compiles it (:func:`compile_seconds` reports how long that took in this process). Only
+what a line needs is compiled: the width-5 kernels for a line on the main wires alone, the
+segment dispatch on the first line with extra wires (section "kernels a solver needs").
 """
 
 from __future__ import annotations
@@ -40,9 +47,9 @@ except ImportError:  # pragma: no cover - numba is a dependency (pyproject.toml)
     _nb = None
 
 KD = 5  # half-bandwidth of the paper's line (catenary_fe.model.HALF_BANDWIDTH): the
-# unrolled kernels below; one extra wire (catenary_fe/dofmap.py) widens it to 7, unrolled
-# too (_forward7, _backward7); any other width runs the general loops (_forward_g, ...);
-# the width of the tables chooses, inside the compiled code
+# unrolled kernels below; one extra wire (catenary_fe/dofmap.py) widens it to 7, two to 9,
+# unrolled too (_forward7, _forward9, ...); any other width runs the general loops
+# (_forward_g, ...); a segment table chooses per run of rows (band_segments)
 # FMA contraction only: no reassociation, so each sum is done in the order written
 _FLAGS = {"contract"}
 
@@ -955,7 +962,6 @@ class BandedSolver:
 
     def __init__(self, cb: np.ndarray, M_band: np.ndarray | None = None,
                  Kb_band: np.ndarray | None = None):
-        _compile()
         kd = cb.shape[0] - 1
         n = cb.shape[1]
         rd = 1.0 / cb[kd]
@@ -976,8 +982,8 @@ class BandedSolver:
         # segment reads only its width of it (the row table's rows hold every diagonal side
         # by side)
         self.LT = np.zeros((0, 0)) if self.narrow else np.ascontiguousarray(self.Lb.T)
-        if not (self.narrow and (self.Dm is None or is_narrow(self.m_segments))):
-            _compile(narrow=False)
+        # compile (or load) the kernels of this kind of line, before the first step
+        _compile(narrow=self.narrow and (self.Dm is None or is_narrow(self.m_segments)))
 
     @property
     def narrow(self) -> bool:
