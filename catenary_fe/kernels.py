@@ -852,6 +852,14 @@ def _backward_t(z, rd2, LT, x, starts, widths, d0):
 # constants, so each kind is compiled once per machine.
 
 
+def _listed(name: str, fn):
+    """``fn`` as a module attribute ``name`` too, so that what looks over the module's
+    dispatchers (numba's cache counts in orchestrator.interop.catenary_fmu.probe_load)
+    sees the kernels made per kind."""
+    globals()[name] = fn
+    return fn
+
+
 def is_narrow(table: tuple[np.ndarray, np.ndarray] | None) -> bool:
     """Whether a segment table is one segment of width 5 (the main wires alone)."""
     return table is not None and len(table[1]) == 1 and int(table[1][0]) == KD
@@ -868,7 +876,7 @@ def _rhs_kernel(narrow: bool):
         else:
             _rhs_t(f, D, r, b, starts, widths)
 
-    return rhs
+    return _listed(f"_rhs_{int(narrow)}", rhs)
 
 
 @functools.lru_cache(maxsize=None)
@@ -885,7 +893,7 @@ def _sweeps_kernel(narrow: bool):
             _forward_t(b, LT, z, starts, widths, d0)
             _backward_t(z, rw, LT, z, starts, widths, d0)
 
-    return sweeps
+    return _listed(f"_sweeps_{int(narrow)}", sweeps)
 
 
 @functools.lru_cache(maxsize=None)
@@ -906,7 +914,7 @@ def _rhs_solve_kernel(rhs_narrow: bool, narrow: bool):
             _forward_t(x, LT, x, ss, sw, 0)
             _backward_t(x, rd2, LT, x, ss, sw, 0)
 
-    return rhs_solve
+    return _listed(f"_rhs_solve_{int(rhs_narrow)}{int(narrow)}", rhs_solve)
 
 
 _COMPILE_S: float | None = None
@@ -1360,7 +1368,7 @@ def _contacts_step_kernel(narrow: bool):
                     zlo, zhi, zoff, zdata, slack, closed, Zd, nz, ny0, keff, F0, cd0, clen, cz,
                     F, info, ca, use_ca, 4.0 / dt, maxit)
 
-    return contacts_step
+    return _listed(f"_contacts_step_{int(narrow)}", contacts_step)
 
 
 class DropperData:
