@@ -921,9 +921,9 @@ _COMPILE_S: float | None = None
 
 
 def _compile(narrow: bool = True) -> float:
-    """Compile (or load from the cache) the kernels of a line on the main wires alone (and,
-    with ``narrow=False``, of a line with extra wires: the segment dispatch) once; seconds
-    it took in this process."""
+    """Compile (or load from the cache), once a process, the kernels of a line on the main
+    wires alone (``narrow=False``: of a line with extra wires, the segment dispatch); the
+    seconds all such calls took in this process."""
     global _COMPILE_S
     key = "narrow" if narrow else "segments"
     if key not in _COMPILED:
