@@ -1,5 +1,5 @@
 """A three-speed calibration that tries every effect of the library, serially and with its
-candidates on a local Dask cluster (issue 19, item 6): simulations run and wall times.
+candidates on a local Dask cluster: simulations run and wall times.
 
 The data set is `pcsim synth-measurement` of a tension truth (contact x0.92, messenger
 x1.05 in the truth's own FE model, on its mesh twice as fine) at 250, 300 and 350 km/h,

@@ -1,4 +1,4 @@
-"""How long checking a scenario with N unknown keys takes (issue 24: it was quadratic).
+"""How long checking a scenario with N unknown keys takes (it was once quadratic).
 
     PYTHONPATH=. python3 benchmarks/scenario_width.py [N ...]
 

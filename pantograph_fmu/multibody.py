@@ -1,4 +1,4 @@
-"""A multibody pantograph: a planar single-arm linkage (issue 21, item 4), plain NumPy.
+"""A multibody pantograph: a planar single-arm linkage, plain NumPy.
 
 Bodies, in the vertical plane through the track (x forward, y up, origin at the lower arm's
 hinge on the frame base, on the roof; a moving roof carries the whole linkage, see

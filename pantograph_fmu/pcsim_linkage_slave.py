@@ -11,7 +11,7 @@ Sign convention: ``contact_force`` is compressive positive (the wire pushes the 
 displacements and velocities upward. ``head_displacement`` is the head's height above the
 hinge minus ``working_height``, plus the hinge's own height (the base).
 
-Base inputs (issue 21, item 2), those of the 3-DOF FMU so the default mapping fits:
+Base inputs, those of the 3-DOF FMU so the default mapping fits:
 ``base_z_m``, ``base_vz_m_s`` (the roof, upward), ``base_y_m``, ``base_vy_m_s`` (lateral);
 0 = the fixed base, bit for bit. The whole linkage rides on the hinge: its coordinates are
 relative to the base, every element (drive, dampers, springs) acts between bodies or against

@@ -65,7 +65,7 @@ VR_F_BASE = 14
 VR_BASE0 = 2  # the base inputs 2..5: z, vz, y, vy
 VR_PAR0 = 100
 
-#: The moving base (issue 21): inputs (name, value reference, unit, description) and outputs,
+#: The moving base: inputs (name, value reference, unit, description) and outputs,
 #: declared after the parameters so that the original variables keep their indices.
 BASE_INPUTS = [
     ("panto.z_base", VR_BASE0, "m", "Vertical displacement of the base (car roof), upward; "

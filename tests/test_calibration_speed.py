@@ -1,4 +1,4 @@
-"""Issue 19, items 2 and 6 and the lag reading: the calibration's candidates in parallel
+"""The lag reading and the calibration's candidates in parallel
 (the same results as one after another), the sensor effects an unknown low-pass and a
 sampling jitter, and a lag read as a position error when it falls with speed or drifts."""
 

@@ -1,4 +1,4 @@
-"""Curves and tunnels (issue 21, items 5 and 6): the contact wire's chord offsets and the car
+"""Curves and tunnels: the contact wire's chord offsets and the car
 body's quasi-static sway in a curve move the contact point on the strip by what the geometry
 gives by hand; a tunnel scales the aerodynamic uplift inside it."""
 

@@ -1,5 +1,5 @@
 """Static elasticity (catenary_fe.elasticity, `pcsim elasticity`) and the dropper clamp
-masses (issue 20, items 6 and 5)."""
+masses."""
 
 from __future__ import annotations
 

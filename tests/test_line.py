@@ -1,4 +1,4 @@
-"""A line as a list of spans ([[catenary.spans]]) and height changes (issue 20 items 1, 4)."""
+"""A line as a list of spans ([[catenary.spans]]) and height changes."""
 
 import copy
 import tomllib

@@ -1,4 +1,4 @@
-"""The multibody pantograph on a moving base (issue 21, item 2 for PantographLinkage.fmu):
+"""The multibody pantograph on a moving base (PantographLinkage.fmu):
 the 3-DOF FMU's base inputs (base_z_m, base_vz_m_s, base_y_m, base_vy_m_s) and its
 base_force_N output, the whole linkage riding on the hinge."""
 

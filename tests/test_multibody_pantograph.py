@@ -1,5 +1,4 @@
-"""The multibody (planar linkage) pantograph, pantograph_fmu/multibody.py, and its FMU
-(issue 21, item 4)."""
+"""The multibody (planar linkage) pantograph, pantograph_fmu/multibody.py, and its FMU."""
 
 from __future__ import annotations
 

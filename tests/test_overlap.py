@@ -1,5 +1,5 @@
 """Two tension sections with an overlap (catenary_fe/overlap.py): geometry, checks, and the
-pantograph on both contact wires (issue 20, items 2 and 7)."""
+pantograph on both contact wires."""
 
 from __future__ import annotations
 

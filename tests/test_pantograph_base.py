@@ -1,4 +1,4 @@
-"""The pantograph's moving base (issue 21, item 2): the frame's k3 spring and c3 damper act
+"""The pantograph's moving base: the frame's k3 spring and c3 damper act
 against the base (the car roof), in the NumPy model and in the pythonfmu FMUs."""
 
 from __future__ import annotations

@@ -263,7 +263,7 @@ def test_json_output_never_holds_nan_or_infinity(capsys):
     assert math.isnan(float("nan"))  # (the input really was NaN)
 
 
-# ------------------------------------------------ issue 24: memory limits, a full disk
+# ---------------------------------------------------------------- memory limits, a full disk
 
 def _limited_child(code: str, limit_bytes: int):
     """Run python ``code`` in a child whose address space is limited by setrlimit."""

@@ -336,7 +336,7 @@ def test_readme_scenario_example_loads(tmp_path):
     assert sc.catenary.span_m == 60.0 and sc.catenary.n_droppers == 9
 
 
-# ------------------------------------------------- issue 24: special files, deep and wide files
+# ------------------------------------------------------------ special files, deep and wide files
 @pytest.mark.parametrize("kind", ["dev_zero", "fifo", "folder", "big"])
 @pytest.mark.parametrize("via", ["argument", "extends"])
 def test_special_and_oversized_files_are_refused_before_reading(run_cli, tmp_path, kind, via):
@@ -429,7 +429,7 @@ def test_unknown_keys_are_checked_in_linear_time(tmp_path):
 @pytest.mark.parametrize("how", ["not_a_folder", "permission"])
 def test_a_builtin_fmu_folder_that_cannot_be_written_names_it_and_pcsim_fmu_dir(
         run_cli, tmp_path, monkeypatch, how):
-    """Issue 24: a PermissionError traceback before. A path under a regular file fails as
+    """A PermissionError traceback before. A path under a regular file fails as
     any user (root included); the permission error is raised on purpose by the FMU's
     writer, as the tests may run as root, for whom a read-only folder is writable."""
     from pantograph_fmu import build, vendor

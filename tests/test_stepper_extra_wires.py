@@ -1,4 +1,4 @@
-"""The time stepper on the DOF map (issue 20): lines with extra wires (stitch wires, a
+"""The time stepper on the DOF map: lines with extra wires (stitch wires, a
 compound catenary's auxiliary messenger) run in time. The banded kernels at any
 half-bandwidth, the main contact wire's row on the map, and the stepper's consistency on a
 stitched line: at rest in its static state under a constant force, the undamped energy

@@ -1,5 +1,5 @@
 """Extra wires over node ranges (catenary_fe/dofmap.py) and stitch wires on them
-(catenary_fe/stitch.py, design.design_stitched; issue 20, item 3)."""
+(catenary_fe/stitch.py, design.design_stitched)."""
 
 from __future__ import annotations
 
@@ -169,7 +169,7 @@ def test_end_spans_hang_from_the_messenger_at_the_anchors():
 
 # ---------------------------------------------------------------------------- elasticity
 def test_stitched_line_is_markedly_more_uniform():
-    """The figure a designer compares first (issue 20, item 6): with the stitch wires the
+    """The figure a designer compares first: with the stitch wires the
     span's non-uniformity drops (the support, stiff on the simple line, is softened by
     the stitch wire's T_s/a against the wires' tension), its mid-span value barely moves."""
     out = {}

@@ -72,7 +72,7 @@ def test_pooled_fmu_after_reset_runs_exactly_as_a_fresh_one(which, request, vend
     pool.close_all()
 
 
-# ---------------------------------------------------- issue 24: clusters that are not there
+# ------------------------------------------------------------- clusters that are not there
 
 def test_a_scheduler_address_that_is_an_http_server_says_so(run_cli, tmp_path):
     """--scheduler at an HTTP server hung for minutes or tried to allocate 3.07 EiB: probed

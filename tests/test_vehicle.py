@@ -1,4 +1,4 @@
-"""The vehicle under the pantograph (issue 21, item 1): the car model against closed forms,
+"""The vehicle under the pantograph: the car model against closed forms,
 its energy balance, the track irregularity generator against its spectrum, and the FMU in
 fmpy against the model in Python."""
 

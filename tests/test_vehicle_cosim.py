@@ -1,4 +1,4 @@
-"""Three units in one master (issue 21, item 3): a vehicle under the pantograph, stepped at
+"""Three units in one master: a vehicle under the pantograph, stepped at
 the same macro step, its roof motion handed to the pantograph's base inputs, with every
 coupling scheme. The vehicle here is the stand-in of tests/support/vehicle_standin.py (a
 prescribed roof sine)."""

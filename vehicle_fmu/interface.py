@@ -7,7 +7,7 @@ the two modules, ``vehicle_fmu.model`` and ``vehicle_fmu.track`` on a host,
 ``pcsim_vehicle_model`` and ``pcsim_vehicle_track`` inside the FMU, so the FMU never falls
 back on a host's copy (docs/references/fmi_notes.md, "Slave module names are global").
 
-Interface (fixed with the master, issue 21): inputs ``position_m`` (the pantograph mount's
+Interface (fixed with the master): inputs ``position_m`` (the pantograph mount's
 position along the line at the step's start) and ``roof_force_N`` (optional: the
 pantograph's force on the roof, downward positive); outputs ``roof_z_m``, ``roof_vz_m_s``
 (upward), ``roof_y_m``, ``roof_vy_m_s`` (to the left) at the mount.

@@ -1,5 +1,5 @@
 """A high-speed passenger car on two bogies, linear, as plain NumPy: the vehicle under the
-pantograph (issue 21). Parameters and their sources: docs/references/vehicle.md.
+pantograph. Parameters and their sources: docs/references/vehicle.md.
 
 Axes: ``x`` forward along the line, ``y`` to the left, ``z`` up. Degrees of freedom, in this
 order (displacements from the static equilibrium on a flat track without roof force)::

@@ -1,5 +1,4 @@
-"""Curves and tunnels along the line (issue 21, items 5 and 6; the ``[track]`` section,
-docs/curves_tunnels.md).
+"""Curves and tunnels along the line (the ``[track]`` section, docs/curves_tunnels.md).
 
 **The contact wire in a curve.** Between two supports the contact wire runs straight in
 plan, from registration arm to registration arm, while the track's centre line bends. Take

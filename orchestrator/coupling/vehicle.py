@@ -1,4 +1,4 @@
-"""The vehicle under the pantograph (issue 21): a third unit of the co-simulation.
+"""The vehicle under the pantograph: a third unit of the co-simulation.
 
 A scenario's ``[vehicle]`` names an FMU with the interface of ``vehicle.mapping``: the
 position of the pantograph's mounting point along the line in, the roof's motion there out

@@ -1,7 +1,7 @@
-"""The ``[track]`` scenario section: the track's plan along the line (issue 21, items 5 and
-6): curves with their cant (``[[track.curves]]``) and tunnels with their aerodynamic
-uplift factor (``[[track.tunnels]]``). Positions are along the line from its first
-support, as the catenary's. Not given: a straight track in the open, today's runs.
+"""The ``[track]`` scenario section, the track's plan along the line: curves with their cant
+(``[[track.curves]]``) and tunnels with their aerodynamic uplift factor
+(``[[track.tunnels]]``). Positions are along the line from its first support,
+as the catenary's. Not given: a straight track in the open, today's runs.
 
 What a curve and a tunnel do is :mod:`orchestrator.coupling.track`'s (docs/curves_tunnels.md).
 Only :func:`catenary_fe.params.field_spec` is imported here: the scenario schema imports this

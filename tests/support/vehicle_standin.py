@@ -1,5 +1,6 @@
-"""A stand-in vehicle FMU (pythonfmu, FMI 2.0) with the vehicle interface of issue 21: a
-prescribed roof motion at the pantograph's mounting point, a sine in time,
+"""A stand-in vehicle FMU (pythonfmu, FMI 2.0) with the vehicle interface
+(vehicle_fmu/interface.py): a prescribed roof motion at the pantograph's mounting point, a
+sine in time,
 
     roof_z_m = amplitude_z_m * sin(2 pi frequency_z_hz t),  roof_vz_m_s its derivative,
     roof_y_m = amplitude_y_m * sin(2 pi frequency_y_hz t),  roof_vy_m_s its derivative,
