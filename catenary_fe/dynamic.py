@@ -81,17 +81,41 @@ INTEGRATORS = ("trapezoidal", "corrected-mass")
 MAX_COURANT_SQ = 51.0 / 70.0
 
 
+def line_wires(model: CatenaryModel) -> list[tuple[str, object, np.ndarray]]:
+    """Every tensioned wire of the line as ``(kind, its WireParams, its w DOF at each of
+    its nodes in node order)`` (theta is w + 1), kind one of ``"messenger"``, ``"contact
+    wire"``, ``"stitch wire"``, ``"auxiliary messenger"``: the two main wires, then each
+    extra wire (catenary_fe/dofmap.py); on a line with an overlap the two sections'
+    messengers and contact wires, each one wire across the DOF map (catenary_fe/overlap.py)."""
+    cat, mesh = model.params, model.mesh
+    if mesh.overlap is not None:
+        return [("messenger", cat.messenger, np.asarray(w.w)) if w.name.endswith("messenger")
+                else ("contact wire", cat.contact_wire, np.asarray(w.w)) for w in mesh.wires]
+    nodes = np.arange(mesh.n_nodes)
+    out = [("messenger", cat.messenger, np.asarray(mesh.dof(nodes, W_M))),
+           ("contact wire", cat.contact_wire, np.asarray(mesh.dof(nodes, W_C)))]
+    if mesh.has_extra_wires:
+        kind, extra = (("stitch wire", cat.stitch) if cat.stitch is not None
+                       else ("auxiliary messenger", cat.auxiliary))
+        out += [(kind, extra, mesh.dofmap.extra_w_dofs(k))
+                for k in range(len(mesh.dofmap.extra))]
+    return out
+
+
 def wire_courant_sq(model: CatenaryModel, dt_s: float) -> dict[str, float]:
-    """``nu^2 = (T/rho) dt^2 / h^2`` of each wire (messenger, contact wire)."""
-    cat, h = model.params, model.mesh.element_length_m
-    return {name: wire.tension_N / wire.mass_per_length_kg_m * dt_s**2 / h**2
-            for name, wire in (("messenger", cat.messenger), ("contact wire", cat.contact_wire))}
+    """``nu^2 = (T/rho) dt^2 / h^2`` of each kind of wire on the line (:func:`line_wires`:
+    the messenger, the contact wire, the stitch wires, the auxiliary messenger)."""
+    h = model.mesh.element_length_m
+    return {kind: wire.tension_N / wire.mass_per_length_kg_m * dt_s**2 / h**2
+            for kind, wire, _ in line_wires(model)}
 
 
 def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matrix:
     """The mass matrix that cancels the trapezoidal rule's period error to leading order:
-    ``M' = M - dt^2/6 (K_T + b K_B)``, with, per wire, ``K_T`` its tension stiffness on its
-    vertical DOFs as linear elements give it (``T/h`` times the second-difference stencil)
+    ``M' = M - dt^2/6 (K_T + b K_B)``, with, per wire (every wire of :func:`line_wires`:
+    the main wires, stitch wires, the auxiliary messenger, an overlap's wires), ``K_T``
+    its tension stiffness on its vertical DOFs as linear elements give it (``T/h`` times
+    the second-difference stencil)
     and ``K_B`` its bending stiffness the same way on its rotations (``EI/h`` times the
     stencil on theta = w'), both on all but the wire's end elements, ``b = 1`` unless
     that leaves ``M'`` indefinite (a long step on a short element: 1 ms at 0.25 m, any
@@ -109,10 +133,11 @@ def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matri
     the Hermite element's own lumped mass cannot do it (its frequency error is of order
     (kh)^4, not (kh)^2). ``K_T`` and ``K_B`` are bounded (``4T/h`` and ``4EI/h`` at k h =
     pi), so ``M'`` stays positive definite, and the rule unconditionally stable, while
-    ``nu^2 < MAX_COURANT_SQ`` on both wires and ``b`` is kept below its own bound; a
+    ``nu^2 < MAX_COURANT_SQ`` on every wire and ``b`` is kept below its own bound; a
     banded Cholesky factorisation of ``M'`` confirms it. Point masses (clamps, registration
     arms, droppers) and the wires' total mass are unchanged (both stencils annihilate a
-    rigid translation); the band stays within half-bandwidth 5."""
+    rigid translation); the stencils join the DOFs a wire's own elements join, so the band
+    is the model's."""
     nu2 = wire_courant_sq(model, dt_s)
     for name, v in nu2.items():
         if not v < MAX_COURANT_SQ:
@@ -121,8 +146,8 @@ def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matri
                 f"c dt/h = {np.sqrt(v):.3f} is above {np.sqrt(MAX_COURANT_SQ):.3f}, where the "
                 "corrected mass is no longer positive definite; use a shorter "
                 "simulation.time_step_s or longer catenary.element_length_m")
-    cat, mesh = model.params, model.mesh
-    h, n_el, n = mesh.element_length_m, mesh.n_elements, model.n_dof
+    h, n = model.mesh.element_length_m, model.n_dof
+    wires = line_wires(model)
 
     def stencil(kind: int) -> sp.csr_matrix:
         """-dt^2/6 times each wire's T/h (kind 0) or EI/h (kind 1) second-difference
@@ -131,9 +156,9 @@ def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matri
         its mass: with the stencil there M' is indefinite even below nu^2 = 51/70; the ends
         are the anchors, outside any evaluation window)."""
         rows, cols, vals = [], [], []
-        for wire, off in ((cat.messenger, W_M), (cat.contact_wire, W_C)):
+        for _, wire, w_dofs in wires:
             stiff = wire.tension_N if kind == 0 else wire.bending_stiffness
-            d = mesh.dof(np.arange(n_el + 1), off) + kind
+            d = w_dofs + kind
             e0, e1 = d[1:-2], d[2:-1]
             c = np.full(len(e0), -dt_s**2 / 6.0 * stiff / h)
             rows += [e0, e1, e0, e1]
@@ -145,7 +170,7 @@ def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matri
 
     def positive(A) -> bool:
         try:
-            sla.cholesky_banded(to_banded_upper(A))
+            sla.cholesky_banded(to_banded_upper(A, model.half_bandwidth))
         except np.linalg.LinAlgError:
             return False
         return True
@@ -284,13 +309,6 @@ class Stepper:
         if integrator not in INTEGRATORS:
             raise ModelError(f"simulation.integrator = {integrator!r}: must be one of "
                              + ", ".join(repr(i) for i in INTEGRATORS))
-        if integrator != "trapezoidal" and model.mesh.has_extra_wires:
-            # dispersion_corrected_mass writes its stencils on the two main wires only
-            which = ("stitch" if model.params.stitch is not None else "auxiliary"
-                     if model.params.auxiliary is not None else "overlap")
-            raise ModelError(f"simulation.integrator = {integrator!r}: not with extra wires "
-                             f"(catenary.{which}) yet, its stencils cover the messenger and "
-                             "the contact wire only; use 'trapezoidal'")
         self.model = model
         self.integrator = integrator
         self.dt = float(dt_s)
