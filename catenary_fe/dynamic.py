@@ -47,6 +47,7 @@ LAPACK ``dpbtrs``, BLAS vector passes and :meth:`Stepper._advance_with_sets` do 
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_left
 from dataclasses import dataclass
 
@@ -79,6 +80,48 @@ INTEGRATORS = ("trapezoidal", "corrected-mass")
 # stays positive definite: at k h = pi the Hermite consistent mass's w-w symbol is
 # 204/420 rho h and the correction's -(2/3) nu^2 rho h (dispersion_corrected_mass)
 MAX_COURANT_SQ = 51.0 / 70.0
+
+
+# the longest step at which the corrected mass was measured to meet the accuracy target
+# (std within 1 %, loss of contact within 0.3 points of the dt -> 0 limit, 250-450 km/h,
+# paper scenario: 0.5 ms at 0.25 m elements, 0.25 ms at 0.05 m; docs/results.md section 7,
+# studies/integrators.py): the cap of the automatic step (auto_time_step_s)
+ACCURATE_STEP_S = 5e-4
+MAX_SUBSTEPS = 64  # the automatic step is at least the macro step / 64
+
+
+def params_courant_sq(cat, dt_s: float) -> dict[str, float]:
+    """``nu^2 = (T/rho) dt^2 / h^2`` of each kind of wire of ``cat`` (a CatenaryParams):
+    the messenger, the contact wire and, when present, the stitch wires and the auxiliary
+    messenger (an overlap's sections have the main wires')."""
+    h = cat.element_length_m
+    wires = [("messenger", cat.messenger), ("contact wire", cat.contact_wire)]
+    if getattr(cat, "stitch", None) is not None:
+        wires.append(("stitch wire", cat.stitch))
+    if getattr(cat, "auxiliary", None) is not None:
+        wires.append(("auxiliary messenger", cat.auxiliary))
+    return {k: w.tension_N / w.mass_per_length_kg_m * dt_s**2 / h**2 for k, w in wires}
+
+
+def corrected_mass_allowed(cat, dt_s: float) -> bool:
+    """Whether the corrected mass takes the step ``dt_s`` on ``cat``'s mesh: the Courant
+    number below ``sqrt(MAX_COURANT_SQ)`` on every wire (dispersion_corrected_mass)."""
+    return all(v < MAX_COURANT_SQ for v in params_courant_sq(cat, dt_s).values())
+
+
+def auto_time_step_s(cat, macro_step_s: float) -> float:
+    """The automatic catenary step: the longest ``macro_step_s / n`` (n = 1, 2, ...) that is
+    at most ``ACCURATE_STEP_S`` and that the corrected mass takes on every wire of ``cat``
+    (:func:`corrected_mass_allowed`): 0.5 ms at 0.25 m elements under a 1 ms macro step,
+    0.25 ms at 0.05 m (the messenger's c dt/h is 0.76 there; 0.333 ms would be 1.01).
+    At most ``MAX_SUBSTEPS`` sub-steps: a mesh too fine for that (under about 3 mm at the
+    paper's wires) keeps ``macro_step_s / MAX_SUBSTEPS``, and the corrected mass refuses it
+    (its integrator then falls back to the trapezoidal rule, orchestrator.scenario)."""
+    H = float(macro_step_s)
+    n = max(1, math.ceil(H / ACCURATE_STEP_S * (1 - 1e-12)))
+    while n < MAX_SUBSTEPS and not corrected_mass_allowed(cat, H / n):
+        n += 1
+    return H / n
 
 
 def line_wires(model: CatenaryModel) -> list[tuple[str, object, np.ndarray]]:

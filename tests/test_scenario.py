@@ -8,7 +8,13 @@ import pytest
 from support.paths import ROOT
 
 from catenary_fe.errors import InputError
-from orchestrator.scenario import load_scenario, parse_scenario, scenario_table, schema_markdown
+from orchestrator.scenario import (
+    apply_overrides,
+    load_scenario,
+    parse_scenario,
+    scenario_table,
+    schema_markdown,
+)
 
 PAPER = ROOT / "scenarios" / "paper.toml"
 
@@ -95,6 +101,7 @@ def test_wrong_types_and_choices():
 
 def test_macro_step_multiple():
     d = paper_data()
+    d["simulation"]["time_step_s"] = 2.5e-4
     d["simulation"]["macro_step_s"] = 2.5 * d["simulation"]["time_step_s"]
     assert any("whole multiple" in m for m in problems_of(d))
 
@@ -202,3 +209,37 @@ def test_set_table_value_replaces_the_table():
     # a single key still merges into the table
     merged = apply_overrides(sc, parse_set_args(["pantograph.parameters.m1=7"]))
     assert merged.pantograph.parameters["m1"] == 7.0 and len(merged.pantograph.parameters) > 1
+
+
+def test_time_step_and_integrator_auto():
+    """Not given (or 'auto'), the catenary step is the longest whole fraction of the macro
+    step up to 0.5 ms that the corrected mass takes (c dt/h < sqrt(51/70) = 0.854 on every
+    wire): with the paper's messenger (c = 152 m/s) 0.25 ms at 0.05 m (0.333 ms would be
+    c dt/h = 1.01) and 0.5 ms at 0.25 m, also after an override of the element length; an
+    explicit step or integrator is kept, a step too long for the corrected mass takes the
+    trapezoidal rule, and the file written back says 'auto' again."""
+    sc = load_scenario(PAPER)
+    c_m = math.sqrt(sc.catenary.messenger.tension_N
+                    / sc.catenary.messenger.mass_per_length_kg_m)
+    assert 0.854 * 0.05 / c_m < 1e-3 / 3 and 0.854 * 0.05 / c_m > 2.5e-4
+    sim = sc.simulation
+    assert (sim.time_step_s, sim.integrator) == (2.5e-4, "corrected-mass")
+    coarse = apply_overrides(sc, {"catenary.element_length_m": 0.25})
+    assert (coarse.simulation.time_step_s, coarse.simulation.integrator) == \
+        (5e-4, "corrected-mass")
+    assert sc.with_overrides(element_length_m=0.25).simulation.time_step_s == 5e-4
+    assert apply_overrides(coarse, {"simulation.macro_step_s": 5e-4}).simulation.time_step_s \
+        == 5e-4
+    assert apply_overrides(coarse, {"simulation.macro_step_s": 2e-3}).simulation.time_step_s \
+        == 5e-4
+    assert scenario_table(coarse)["simulation"]["time_step_s"] == "auto"
+    assert scenario_table(coarse)["simulation"]["integrator"] == "auto"
+    given = apply_overrides(sc, {"simulation.time_step_s": 1e-3})
+    assert (given.simulation.time_step_s, given.simulation.integrator) == (1e-3, "trapezoidal")
+    assert scenario_table(given)["simulation"]["time_step_s"] == 1e-3
+    trap = apply_overrides(coarse, {"simulation.integrator": "trapezoidal"})
+    assert (trap.simulation.time_step_s, trap.simulation.integrator) == (5e-4, "trapezoidal")
+    with pytest.raises(InputError, match="simulation.time_step_s.*'auto'"):
+        apply_overrides(sc, {"simulation.time_step_s": "fast"})
+    with pytest.raises(InputError, match="simulation.time_step_s=-0.001: must be > 0"):
+        apply_overrides(sc, {"simulation.time_step_s": -1e-3})

@@ -112,9 +112,11 @@ def test_random_set_arguments_give_a_clean_error_or_a_scenario(items):
 
 
 # A small line for the expensive side: 3 spans of 0.25 m elements, one static solve each.
+# the step given as a number (the shipped scenario's is 'auto'), so that it is fuzzed too
 SMALL = apply_overrides(PAPER, {"catenary.n_spans": 3, "catenary.element_length_m": 0.25,
                                 "simulation.eval_first_span": 2,
-                                "simulation.eval_last_span": 2})
+                                "simulation.eval_last_span": 2,
+                                "simulation.time_step_s": 5e-4})
 def _value(table, key):
     node = table
     for part in key.replace('"', "").split("."):

@@ -33,6 +33,7 @@ def cmd_study(args) -> dict:
     from dataclasses import replace
 
     from catenary_fe.errors import InputError
+    from orchestrator.scenario.schema import resolve_auto_steps
     from orchestrator.workflows.coupling_study import DEFAULT_SCHEMES, coupling_study
 
     sc = scenario_from_args(args)
@@ -40,7 +41,10 @@ def cmd_study(args) -> dict:
     if args.time_step is not None:
         if not args.time_step > 0:
             raise InputError("--time-step: must be > 0")
-        sim = replace(sim, time_step_s=args.time_step, macro_step_s=args.time_step)
+        # the step as given; an automatic integrator is chosen again for it
+        sim = resolve_auto_steps(sc.catenary, replace(sim, time_step_s=args.time_step,
+                                                      macro_step_s=args.time_step),
+                                 time_step=False)
     if args.last_span is not None:
         if not sim.eval_first_span <= args.last_span <= sc.catenary.n_spans:
             raise InputError(f"--last-span: must lie in {sim.eval_first_span}.."

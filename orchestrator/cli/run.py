@@ -153,7 +153,9 @@ _STAT_ROWS = FORCE_KEYS
 def table_run(r: dict) -> str:
     lines = [f"run folder: {r['run_dir']}", f"pantograph: {r['fmu']}",
              f"{r['speed_kmh']:.0f} km/h, {r['scheme']}, macro step {r['macro_step_s']:g} s, "
-             f"time step {r['time_step_s']:g} s, {r['n_dof']} DOF; "
+             f"time step {r['time_step_s']:g} s"
+             + (f" ({r['integrator']})" if r.get("integrator") else "")
+             + f", {r['n_dof']} DOF; "
              f"{r['simulated_s']:.2f} s simulated in {r['wall_s']:.1f} s "
              f"(real-time factor {_fmt(r['real_time_factor'])})"]
     if r.get("effects"):

@@ -115,6 +115,7 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
                 "real_time_factor": (float(t[-1]) / r.wall_s) if r.wall_s > 0 and len(t)
                 else None,
                 "macro_step_s": r.macro_step_s, "time_step_s": r.time_step_s,
+                "integrator": sc.simulation.integrator,
                 "scheme": r.scheme, "extrapolation_order": r.extrapolation_order,
                 "iterations_mean": r.iterations_mean,
                 "not_converged_steps": r.not_converged_steps,

@@ -14,13 +14,19 @@ from __future__ import annotations
 import math
 import re
 import typing
-from dataclasses import MISSING, fields, is_dataclass
+from dataclasses import MISSING, fields, is_dataclass, replace
 from types import SimpleNamespace, UnionType
 
 from catenary_fe.line import line_of, span_window_m
 from catenary_fe.mesh import check_dropper_order, check_geometry
 from catenary_fe.params import CatenaryParams
-from orchestrator.scenario.schema import PANTOGRAPH_NAME_RE, Scenario, SimulationSection
+from orchestrator.scenario.schema import (
+    AUTO,
+    PANTOGRAPH_NAME_RE,
+    Scenario,
+    SimulationSection,
+    resolve_auto_steps,
+)
 from orchestrator.scenario.suggest import close_matches
 from orchestrator.scenario.track import check_track
 
@@ -32,11 +38,41 @@ def check_table(table: dict) -> tuple[Scenario | None, list[str], list[str]]:
     that gave the key; a cross-key problem involves several keys, so the loader names the file
     being loaded for it."""
     errors: list[str] = []
+    table, auto_step, auto_integrator = _take_auto(table, errors)
     sc = _build(Scenario, table, "", errors)
-    if sc is MISSING:
+    if sc is MISSING or errors:
         return None, errors, _cross_of_raw(table) + _check_span_count(table)
     cross = _check_span_count(table) + _check_cross(sc)
+    if not cross:
+        sc = replace(sc, simulation=resolve_auto_steps(sc.catenary, sc.simulation,
+                                                       auto_step, auto_integrator))
     return (None if cross else sc), errors, cross
+
+
+def _take_auto(table: dict, errors: list[str]) -> tuple[dict, bool, bool]:
+    """``simulation.time_step_s`` and ``simulation.integrator`` 'auto' or not given: the
+    table with placeholders that pass the checks (the step: the macro step, a whole
+    multiple of itself; resolved after them, :func:`resolve_auto_steps`) and which of the
+    two are automatic. Another string for the step is one problem naming the key."""
+    sim = table.get("simulation")
+    if not isinstance(sim, dict):
+        return table, True, True
+    step, integ = sim.get("time_step_s", AUTO), sim.get("integrator", AUTO)
+    auto_step, auto_integrator = step == AUTO, integ == AUTO
+    if isinstance(step, str) and not auto_step:
+        errors.append(f"simulation.time_step_s: expected a number (s) or 'auto', got "
+                      f"{show_bad(step)}")
+        auto_step = True  # checked no further
+    if not (auto_step or auto_integrator):
+        return table, False, False
+    macro = sim.get("macro_step_s", next(f.default for f in fields(SimulationSection)
+                                         if f.name == "macro_step_s"))
+    sim = dict(sim)
+    if auto_step:
+        sim["time_step_s"] = macro if _finite(macro) and macro > 0 else 1e-3
+    if auto_integrator:
+        sim["integrator"] = "trapezoidal"
+    return {**table, "simulation": sim}, auto_step, auto_integrator
 
 
 _MAX_INT = 2**53  # integers beyond this do not survive the float arithmetic they feed

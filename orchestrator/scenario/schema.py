@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from catenary_fe.dynamic import auto_time_step_s, corrected_mass_allowed
 from catenary_fe.errors import InputError
 from catenary_fe.mesh import check_geometry
 from catenary_fe.params import CatenaryParams, ContactParams, field_spec
@@ -255,19 +256,24 @@ class SimulationSection:
 
     speed_kmh: float = field_spec(305.0, unit="km/h", doc="Running speed after the ramp.",
                                   check="positive", required=True)
-    time_step_s: float = field_spec(2.5e-4, unit="s", doc="Time step of the FE catenary stepper "
-                                    "(0.25 ms: statistics converged to about 1 % at 250-450 km/h; "
-                                    "1 ms is off by up to 30 % where contact is lost, "
-                                    "docs/results.md).", check="positive")
+    time_step_s: float = field_spec("auto", unit="s", doc="Time step of the FE catenary stepper, "
+                                    "or 'auto': the longest whole fraction of macro_step_s "
+                                    "up to 0.5 ms that the corrected mass takes on the "
+                                    "scenario's mesh (0.5 ms at 0.25 m elements, 0.25 ms at "
+                                    "0.05 m; statistics within 1 % and loss of contact "
+                                    "within 0.3 points of the dt -> 0 limit at 250-450 km/h, "
+                                    "docs/results.md section 7). A number is taken as given.",
+                                    check="positive")
     macro_step_s: float = field_spec(1.0e-3, unit="s", doc="Co-simulation macro step H (a whole "
                                      "multiple of time_step_s).", check="positive")
-    integrator: str = field_spec("trapezoidal", unit="-", doc="Time integration of the "
+    integrator: str = field_spec("auto", unit="-", doc="Time integration of the "
                                  "catenary: 'trapezoidal' (Newmark average acceleration with the "
-                                 "consistent mass) or 'corrected-mass' (the same rule, factor and "
+                                 "consistent mass), 'corrected-mass' (the same rule, factor and "
                                  "cost with a dispersion-corrected mass that cancels its period "
-                                 "error to leading order; needs c*dt/h < 0.854 on both wires; "
-                                 "docs/results.md, section 7).",
-                                 check="choice:trapezoidal,corrected-mass")
+                                 "error to leading order; needs c*dt/h < 0.854 on every wire; "
+                                 "docs/results.md, section 7) or 'auto': 'corrected-mass' where "
+                                 "the step allows it, else 'trapezoidal'.",
+                                 check="choice:auto,trapezoidal,corrected-mass")
     scheme: str = field_spec("gauss-seidel", unit="-", doc="Coupling scheme: 'gauss-seidel' "
                              "(sequential: catenary first with the extrapolated head motion, then "
                              "the FMU with the resulting force), 'jacobi' (parallel: both "
@@ -295,6 +301,13 @@ class SimulationSection:
     eval_last_span: int = field_spec(8, unit="-", doc="Last span (1-based, inclusive) of the "
                                      "evaluation window; the run ends when the pantograph leaves "
                                      "it.", check="positive", required=True)
+    # what 'auto' resolved to (orchestrator.scenario.checks.resolve_auto), None when the
+    # key was given: the loaded time_step_s and integrator are always the resolved values,
+    # and scenario_table writes 'auto' back while they still are what 'auto' gave
+    time_step_auto: float | None = field(default=None, compare=False,
+                                         metadata={"internal": True})
+    integrator_auto: str | None = field(default=None, compare=False,
+                                        metadata={"internal": True})
 
 
 @dataclass(frozen=True)
@@ -367,7 +380,7 @@ class Scenario:
         problems = [f"{self.source}: {p}" for p in check_geometry(cat)]
         if problems:
             raise InputError(problems)
-        return replace(self, catenary=cat)
+        return replace(self, catenary=cat, simulation=resolve_auto_steps(cat, self.simulation))
 
 
 def pantograph_sections(sc: Scenario) -> list[tuple[str, float, PantographSection]]:
@@ -394,3 +407,27 @@ def resolve_relative(sc: Scenario, rel: str) -> Path:
     if p.is_absolute() or is_builtin(sc.source) or sc.source == "<memory>":
         return p
     return Path(sc.source).parent / p
+
+
+AUTO = "auto"
+
+
+def resolve_auto_steps(cat: CatenaryParams, sim: SimulationSection,
+                       time_step: bool | None = None, integrator: bool | None = None
+                       ) -> SimulationSection:
+    """``sim`` with ``time_step_s`` and ``integrator`` resolved where they are 'auto' (the
+    flags; None: where ``sim`` says they still are what 'auto' gave): the step by
+    :func:`catenary_fe.dynamic.auto_time_step_s` for ``cat``'s mesh and the macro step, the
+    integrator 'corrected-mass' where the step allows it on every wire, else 'trapezoidal'
+    (an explicit step too long for it: the rule is unconditionally stable)."""
+    if time_step is None:
+        time_step = sim.time_step_auto is not None and sim.time_step_auto == sim.time_step_s
+    if integrator is None:
+        integrator = sim.integrator_auto is not None and sim.integrator_auto == sim.integrator
+    dt = auto_time_step_s(cat, sim.macro_step_s) if time_step else sim.time_step_s
+    integ = sim.integrator
+    if integrator:
+        integ = "corrected-mass" if corrected_mass_allowed(cat, dt) else "trapezoidal"
+    return replace(sim, time_step_s=dt, integrator=integ,
+                   time_step_auto=dt if time_step else None,
+                   integrator_auto=integ if integrator else None)

@@ -16,7 +16,13 @@ from typing import Any
 import tomli_w
 
 from orchestrator.scenario.load import load_scenario, read_builtin
-from orchestrator.scenario.schema import PantographEntry, Scenario, builtin_name, is_builtin
+from orchestrator.scenario.schema import (
+    AUTO,
+    PantographEntry,
+    Scenario,
+    builtin_name,
+    is_builtin,
+)
 
 
 def scenario_table(sc: Scenario) -> dict[str, Any]:
@@ -49,7 +55,13 @@ def scenario_table(sc: Scenario) -> dict[str, Any]:
                 out[f.name] = v
         return out
 
-    return walk(sc)
+    out = walk(sc)
+    sim = sc.simulation  # what 'auto' gave is written back as 'auto' (resolved on loading)
+    if sim.time_step_auto is not None and sim.time_step_auto == sim.time_step_s:
+        out["simulation"]["time_step_s"] = AUTO
+    if sim.integrator_auto is not None and sim.integrator_auto == sim.integrator:
+        out["simulation"]["integrator"] = AUTO
+    return out
 
 
 def entry_table(e: PantographEntry) -> dict[str, Any]:
