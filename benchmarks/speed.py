@@ -1,8 +1,10 @@
 """Speed of the whole ``pcsim run`` co-simulation loop against the floor (docs/benchmarks.md).
 
 For each element length (default 0.25 and 0.05 m), runs ``python3 -m orchestrator.cli.app run
---element-length H --speed 305 --json`` (paper scenario, built-in pythonfmu FMU, default
-0.25 ms time step) in a fresh subprocess, best of ``--repeat``, and prints the ``wall_s`` it
+--element-length H --speed 305 --json`` (paper scenario, built-in pythonfmu FMU, the
+default step: the corrected mass at 0.5 ms at 0.25 m, 0.25 ms at 0.05 m; the old default is
+``--set simulation.integrator=trapezoidal --set simulation.time_step_s=0.00025``) in a fresh
+subprocess, best of ``--repeat``, and prints the ``wall_s`` it
 reports (its co-simulation loop: master, FMU and stepper), the real-time factor, the
 microseconds per catenary sub-step (all included), and, measured in this process on the
 same line: the floor (the time to read the banded factor twice, best of many passes, what

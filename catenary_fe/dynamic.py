@@ -18,8 +18,11 @@ step is larger than this rule's, and its damping acts only where the mesh is unr
 ``integrator="corrected-mass"`` keeps the rule and replaces M by the dispersion-corrected
 ``M' = M - dt^2/6 (K_T + b K_B)`` (:func:`dispersion_corrected_mass`), which cancels the
 period error to leading order at the same cost a step: within 0.34 % (std) and 0.29 points
-(loss of contact) of the dt -> 0 limit at 0.5 ms from 250 to 450 km/h, where the default
-0.25 ms is off by up to 1.25 % and 0.58 points (studies/integrators.py).
+(loss of contact) of the dt -> 0 limit at 0.5 ms from 250 to 450 km/h, where the rule with
+the consistent mass at 0.25 ms is off by up to 1.25 % and 0.58 points
+(studies/integrators.py). A scenario's default (``simulation.integrator`` and
+``time_step_s`` "auto") is the corrected mass at :func:`auto_time_step_s`; the Stepper's own
+default stays the plain rule.
 
 Speed: the effective matrix ``A0 = 4/dt^2 M + 2/dt C + K`` (all droppers taut, no contact)
 is assembled and Cholesky-factorised once (banded, half-bandwidth 5 on the main wires alone,

@@ -31,6 +31,7 @@ separate processes, ``--table`` prints what is stored).
     python studies/integrators.py --sdof
     python studies/integrators.py --speeds 250 350 [--dt 0.001 0.0005 0.00025]
     python studies/integrators.py --table
+    python studies/integrators.py --element-length 0.05 --speeds 350 --dt 0.00025
 """
 
 from __future__ import annotations
@@ -191,12 +192,12 @@ def sdof_table() -> dict:
 
 
 # ---------------------------------------------------------------- part 2: runs
-def run_one(speed_kmh: float, integrator: str, dt: float) -> dict:
+def run_one(speed_kmh: float, integrator: str, dt: float, h: float = 0.25) -> dict:
     from orchestrator.coupling import prepare, run_monolithic
     from orchestrator.results.summary import summarize
     from orchestrator.scenario import apply_overrides, load_scenario
 
-    sc = apply_overrides(load_scenario(), {"catenary.element_length_m": 0.25,
+    sc = apply_overrides(load_scenario(), {"catenary.element_length_m": h,
                                            "simulation.time_step_s": dt,
                                            "simulation.macro_step_s": dt,
                                            "simulation.integrator": integrator,
@@ -225,18 +226,25 @@ def save_merged(key: str, row: dict) -> None:
         OUT.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
 
 
-def table() -> None:
-    runs = load()["runs"]
+def run_key(v: float, integ: str, dt: float, h: float = 0.25) -> str:
+    """``speed|integrator|dt``, with ``|h`` after it for a mesh other than 0.25 m."""
+    return f"{v:g}|{integ}|{dt:g}" + ("" if h == 0.25 else f"|{h:g}")
+
+
+def table(h: float = 0.25) -> None:
+    runs = {k: r for k, r in load()["runs"].items()
+            if float((k.split("|") + ["0.25"])[3]) == h}
+    print(f"element length {h:g} m")
     speeds = sorted({float(k.split("|")[0]) for k in runs})
     print(f"{'km/h':>5} {'integrator':>15} {'dt ms':>7} {'solves/ms':>9} {'std N':>7} "
           f"{'d std %':>8} {'loss %':>7} {'d loss':>7} {'max N':>7} {'min N':>7} "
           f"{'wall s':>7}")
     for v in speeds:
-        ref = runs.get(f"{v:g}|trapezoidal|{REF_DT:g}")
+        ref = runs.get(run_key(v, "trapezoidal", REF_DT, h))
         for k in sorted((k for k in runs if float(k.split("|")[0]) == v),
                         key=lambda k: (k.split("|")[1], -float(k.split("|")[2]))):
             r = runs[k]
-            _, integ, dt = k.split("|")
+            _, integ, dt = k.split("|")[:3]
             ds = f"{100 * (r['std_N'] / ref['std_N'] - 1):+8.2f}" if ref else f"{'':>8}"
             dl = (f"{r['loss_of_contact_pct'] - ref['loss_of_contact_pct']:+7.2f}" if ref
                   else f"{'':>7}")
@@ -253,6 +261,8 @@ def main() -> None:
     ap.add_argument("--dt", type=float, nargs="+", default=[1e-3, 5e-4, 2.5e-4])
     ap.add_argument("--integrators", nargs="+", default=["trapezoidal", "corrected-mass"])
     ap.add_argument("--no-ref", action="store_true", help="skip the 0.0625 ms reference")
+    ap.add_argument("--element-length", type=float, default=0.25, metavar="M",
+                    help="catenary.element_length_m of the runs (default 0.25)")
     a = ap.parse_args()
     if a.sdof:
         rows = sdof_table()
@@ -261,19 +271,19 @@ def main() -> None:
         OUT.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
         return
     if a.table:
-        table()
+        table(a.element_length)
         return
     for v in a.speeds:
         jobs = [] if a.no_ref else [("trapezoidal", REF_DT)]
         jobs += [(i, dt) for i in a.integrators for dt in a.dt]
         for integ, dt in jobs:
-            key = f"{v:g}|{integ}|{dt:g}"
+            key = run_key(v, integ, dt, a.element_length)
             if key in load()["runs"]:
                 continue
-            row = run_one(v, integ, dt)
+            row = run_one(v, integ, dt, a.element_length)
             save_merged(key, row)
             print(key, json.dumps(row), flush=True)
-    table()
+    table(a.element_length)
 
 
 if __name__ == "__main__":

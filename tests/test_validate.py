@@ -9,7 +9,8 @@ from support.pinned import EN50318_2002, assert_run_pinned
 from orchestrator.workflows.validation import ranges as R
 from orchestrator.workflows.validation.table import make_row, markdown, verdict
 
-# The EN 50318:2002 quantities docs/validation.md reports in range (0.1 m elements, dt 1 ms):
+# The EN 50318:2002 quantities docs/validation.md reports in range (0.1 m elements, the
+# default step: the corrected mass at 0.5 ms; the same set as with the former 1 ms step):
 # all eight at 300 km/h, and mean, actual maximum, uplift and loss of contact at 250 km/h.
 IN_RANGE = {300.0: list(R.EN50318_2002[300.0]),
             250.0: ["mean_N", "max_N", "uplift_support_max_mm", "loss_of_contact_pct"]}

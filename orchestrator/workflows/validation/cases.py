@@ -57,8 +57,9 @@ def _setup_text(runs: list[dict]) -> str:
     if not ok:
         return "No run completed."
     r = ok[0]
-    return (f"Element length {r['element_length_m']:g} m, time step {r['time_step_s']:g} s, "
-            "contact force low-pass 20 Hz.")
+    integ = f" ({r['integrator']})" if r.get("integrator") else ""
+    return (f"Element length {r['element_length_m']:g} m, time step {r['time_step_s']:g} s"
+            f"{integ}, contact force low-pass 20 Hz.")
 
 
 def en50318_case(ctx: dict) -> dict:

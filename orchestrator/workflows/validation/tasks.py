@@ -10,7 +10,7 @@ from catenary_fe.errors import PcsimError
 from orchestrator.results.stats import STAT_KEYS
 
 RUN_KEYS = ("status", *STAT_KEYS, "uplift_per_support", "wall_s", "run_dir",
-            "element_length_m", "time_step_s", "active_set_failures")
+            "element_length_m", "time_step_s", "integrator", "active_set_failures")
 
 
 def load(scenario: str, overrides: dict[str, Any]):
