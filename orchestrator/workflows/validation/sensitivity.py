@@ -25,10 +25,12 @@ K_FRAME_N_M = 50.0  # the reference model's frame spring
 
 #: name -> (what it changes, overrides on the scenario)
 VARIANTS: dict[str, tuple[str, dict]] = {
-    "chosen": ("the scenario as shipped (0.1 m elements, dt 1 ms)", {}),
-    "mesh 0.05 m": ("elements halved", {"catenary.element_length_m": 0.05}),
-    "dt 0.5 ms": ("time step and macro step halved",
-                  {"simulation.time_step_s": 0.0005, "simulation.macro_step_s": 0.0005}),
+    "chosen": ("the scenario as shipped (0.1 m elements, the default step: the corrected "
+               "mass at 0.5 ms under a 1 ms macro step)", {}),
+    "mesh 0.05 m": ("elements halved (the default step there: 0.25 ms)",
+                    {"catenary.element_length_m": 0.05}),
+    "dt halved": ("time step and macro step halved (0.25 ms under 0.5 ms)",
+                  {"simulation.time_step_s": 0.00025, "simulation.macro_step_s": 0.0005}),
     "ends as supports": ("no anchoring: the line ends are plain supports (50 kN/m, 300 N/m)",
                          {"catenary.end_anchor_stiffness_N_m": 0.0}),
     "no beta on droppers": ("Rayleigh beta on wires and supports only",
