@@ -21,7 +21,7 @@ from orchestrator.scenario.load import (
     merge_tables,
     parse_scenario,
 )
-from orchestrator.scenario.schema import Scenario
+from orchestrator.scenario.schema import Scenario, SimulationSection, as_written
 from orchestrator.scenario.write import entry_table, scenario_table
 
 
@@ -149,6 +149,8 @@ def scenario_overrides(sc: Scenario) -> dict[str, Any]:
             if f.metadata.get("internal"):
                 continue
             va, vb = getattr(a, f.name), getattr(b, f.name)
+            if isinstance(a, SimulationSection):  # 'auto' as written, not what it gave
+                va, vb = as_written(a, f.name), as_written(b, f.name)
             key = f"{prefix}{f.name}"
             if f.name == "pantographs" and not prefix:
                 ta, tb = ([entry_table(e) for e in x] for x in (va, vb))

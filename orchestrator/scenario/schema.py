@@ -431,3 +431,11 @@ def resolve_auto_steps(cat: CatenaryParams, sim: SimulationSection,
     return replace(sim, time_step_s=dt, integrator=integ,
                    time_step_auto=dt if time_step else None,
                    integrator_auto=integ if integrator else None)
+
+
+def as_written(sim: SimulationSection, name: str) -> Any:
+    """``time_step_s`` or ``integrator`` of ``sim`` as a file says it: 'auto' while the value
+    is what 'auto' resolved to, else the value; any other field's value."""
+    value = getattr(sim, name)
+    auto = {"time_step_s": sim.time_step_auto, "integrator": sim.integrator_auto}.get(name)
+    return AUTO if auto is not None and auto == value else value

@@ -17,9 +17,9 @@ import tomli_w
 
 from orchestrator.scenario.load import load_scenario, read_builtin
 from orchestrator.scenario.schema import (
-    AUTO,
     PantographEntry,
     Scenario,
+    as_written,
     builtin_name,
     is_builtin,
 )
@@ -56,11 +56,8 @@ def scenario_table(sc: Scenario) -> dict[str, Any]:
         return out
 
     out = walk(sc)
-    sim = sc.simulation  # what 'auto' gave is written back as 'auto' (resolved on loading)
-    if sim.time_step_auto is not None and sim.time_step_auto == sim.time_step_s:
-        out["simulation"]["time_step_s"] = AUTO
-    if sim.integrator_auto is not None and sim.integrator_auto == sim.integrator:
-        out["simulation"]["integrator"] = AUTO
+    for name in ("time_step_s", "integrator"):  # what 'auto' gave is written back as 'auto'
+        out["simulation"][name] = as_written(sc.simulation, name)
     return out
 
 

@@ -59,17 +59,23 @@ PAPER_370 = {
 #: with the trapezoidal 0.25 ms step: mean 144.90242756658114, std 69.11330512593749,
 #: stat_max 352.2423429443936, stat_min -62.437487811231335, max 312.13674384542514, min
 #: 0.10415615332655756, loss 10.208975676601575, uplift 82.10475961584098
-#: test_cosim's quick paper line (0.25 m elements, spans 3-4), the monolithic reference
+#: test_cosim's quick paper line (0.25 m elements, spans 3-4; the default step there: the
+#: corrected mass at 0.5 ms), the monolithic reference. With the trapezoidal 0.25 ms step:
+#: mean 145.38337031780412, std 37.09511624704881, stat_max 256.66871905895056, stat_min
+#: 34.0980215766577, max 237.35877787555228, min 59.23161463871244
 QUICK_MONOLITHIC = {
-    "mean_N": 145.38337031780412, "std_N": 37.09511624704881,
-    "stat_max_N": 256.66871905895056, "stat_min_N": 34.0980215766577,
-    "max_N": 237.35877787555228, "min_N": 59.23161463871244,
+    "mean_N": 145.38137506218632, "std_N": 37.12654828436238,
+    "stat_max_N": 256.76101991527344, "stat_min_N": 34.00173020909918,
+    "max_N": 237.8031593620955, "min_N": 59.11581818400399,
 }
-#: the same line with the two-mass FMU of scenarios/two_mass.toml, default coupling
+#: the same line with the two-mass FMU of scenarios/two_mass.toml, default coupling. With the
+#: trapezoidal 0.25 ms step: mean 145.76861260510532, std 39.81226037824891, stat_max
+#: 265.20539373985207, stat_min 26.331831470358594, max 254.1937669281544, min
+#: 54.22043648107886
 QUICK_TWO_MASS = {
-    "mean_N": 145.76861260510532, "std_N": 39.81226037824891,
-    "stat_max_N": 265.20539373985207, "stat_min_N": 26.331831470358594,
-    "max_N": 254.1937669281544, "min_N": 54.22043648107886,
+    "mean_N": 145.77453312139278, "std_N": 39.863488687541306,
+    "stat_max_N": 265.3649991840167, "stat_min_N": 26.18406705876886,
+    "max_N": 254.2332034978192, "min_N": 53.99580210044901,
 }
 
 # ------------------------------------------------------------ runs (tests/test_validate.py)
