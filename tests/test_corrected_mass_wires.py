@@ -125,3 +125,24 @@ def test_stepper_takes_the_corrected_mass_on_lines_with_extra_wires(paper_scenar
     for _ in range(5):
         s.step()
     assert np.max(np.abs(s.u - st.u)) < 1e-9
+
+
+def test_every_scheme_and_the_reference_step_with_the_default(paper_scenario):
+    """The default reaches the stepper of the monolithic reference and of every coupling
+    scheme (both build it from the scenario, orchestrator.coupling.setup.new_stepper): on
+    the paper line at 0.25 m, the corrected mass at 0.5 ms; with the integrator given as
+    'trapezoidal', the rule with the consistent mass at the same step."""
+    from orchestrator.coupling import prepare
+    from orchestrator.coupling.setup import new_stepper
+    from orchestrator.scenario import apply_overrides
+
+    sc = apply_overrides(paper_scenario, {"catenary.element_length_m": 0.25,
+                                          "catenary.n_spans": 4,
+                                          "simulation.eval_first_span": 2,
+                                          "simulation.eval_last_span": 3})
+    s = new_stepper(prepare(sc))
+    assert (s.dt, s.integrator) == (5e-4, "corrected-mass")
+    assert np.array_equal(s.M.toarray(), dispersion_corrected_mass(s.model, 5e-4).toarray())
+    trap = new_stepper(prepare(apply_overrides(sc, {"simulation.integrator": "trapezoidal"})))
+    assert (trap.dt, trap.integrator) == (5e-4, "trapezoidal")
+    assert (trap.M != s.M).nnz > 0
