@@ -34,14 +34,15 @@ NAMES = ("leading", "trailing")
 
 
 # The one-pantograph summary's keys, in order: the format every reader of summary.json
-# (sweeps, calibration, validation, scripts) has relied on since before several pantographs.
+# (sweeps, calibration, validation, scripts) has relied on since before several pantographs;
+# the catenary's integrator was added last when the default became the corrected mass.
 ONE_PANTOGRAPH_KEYS = [
     "mean_N", "std_N", "stat_max_N", "stat_min_N", "max_N", "min_N", "loss_of_contact_pct",
     "uplift_support_max_mm", "uplift_per_support", "unfiltered", "lowpass_hz", "criteria",
     "lateral_max_m", "passed", "n_samples", "warnings", "status", "speed_kmh", "window_m",
     "wall_s", "simulated_s", "real_time_factor", "macro_step_s", "time_step_s", "scheme",
     "extrapolation_order", "iterations_mean", "not_converged_steps", "active_set_failures",
-    "coupling_energy_J", "n_dof", "element_length_m"]
+    "coupling_energy_J", "n_dof", "element_length_m", "integrator"]
 NOT_REACHED_KEYS = ["warnings"] + ONE_PANTOGRAPH_KEYS[ONE_PANTOGRAPH_KEYS.index("status"):]
 
 

@@ -115,7 +115,6 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
                 "real_time_factor": (float(t[-1]) / r.wall_s) if r.wall_s > 0 and len(t)
                 else None,
                 "macro_step_s": r.macro_step_s, "time_step_s": r.time_step_s,
-                "integrator": sc.simulation.integrator,
                 "scheme": r.scheme, "extrapolation_order": r.extrapolation_order,
                 "iterations_mean": r.iterations_mean,
                 "not_converged_steps": r.not_converged_steps,
@@ -123,7 +122,9 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
                 "active_set_failures": r.info.get("active_set_failures", 0),
                 "coupling_energy_J": r.info.get("coupling_energy_J"),
                 "n_dof": setup.model.n_dof,
-                "element_length_m": sc.catenary.element_length_m})
+                "element_length_m": sc.catenary.element_length_m,
+                # last, so that the keys before it keep their order
+                "integrator": sc.simulation.integrator})
     return out
 
 
