@@ -1,6 +1,8 @@
-"""The dispersion-corrected mass in a run (simulation.integrator = "corrected-mass"):
-at twice the default step it reaches the dt -> 0 statistics within the accuracy the
-default is meant to have (docs/results.md section 7, studies/integrators.py)."""
+"""The dispersion-corrected mass in a run (simulation.integrator = "corrected-mass", the
+default at 0.25 m through 'auto'): at twice the trapezoidal rule's former default step it
+reaches the dt -> 0 statistics within the accuracy the default is meant to have
+(docs/results.md section 7, studies/integrators.py); the step and integrator are set
+explicitly here."""
 
 import pytest
 
