@@ -18,8 +18,11 @@ step is larger than this rule's, and its damping acts only where the mesh is unr
 ``integrator="corrected-mass"`` keeps the rule and replaces M by the dispersion-corrected
 ``M' = M - dt^2/6 (K_T + b K_B)`` (:func:`dispersion_corrected_mass`), which cancels the
 period error to leading order at the same cost a step: within 0.34 % (std) and 0.29 points
-(loss of contact) of the dt -> 0 limit at 0.5 ms from 250 to 450 km/h, where the default
-0.25 ms is off by up to 1.25 % and 0.58 points (studies/integrators.py).
+(loss of contact) of the dt -> 0 limit at 0.5 ms from 250 to 450 km/h, where the rule with
+the consistent mass at 0.25 ms is off by up to 1.25 % and 0.58 points
+(studies/integrators.py). A scenario's default (``simulation.integrator`` and
+``time_step_s`` "auto") is the corrected mass at :func:`auto_time_step_s`; the Stepper's own
+default stays the plain rule.
 
 Speed: the effective matrix ``A0 = 4/dt^2 M + 2/dt C + K`` (all droppers taut, no contact)
 is assembled and Cholesky-factorised once (banded, half-bandwidth 5 on the main wires alone,
@@ -47,6 +50,7 @@ LAPACK ``dpbtrs``, BLAS vector passes and :meth:`Stepper._advance_with_sets` do 
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_left
 from dataclasses import dataclass
 
@@ -81,17 +85,83 @@ INTEGRATORS = ("trapezoidal", "corrected-mass")
 MAX_COURANT_SQ = 51.0 / 70.0
 
 
+# the longest step at which the corrected mass was measured to meet the accuracy target
+# (std within 1 %, loss of contact within 0.3 points of the dt -> 0 limit, 250-450 km/h,
+# paper scenario: 0.5 ms at 0.25 m elements, 0.25 ms at 0.05 m; docs/results.md section 7,
+# studies/integrators.py): the cap of the automatic step (auto_time_step_s)
+ACCURATE_STEP_S = 5e-4
+MAX_SUBSTEPS = 64  # the automatic step is at least the macro step / 64
+
+
+def params_courant_sq(cat, dt_s: float) -> dict[str, float]:
+    """``nu^2 = (T/rho) dt^2 / h^2`` of each kind of wire of ``cat`` (a CatenaryParams):
+    the messenger, the contact wire and, when present, the stitch wires and the auxiliary
+    messenger (an overlap's sections have the main wires')."""
+    h = cat.element_length_m
+    wires = [("messenger", cat.messenger), ("contact wire", cat.contact_wire)]
+    if getattr(cat, "stitch", None) is not None:
+        wires.append(("stitch wire", cat.stitch))
+    if getattr(cat, "auxiliary", None) is not None:
+        wires.append(("auxiliary messenger", cat.auxiliary))
+    return {k: w.tension_N / w.mass_per_length_kg_m * dt_s**2 / h**2 for k, w in wires}
+
+
+def corrected_mass_allowed(cat, dt_s: float) -> bool:
+    """Whether the corrected mass takes the step ``dt_s`` on ``cat``'s mesh: the Courant
+    number below ``sqrt(MAX_COURANT_SQ)`` on every wire (dispersion_corrected_mass)."""
+    return all(v < MAX_COURANT_SQ for v in params_courant_sq(cat, dt_s).values())
+
+
+def auto_time_step_s(cat, macro_step_s: float) -> float:
+    """The automatic catenary step: the longest ``macro_step_s / n`` (n = 1, 2, ...) that is
+    at most ``ACCURATE_STEP_S`` and that the corrected mass takes on every wire of ``cat``
+    (:func:`corrected_mass_allowed`): 0.5 ms at 0.25 m elements under a 1 ms macro step,
+    0.25 ms at 0.05 m (the messenger's c dt/h is 0.76 there; 0.333 ms would be 1.01).
+    At most ``MAX_SUBSTEPS`` sub-steps: a mesh too fine for that (under about 3 mm at the
+    paper's wires) keeps ``macro_step_s / MAX_SUBSTEPS``, and the corrected mass refuses it
+    (its integrator then falls back to the trapezoidal rule, orchestrator.scenario)."""
+    H = float(macro_step_s)
+    n = max(1, math.ceil(H / ACCURATE_STEP_S * (1 - 1e-12)))
+    while n < MAX_SUBSTEPS and not corrected_mass_allowed(cat, H / n):
+        n += 1
+    return H / n
+
+
+def line_wires(model: CatenaryModel) -> list[tuple[str, object, np.ndarray]]:
+    """Every tensioned wire of the line as ``(kind, its WireParams, its w DOF at each of
+    its nodes in node order)`` (theta is w + 1), kind one of ``"messenger"``, ``"contact
+    wire"``, ``"stitch wire"``, ``"auxiliary messenger"``: the two main wires, then each
+    extra wire (catenary_fe/dofmap.py); on a line with an overlap the two sections'
+    messengers and contact wires, each one wire across the DOF map (catenary_fe/overlap.py)."""
+    cat, mesh = model.params, model.mesh
+    if mesh.overlap is not None:
+        return [("messenger", cat.messenger, np.asarray(w.w)) if w.name.endswith("messenger")
+                else ("contact wire", cat.contact_wire, np.asarray(w.w)) for w in mesh.wires]
+    nodes = np.arange(mesh.n_nodes)
+    out = [("messenger", cat.messenger, np.asarray(mesh.dof(nodes, W_M))),
+           ("contact wire", cat.contact_wire, np.asarray(mesh.dof(nodes, W_C)))]
+    if mesh.has_extra_wires:
+        kind, extra = (("stitch wire", cat.stitch) if cat.stitch is not None
+                       else ("auxiliary messenger", cat.auxiliary))
+        out += [(kind, extra, mesh.dofmap.extra_w_dofs(k))
+                for k in range(len(mesh.dofmap.extra))]
+    return out
+
+
 def wire_courant_sq(model: CatenaryModel, dt_s: float) -> dict[str, float]:
-    """``nu^2 = (T/rho) dt^2 / h^2`` of each wire (messenger, contact wire)."""
-    cat, h = model.params, model.mesh.element_length_m
-    return {name: wire.tension_N / wire.mass_per_length_kg_m * dt_s**2 / h**2
-            for name, wire in (("messenger", cat.messenger), ("contact wire", cat.contact_wire))}
+    """``nu^2 = (T/rho) dt^2 / h^2`` of each kind of wire on the line (:func:`line_wires`:
+    the messenger, the contact wire, the stitch wires, the auxiliary messenger)."""
+    h = model.mesh.element_length_m
+    return {kind: wire.tension_N / wire.mass_per_length_kg_m * dt_s**2 / h**2
+            for kind, wire, _ in line_wires(model)}
 
 
 def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matrix:
     """The mass matrix that cancels the trapezoidal rule's period error to leading order:
-    ``M' = M - dt^2/6 (K_T + b K_B)``, with, per wire, ``K_T`` its tension stiffness on its
-    vertical DOFs as linear elements give it (``T/h`` times the second-difference stencil)
+    ``M' = M - dt^2/6 (K_T + b K_B)``, with, per wire (every wire of :func:`line_wires`:
+    the main wires, stitch wires, the auxiliary messenger, an overlap's wires), ``K_T``
+    its tension stiffness on its vertical DOFs as linear elements give it (``T/h`` times
+    the second-difference stencil)
     and ``K_B`` its bending stiffness the same way on its rotations (``EI/h`` times the
     stencil on theta = w'), both on all but the wire's end elements, ``b = 1`` unless
     that leaves ``M'`` indefinite (a long step on a short element: 1 ms at 0.25 m, any
@@ -109,10 +179,11 @@ def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matri
     the Hermite element's own lumped mass cannot do it (its frequency error is of order
     (kh)^4, not (kh)^2). ``K_T`` and ``K_B`` are bounded (``4T/h`` and ``4EI/h`` at k h =
     pi), so ``M'`` stays positive definite, and the rule unconditionally stable, while
-    ``nu^2 < MAX_COURANT_SQ`` on both wires and ``b`` is kept below its own bound; a
+    ``nu^2 < MAX_COURANT_SQ`` on every wire and ``b`` is kept below its own bound; a
     banded Cholesky factorisation of ``M'`` confirms it. Point masses (clamps, registration
     arms, droppers) and the wires' total mass are unchanged (both stencils annihilate a
-    rigid translation); the band stays within half-bandwidth 5."""
+    rigid translation); the stencils join the DOFs a wire's own elements join, so the band
+    is the model's."""
     nu2 = wire_courant_sq(model, dt_s)
     for name, v in nu2.items():
         if not v < MAX_COURANT_SQ:
@@ -121,8 +192,8 @@ def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matri
                 f"c dt/h = {np.sqrt(v):.3f} is above {np.sqrt(MAX_COURANT_SQ):.3f}, where the "
                 "corrected mass is no longer positive definite; use a shorter "
                 "simulation.time_step_s or longer catenary.element_length_m")
-    cat, mesh = model.params, model.mesh
-    h, n_el, n = mesh.element_length_m, mesh.n_elements, model.n_dof
+    h, n = model.mesh.element_length_m, model.n_dof
+    wires = line_wires(model)
 
     def stencil(kind: int) -> sp.csr_matrix:
         """-dt^2/6 times each wire's T/h (kind 0) or EI/h (kind 1) second-difference
@@ -131,9 +202,9 @@ def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matri
         its mass: with the stencil there M' is indefinite even below nu^2 = 51/70; the ends
         are the anchors, outside any evaluation window)."""
         rows, cols, vals = [], [], []
-        for wire, off in ((cat.messenger, W_M), (cat.contact_wire, W_C)):
+        for _, wire, w_dofs in wires:
             stiff = wire.tension_N if kind == 0 else wire.bending_stiffness
-            d = mesh.dof(np.arange(n_el + 1), off) + kind
+            d = w_dofs + kind
             e0, e1 = d[1:-2], d[2:-1]
             c = np.full(len(e0), -dt_s**2 / 6.0 * stiff / h)
             rows += [e0, e1, e0, e1]
@@ -145,7 +216,7 @@ def dispersion_corrected_mass(model: CatenaryModel, dt_s: float) -> sp.csr_matri
 
     def positive(A) -> bool:
         try:
-            sla.cholesky_banded(to_banded_upper(A))
+            sla.cholesky_banded(to_banded_upper(A, model.half_bandwidth))
         except np.linalg.LinAlgError:
             return False
         return True
@@ -284,13 +355,6 @@ class Stepper:
         if integrator not in INTEGRATORS:
             raise ModelError(f"simulation.integrator = {integrator!r}: must be one of "
                              + ", ".join(repr(i) for i in INTEGRATORS))
-        if integrator != "trapezoidal" and model.mesh.has_extra_wires:
-            # dispersion_corrected_mass writes its stencils on the two main wires only
-            which = ("stitch" if model.params.stitch is not None else "auxiliary"
-                     if model.params.auxiliary is not None else "overlap")
-            raise ModelError(f"simulation.integrator = {integrator!r}: not with extra wires "
-                             f"(catenary.{which}) yet, its stencils cover the messenger and "
-                             "the contact wire only; use 'trapezoidal'")
         self.model = model
         self.integrator = integrator
         self.dt = float(dt_s)

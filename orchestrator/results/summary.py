@@ -128,7 +128,9 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
                 "active_set_failures": r.info.get("active_set_failures", 0),
                 "coupling_energy_J": r.info.get("coupling_energy_J"),
                 "n_dof": setup.model.n_dof,
-                "element_length_m": sc.catenary.element_length_m})
+                "element_length_m": sc.catenary.element_length_m,
+                # last, so that the keys before it keep their order
+                "integrator": sc.simulation.integrator})
     return out
 
 

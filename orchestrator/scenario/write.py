@@ -16,7 +16,13 @@ from typing import Any
 import tomli_w
 
 from orchestrator.scenario.load import load_scenario, read_builtin
-from orchestrator.scenario.schema import PantographEntry, Scenario, builtin_name, is_builtin
+from orchestrator.scenario.schema import (
+    PantographEntry,
+    Scenario,
+    as_written,
+    builtin_name,
+    is_builtin,
+)
 
 
 def scenario_table(sc: Scenario) -> dict[str, Any]:
@@ -49,7 +55,10 @@ def scenario_table(sc: Scenario) -> dict[str, Any]:
                 out[f.name] = v
         return out
 
-    return walk(sc)
+    out = walk(sc)
+    for name in ("time_step_s", "integrator"):  # what 'auto' gave is written back as 'auto'
+        out["simulation"][name] = as_written(sc.simulation, name)
+    return out
 
 
 def entry_table(e: PantographEntry) -> dict[str, Any]:
