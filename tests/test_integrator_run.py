@@ -24,7 +24,7 @@ def test_corrected_mass_at_half_a_millisecond_matches_the_fine_reference(paper_s
     """350 km/h, where loss of contact is steepest in the wave speed: the monolithic
     reference with the corrected mass at dt = 0.5 ms (two banded solves a millisecond)
     against the trapezoidal rule at 0.0625 ms (sixteen): the std within 1 % and the loss
-    of contact within 0.3 points, the accuracy issue 22 asks of the default; the
+    of contact within 0.3 points, the accuracy asked of the default; the
     trapezoidal rule at the same 0.5 ms misses both (std 3 % low, 1.3 points of loss of
     contact), so the check can fail."""
     ref = _stats(paper_scenario, 350.0, 6.25e-5, "trapezoidal")

@@ -171,7 +171,7 @@ def test_the_small_line_prepares():
     assert setup.t_end_s > 0
 
 
-# Depth and width (issue 24): a key nested at any depth, in a file or as --set, any number of
+# Depth and width: a key nested at any depth, in a file or as --set, any number of
 # unknown keys, and an extends chain of any length give a clean error or a scenario.
 @fuzz(25)
 @given(st.integers(1, 3000), st.sampled_from(["file", "set", "set_value"]))

@@ -169,7 +169,7 @@ class VehicleMapping:
 
 @dataclass(frozen=True)
 class VehicleSection:
-    """The vehicle under the pantograph (issue 21): a third unit of the co-simulation. Each
+    """The vehicle under the pantograph: a third unit of the co-simulation. Each
     macro step the master hands the vehicle the pantograph's position, steps it over the
     same macro step, and hands the roof's motion over the step (the mean of its start and
     end values, relative to the roof at t0) to the pantograph's base inputs

@@ -41,7 +41,7 @@ VARIANTS: dict[str, tuple[str, dict]] = {
                                                            "simulation.ramp_s": 0.0}),
     "design dropper lengths": ("dropper lengths from the design formulas only",
                                {"catenary.dropper_length_correction": "none"}),
-    # line hardware (issue 20, item 5): masses the 2002 definition gives as 0, set as the
+    # line hardware: masses the 2002 definition gives as 0, set as the
     # later EN 50318 reference catenary's implementations carry them; sensitivities only
     "dropper 0.36 kg, arm 1 kg": ("0.36 kg per dropper, half to each wire, and a 1 kg "
                                   "registration arm",
