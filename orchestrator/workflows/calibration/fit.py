@@ -42,7 +42,14 @@ import numpy as np
 from scipy.optimize import least_squares, lsq_linear
 
 from catenary_fe.line import line_of
-from orchestrator.coupling.effects import EffectSpec, is_on, library, sensor_part, wavelength_of
+from orchestrator.coupling.effects import (
+    EffectSpec,
+    is_on,
+    library,
+    line_part,
+    sensor_part,
+    wavelength_of,
+)
 from orchestrator.workflows.calibration.diagnosis import diagnose, evidence_for
 from orchestrator.workflows.calibration.jitter import jitter_reading
 from orchestrator.workflows.calibration.location import locate
@@ -212,9 +219,11 @@ class _Stack:
         return out
 
 
-def _jacobian(prob: Problem, stack: _Stack, u: np.ndarray, r0: np.ndarray) -> np.ndarray:
-    J = np.empty((len(r0), len(u)))
-    for j in range(len(u)):
+def _jacobian(prob: Problem, stack: _Stack, u: np.ndarray, r0: np.ndarray,
+              cols=None) -> np.ndarray:
+    """Finite differences of re-simulations (``cols``: only those columns, the others 0)."""
+    J = np.zeros((len(r0), len(u)))
+    for j in (range(len(u)) if cols is None else cols):
         du = FD_STEP if u[j] + FD_STEP <= stack.hi[j] else -FD_STEP
         uj = u.copy()
         uj[j] += du
@@ -256,7 +265,16 @@ def screen(prob: Problem, kept: list[Kept], spec: EffectSpec, base: dict,
         memo[spec.key] = hit = (start, r0 - r_cur, J)
     start, d, J = hit
     stack = _Stack([(spec, start, base)], origin=start)
-    r0 = r_cur + d  # the candidate at its screening point, on the current model
+    if spec.scan and spec.simulated and kept:
+        # far from linear, so not additive either: a tension's contribution taken from the
+        # plain model (its pattern shifted along the line) is not its contribution on top
+        # of a channel lag (x0.92 / x1.05 with a 15 ms lag: 18.0 N predicted from the
+        # first round's contribution, 8.9 N re-simulated). Its screening point is
+        # re-simulated on the current model (one run per measured run; cached when the
+        # kept effects act in the comparison only)
+        r0 = prob.residual({**_active(kept), **stack.active(np.zeros(len(spec.fit)))})
+    else:
+        r0 = r_cur + d  # the candidate at its screening point, on the current model
 
     def solve(rows):
         # the residual is measurement - model: minimise |r0 + J u| over the rows
@@ -465,6 +483,169 @@ def verify_candidate(prob: Problem, kept: list[Kept], sc: dict, memo: dict,
             "gain": gain, "unc": unc, "diverged": diverged}
 
 
+def _fit_sensor(prob: Problem, fixed: dict, stack: _Stack, u0: np.ndarray,
+                rows: np.ndarray) -> np.ndarray:
+    """The sensor coordinates of ``stack`` fitted on ``rows`` with the effects ``fixed``
+    held: no simulation (the fixed effects' runs are cached, a sensor effect acts in the
+    comparison)."""
+    def fun(u):
+        return prob.residual({**fixed, **stack.active(u)})[rows]
+
+    u0 = np.clip(u0, stack.lo, stack.hi)
+    return least_squares(fun, u0, bounds=(stack.lo, stack.hi), method="trf", x_scale=1.0,
+                         diff_step=1e-3, ftol=1e-6, xtol=1e-6).x
+
+
+def _sensor_held_out(prob: Problem, fixed: dict, stack: _Stack, u: np.ndarray,
+                     masks: list[np.ndarray]) -> tuple[float, list[float]]:
+    """The held-out RMS of the sensor coordinates fitted on the training rows of each fold,
+    the other effects held (no simulation): pooled and per fold."""
+    ss, n, per = 0.0, 0, []
+    for m in masks:
+        u_i = _fit_sensor(prob, fixed, stack, u, ~m)
+        r = prob.residual({**fixed, **stack.active(u_i)})[m]
+        ss += float(r @ r)
+        n += int(m.sum())
+        per.append(float(np.sqrt(np.mean(r ** 2))))
+    return math.sqrt(ss / n), per
+
+
+def exchange_sensor(prob: Problem, kept: list[Kept], specs: list[EffectSpec],
+                    masks: list[np.ndarray], span_m: float, n_droppers: int
+                    ) -> tuple[int, EffectSpec, np.ndarray, float, list[float]] | None:
+    """Whether a kept sensor effect is better swapped for another one, now that the
+    effects kept after it explain more.
+
+    The loop is greedy: a sensor effect kept first was chosen on the plain model, where a
+    channel low-pass can mimic a lag better than the lag itself (a lag of 15 ms and both
+    tensions changed: low-pass 18.04 N, time offset 18.67 N on the plain model; 6.14 against
+    4.33 N with the tension fitted). With every simulated effect held, each kept sensor
+    effect is replaced in turn by each sensor effect not kept, the sensor coordinates fitted
+    per fold on the training rows and the held-out fold compared (no simulation: the runs
+    are cached). Returns (index in ``kept``, the new spec, its theta, the pooled held-out
+    RMS and per fold) of the best swap lowering the pooled held-out RMS and that in most
+    folds, or None."""
+    names = {k.spec.name for k in kept}
+    sensor = [i for i, k in enumerate(kept) if not k.spec.simulated]
+    others = [sp for sp in specs if not sp.simulated and sp.name not in names]
+    if not sensor or not others:
+        return None
+    best = None
+    for i in sensor:
+        fixed = _active([k for j, k in enumerate(kept) if j != i])
+        cur = _Stack([(kept[i].spec, kept[i].theta, kept[i].base)])
+        ho_cur, per_cur = _sensor_held_out(prob, fixed, cur, cur.u_of(), masks)
+        for sp in others:
+            base = _base(sp, span_m, n_droppers)
+            stack = _Stack([(sp, np.asarray(sp.start, float), base)])
+            u0, ss0 = np.zeros(len(sp.fit)), math.inf
+            for point in (sp.start, *sp.scan):  # the best of its scan, then fitted
+                u = (np.asarray(point, float) - stack.start) / stack.step
+                r = prob.residual({**fixed, **stack.active(u)})
+                if float(r @ r) < ss0:
+                    u0, ss0 = u, float(r @ r)
+            u = _fit_sensor(prob, fixed, stack, u0, np.ones(len(masks[0]), dtype=bool))
+            if np.any(u - stack.lo < 1e-2) or np.any(stack.hi - u < 1e-2):
+                continue  # at its bound: not an effect
+            ho, per = _sensor_held_out(prob, fixed, stack, u, masks)
+            lower = sum(a < b for a, b in zip(per, per_cur))
+            if ho < ho_cur and lower > len(per) / 2 and (best is None or ho < best[3]):
+                best = (i, sp, stack.start + u * stack.step, ho, per)
+    return best
+
+
+def final_refit(prob: Problem, kept: list[Kept], masks: list[np.ndarray],
+                max_iter: int = 3) -> tuple[_Stack, np.ndarray, np.ndarray] | None:
+    """All kept effects refitted together from the point the loop found, by Gauss-Newton on
+    a Jacobian of fresh finite differences (one re-simulation per simulated coordinate and
+    run; the sensor coordinates' cost none), corrected by Broyden updates between steps.
+
+    Each round's fit starts from the screening surrogate's Jacobian, linearised where that
+    candidate was screened (the plain model, for the first round's candidates), and stops
+    after ``MAX_NFEV`` evaluations: a tension fitted with its messenger factor correlated to
+    a dropper pattern added later stops short (x1.05 truth: 1.024 from the tension with the
+    lag, 1.048 from all three refitted together). Returns (stack, u, J) at the refitted
+    point, or None when no step lowered the residual."""
+    if not kept or not any(k.spec.simulated for k in kept):
+        return None
+    stack = _Stack([(k.spec, k.theta, k.base) for k in kept],
+                   origin=np.concatenate([k.theta for k in kept]))
+    u = np.zeros(len(stack.start))
+    r = prob.residual(stack.active(u))
+    J = _jacobian(prob, stack, u, r)
+    moved = False
+    for _ in range(max_iter):
+        du = lsq_linear(J, -r, bounds=(stack.lo - u, stack.hi - u)).x
+        for lam in (1.0, 0.5):
+            u1 = u + lam * du
+            r1 = prob.residual(stack.active(u1))
+            if float(r1 @ r1) < float(r @ r):
+                break
+        else:
+            break
+        step = u1 - u
+        J += np.outer((r1 - r) - J @ step, step) / float(step @ step)
+        u, r, moved = u1, r1, True
+        if float(np.max(np.abs(step))) < 0.05:  # a twentieth of a typical step
+            break
+    return (stack, u, J) if moved else None
+
+
+def _carry_no_effect(kept: list[Kept], unc: dict) -> None:
+    """A kept effect's re-simulated no-effect test of its own round stands in a later
+    assessment (as in :func:`verify_candidate`)."""
+    for k in kept:
+        d2 = k.uncertainty.get("no_effect_delta_chi2")
+        if d2 is not None and k.spec.key in unc["effects"]:
+            unc["effects"][k.spec.key]["no_effect_delta_chi2"] = d2
+            _clear_covers(unc["effects"][k.spec.key], d2, len(k.spec.fit))
+
+
+def _swap_sensor(prob: Problem, kept: list[Kept], swap, J_kept: np.ndarray,
+                 masks: list[np.ndarray], ho_cur: float, folds_cur: list[float],
+                 common: dict, labels: list[str], diag: dict, span_m: float,
+                 n_droppers: int) -> dict:
+    """The swap :func:`exchange_sensor` proposes, verified as a candidate is: the held-out
+    test of :func:`held_out` (every coordinate moved by a Gauss-Newton step on the
+    training folds) on the Jacobian of the last verified fit, the new sensor effect's
+    columns by finite differences (no simulation), and every effect assessed. Taken when the
+    pooled held-out RMS is lower, in most folds, and every effect is an effect."""
+    i, sp, th, _, _ = swap
+    new = list(kept)
+    new[i] = Kept(spec=sp, theta=np.asarray(th, float), base=_base(sp, span_m, n_droppers),
+                  evidence=evidence_for(sp.evidence, diag),
+                  error_reduction_pct=kept[i].error_reduction_pct)
+    stack = _Stack([(k.spec, k.theta, k.base) for k in new],
+                   origin=np.concatenate([k.theta for k in new]))
+    u = np.zeros(len(stack.start))
+    r = prob.residual(stack.active(u))
+    edges = np.cumsum([0] + [len(k.spec.fit) for k in kept])
+    J = J_kept.copy()
+    cols = list(range(edges[i], edges[i + 1]))
+    J[:, cols] = _jacobian(prob, stack, u, r, cols)[:, cols]
+    # polish, then verify (as a candidate): the others were fitted with the old sensor effect
+    u = _polish(prob, stack, u, J)
+    r = prob.residual(stack.active(u))
+    ho, per, diverged = held_out(prob, stack, u, J, masks)
+    unc = assess(stack, u, J, r, common["n_eff"], common["n_rows"])
+    _carry_no_effect(new, unc)
+    why = decide((ho_cur - ho) / ho_cur, 0.0, folds_cur, per, diverged, unc)
+    if not why:
+        new = [replace(k, theta=t, uncertainty=unc["effects"][k.spec.key])
+               for k, t in zip(new, stack.split(u))]
+    rec = {"round": common["round"], "name": sp.key, "replaces": kept[i].spec.key,
+           "held_out_rms_before_N": ho_cur, "held_out_rms_after_N": ho,
+           "gain_pct": 100 * (ho_cur - ho) / ho_cur, "diverged": diverged,
+           "folds": [{"held_out": lab, "rms_before_N": b, "rms_after_N": a, "lower": a < b}
+                     for lab, b, a in zip(labels, folds_cur, per)],
+           "folds_lower": f"{sum(a < b for a, b in zip(per, folds_cur))} of {len(per)}",
+           "parameters": stack.active(u)[sp.name],
+           "interval": unc["effects"][sp.key]["interval"],
+           "at_bound": unc["effects"][sp.key]["at_bound"],
+           "kept": not why, "not_kept_because": why}
+    return {"rec": rec, "taken": not why, "kept": new, "ho": ho, "per": per, "unc": unc}
+
+
 class SerialRunner:
     """Screens and verifies a round's candidates one after another in this process."""
 
@@ -568,10 +749,12 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                 f"lower in {rec['folds_lower']} folds" + (f"; not kept: {'; '.join(why)}"
                                                           if why else ""))
             if not why and (best is None or ho < best[0]):
-                best = (ho, v["gain"], spec, sc, v["stack"], v["u"], rec, v["per"], v["unc"])
+                best = (ho, v["gain"], spec, sc, v["stack"], v["u"], rec, v["per"], v["unc"],
+                        v["J"])
         if best is None:
             break
-        ho, gain, spec, sc, stack, u, rec, per, unc = best
+        ho, gain, spec, sc, stack, u, rec, per, unc, J_kept = best
+        lines_before = set(line_part(_active(kept)))
         rec["kept"] = True
         thetas = stack.split(u)
         for k, th in zip(kept, thetas):
@@ -584,6 +767,63 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
         correlations = unc["correlations"]
         ho_cur, folds_cur = ho, per
         say(f"  kept {spec.key}")
+        swap = exchange_sensor(prob, kept, specs, masks, span, nd)
+        if swap is not None:
+            out = _swap_sensor(prob, kept, swap, J_kept, masks, ho_cur, folds_cur, common,
+                               labels, diag, span, nd)
+            tried.append(out["rec"])
+            say(f"  exchange {out['rec']['replaces']} -> {out['rec']['name']}: held-out RMS "
+                f"{ho_cur:.2f} -> {out['ho']:.2f} N"
+                + ("" if out["taken"] else f"; not taken: {out['rec']['not_kept_because']}"))
+            if out["taken"]:
+                kept, ho_cur, folds_cur = out["kept"], out["ho"], out["per"]
+                correlations = out["unc"]["correlations"]
+        if set(line_part(_active(kept))) != lines_before:
+            # a line effect came in: a line candidate's sensitivities taken on the old line
+            # (its force pattern elsewhere along the line) are not its sensitivities on the
+            # new one, so it is screened afresh (a dropper pattern after a tension: 6.05 N
+            # predicted from the plain line's, against 5.3 N current)
+            for sp in specs:
+                if sp.port == "line" and sp.name not in {k.spec.name for k in kept}:
+                    memo.pop(sp.key, None)
+    refit = {"taken": False, "reason": "fewer than two effects kept, or none simulated"}
+    if len(kept) >= 2 and any(k.spec.simulated for k in kept):
+        n0 = sim.n_runs
+        r_loop = prob.residual(_active(kept))
+        out = final_refit(prob, kept, masks)
+        if out is None:
+            refit = {"taken": False, "reason": "no Gauss-Newton step lowered the residual"}
+        else:
+            stack, u, J = out
+            ho, per, diverged = held_out(prob, stack, u, J, masks)
+            r = prob.residual(stack.active(u))
+            unc = assess(stack, u, J, r, n_eff, n_rows)
+            _carry_no_effect(kept, unc)
+            why = ["diverged: the coupled run stopped at these parameters"] if diverged else []
+            why += [f"{key}: {q}" for key, e in unc["effects"].items() for q in e["reasons"]]
+            # the refit adds no effect: it is refused only if it fits worse, or if its
+            # held-out RMS is higher by more than the loop's own significant change
+            if float(r @ r) >= float(r_loop @ r_loop):
+                why.append("the residual is not lower")
+            if ho > (1 + gain_needed) * ho_cur:
+                why.append(f"held-out RMS {ho_cur:.2f} -> {ho:.2f} N: higher by more than "
+                           f"{100 * gain_needed:.1f} %")
+            refit = {"taken": not why, "held_out_rms_before_N": ho_cur,
+                     "held_out_rms_after_N": ho, "per_fold_after_N": dict(zip(labels, per)),
+                     "parameters": stack.active(u), "not_taken_because": why}
+            if not why:
+                for k, th in zip(kept, stack.split(u)):
+                    k.theta = th
+                    k.uncertainty = unc["effects"][k.spec.key]
+                correlations = unc["correlations"]
+                ho_cur, folds_cur = ho, per
+        refit["simulations"] = sim.n_runs - n0
+        say("final joint refit of " + ", ".join(k.spec.key for k in kept) + ": "
+            + (f"held-out RMS {refit['held_out_rms_before_N']:.2f} -> "
+               f"{refit['held_out_rms_after_N']:.2f} N" if "parameters" in refit else "")
+            + ("" if refit["taken"] else
+               f" not taken: {refit.get('reason') or '; '.join(refit['not_taken_because'])}")
+            + f" ({refit['simulations']} simulations)")
     final = _active(kept)
     al1 = prob.aligned(final)
     left = unexplained(runs, al1, span, tried_residuals)
@@ -598,7 +838,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
             "fold_labels": labels, "gain_needed_pct": 100 * gain_needed,
             "active": final, "errors_before": [errors(a) for a in al0],
             "errors_after": [errors(a) for a in al1], "correlations": correlations,
-            "unexplained": left, "sampling_jitter": jitter,
+            "unexplained": left, "sampling_jitter": jitter, "final_refit": refit,
             "folds": "each run in turn" if len(runs) >= 2 else "each half of the record",
             "wall_s": time.perf_counter() - t0}
 

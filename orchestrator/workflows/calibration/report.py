@@ -141,9 +141,20 @@ def write_report_md(path: Path, result: dict, plots: dict[str, str]) -> None:
             folds = "; ".join(f"{f['held_out']}: {f['rms_before_N']:.2f} -> "
                               f"{f['rms_after_N']:.2f}" for f in t.get("folds", []))
             kept = "yes" if t["kept"] else "no: " + "; ".join(t.get("not_kept_because", []))
-            L.append(f"| {t.get('round', '-')} | {t['name']} | "
+            name = (f"{t['name']} in place of {t['replaces']}" if t.get("replaces")
+                    else t["name"])
+            L.append(f"| {t.get('round', '-')} | {name} | "
                      f"{t['held_out_rms_before_N']:.2f} | {after} | {change} | "
                      f"{t.get('folds_lower', '-')} | {folds} | {kept} |")
+        L.append("")
+    ref = result.get("final_refit") or {}
+    if "parameters" in ref:
+        L.append("Final joint refit of every kept effect from the point found, on a Jacobian of "
+                 f"fresh finite differences ({ref['simulations']} simulations): held-out RMS "
+                 f"{ref['held_out_rms_before_N']:.2f} -> {ref['held_out_rms_after_N']:.2f} N, "
+                 + ("taken (the parameters above are the refitted, verified ones)."
+                    if ref["taken"] else
+                    "not taken: " + "; ".join(ref["not_taken_because"]) + "."))
         L.append("")
     for u in result.get("cannot_try", []):
         L.append(f"- **{u['name']}** cannot be tried with this FMU: {u['reason']}.")
