@@ -7,7 +7,8 @@ simulator (no FE; the real model's recovery is tests/test_calibration_line_truth
   is left alone;
 - every kept effect refitted together from the point found
   (:func:`orchestrator.workflows.calibration.fit.final_refit`) reaches the joint optimum a
-  greedy fit stopped short of.
+  greedy fit stopped short of, and an effect that refit shows is none is dropped
+  (:func:`orchestrator.workflows.calibration.fit.refit_kept`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,11 @@ from orchestrator.workflows.calibration.fit import (
     Problem,
     exchange_sensor,
     final_refit,
+    fold_labels,
     make_folds,
+    n_effective,
+    noise_gain,
+    refit_kept,
 )
 from orchestrator.workflows.calibration.measured import MeasuredRun
 from orchestrator.workflows.calibration.simulate import SimRecord
@@ -54,6 +59,10 @@ class Analytic:
              + 12 * np.sin(2 * np.pi * x / (SPAN_M / N_DROPPERS)))
         if "aero_uplift" in active:
             F = F + active["aero_uplift"]["coefficient_N_s2_m2"] * kin.speed_m_s ** 2
+        if "wire_irregularity" in active:  # a height error e(x) adds k_c e(x)
+            d = active["wire_irregularity"]
+            F = F + 2e4 * d["amplitude_m"] * np.cos(2 * np.pi * x / d["wavelength_m"]
+                                                    + d["phase_rad"])
         return SimRecord(t_s=t, x_m=x, force_N=F, head_v_m_s=np.cos(t), completed=True)
 
 
@@ -85,6 +94,8 @@ def _kept(name: str, theta) -> Kept:
 
     spec = _spec(name)
     base = {f.name: f.default for f in fields(spec.section) if f.name not in spec.fit}
+    if name == "wire_irregularity":  # fitted as cos and sin parts of the span's wavelength
+        base = {"wavelength_m": SPAN_M}
     return Kept(spec=spec, theta=np.asarray(theta, float), base=base, evidence="",
                 error_reduction_pct=0.0)
 
@@ -126,3 +137,25 @@ def test_the_final_joint_refit_reaches_the_optimum_a_greedy_fit_stopped_short_of
     assert math.sqrt(np.mean(r1 ** 2)) < 1.2 < math.sqrt(np.mean(r0 ** 2))
     # nothing to refit without a simulated effect
     assert final_refit(prob, [replace(kept[0])], _masks(prob)) is None
+
+
+def test_the_refit_drops_an_effect_that_is_none_and_reports_the_verified_rest():
+    prob = _problem({"aero_uplift": {"coefficient_N_s2_m2": 0.0025}})
+    spurious = _kept("wire_irregularity", [2e-4, 0.0])  # 0.2 mm the truth does not hold
+    kept = [_kept("time_offset", [0.012]), _kept("aero_uplift", [0.0020]), spurious]
+    masks = _masks(prob)
+    n_rows = [len(a.x_m) for a in prob.aligned({})]
+    common = {"labels": fold_labels(prob.runs), "n_eff": n_effective(prob.runs),
+              "n_rows": n_rows, "gain_needed": noise_gain(prob.runs)}
+    ho_loop = 5.0  # what the loop verified last (above the noise: the refit must beat it)
+    new, ho, per, corr, rec = refit_kept(prob, kept, masks, ho_loop, [5.0] * 3, common)
+    assert rec["taken"], rec
+    assert rec["dropped"] == [spurious.spec.key]
+    assert [k.spec.name for k in new] == ["time_offset", "aero_uplift"]
+    p = {k.spec.name: k.spec.params(k.theta, k.base) for k in new}
+    assert p["time_offset"]["offset_s"] == pytest.approx(LAG_S, abs=2e-4)
+    assert p["aero_uplift"]["coefficient_N_s2_m2"] == pytest.approx(0.0025, rel=0.01)
+    assert ho == rec["held_out_rms_after_N"] < 1.2 and len(per) == 3
+    # each kept effect carries the refit's interval, and it holds the truth
+    lo, hi = new[1].uncertainty["interval"]["coefficient_N_s2_m2"]
+    assert lo < 0.0025 < hi

@@ -646,6 +646,61 @@ def _swap_sensor(prob: Problem, kept: list[Kept], swap, J_kept: np.ndarray,
     return {"rec": rec, "taken": not why, "kept": new, "ho": ho, "per": per, "unc": unc}
 
 
+def refit_kept(prob: Problem, kept: list[Kept], masks: list[np.ndarray], ho_cur: float,
+               folds_cur: list[float], common: dict):
+    """The loop's last step: :func:`final_refit` of every kept effect, verified on the
+    held-out folds (:func:`held_out`) and assessed (:func:`assess`) before it replaces the
+    loop's point, so that the parameters reported are the verified ones. The refit adds no
+    effect: it is taken when its residual is lower, its held-out RMS not higher by more than
+    the loop's own significant change (``common["gain_needed"]``), nothing diverged, and
+    every effect is still an effect. An effect the joint refit shows is none (its interval
+    over its no-effect value, or at its bound: a span-periodic wire error whose part a
+    dropper pattern takes) is dropped and the rest refitted once more; then the residual
+    need not be lower than the loop's, the held-out rule stands.
+
+    Returns (kept, held-out RMS, per fold, correlations or None, the record for
+    ``calibration.json``'s ``final_refit``)."""
+    gain_needed, labels = common["gain_needed"], common["labels"]
+    r_loop = prob.residual(_active(kept))
+    dropped: list[str] = []
+    cur = list(kept)
+    for attempt in range(2):
+        rec = {"taken": False, "effects": [k.spec.key for k in cur], "dropped": dropped}
+        if not any(k.spec.simulated for k in cur):
+            return kept, ho_cur, folds_cur, None, {**rec,
+                                                   "reason": "no simulated effect left"}
+        out = final_refit(prob, cur, masks)
+        if out is None:
+            return kept, ho_cur, folds_cur, None, {
+                **rec, "reason": "no Gauss-Newton step lowered the residual"}
+        stack, u, J = out
+        ho, per, diverged = held_out(prob, stack, u, J, masks)
+        r = prob.residual(stack.active(u))
+        unc = assess(stack, u, J, r, common["n_eff"], common["n_rows"])
+        _carry_no_effect(cur, unc)
+        why = ["diverged: the coupled run stopped at these parameters"] if diverged else []
+        if not dropped and float(r @ r) >= float(r_loop @ r_loop):
+            why.append("the residual is not lower")
+        if ho > (1 + gain_needed) * ho_cur:
+            why.append(f"held-out RMS {ho_cur:.2f} -> {ho:.2f} N: higher by more than "
+                       f"{100 * gain_needed:.1f} %")
+        bad = [k for k in cur if unc["effects"][k.spec.key]["reasons"]]
+        why += [f"{k.spec.key}: {q}" for k in bad for q in unc["effects"][k.spec.key]["reasons"]]
+        rec.update({"held_out_rms_before_N": ho_cur, "held_out_rms_after_N": ho,
+                    "per_fold_after_N": dict(zip(labels, per)),
+                    "parameters": stack.active(u), "not_taken_because": why})
+        if not why:
+            new = [replace(k, theta=th, uncertainty=unc["effects"][k.spec.key])
+                   for k, th in zip(cur, stack.split(u))]
+            return new, ho, per, unc["correlations"], {**rec, "taken": True}
+        if attempt or diverged or len(bad) == len(cur) or len(why) > sum(
+                len(unc["effects"][k.spec.key]["reasons"]) for k in bad):
+            break  # only "not an effect any more" is mended, once
+        dropped = [k.spec.key for k in bad]
+        cur = [k for k in cur if all(k is not b for b in bad)]
+    return kept, ho_cur, folds_cur, None, rec
+
+
 class SerialRunner:
     """Screens and verifies a round's candidates one after another in this process."""
 
@@ -789,38 +844,16 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
     refit = {"taken": False, "reason": "fewer than two effects kept, or none simulated"}
     if len(kept) >= 2 and any(k.spec.simulated for k in kept):
         n0 = sim.n_runs
-        r_loop = prob.residual(_active(kept))
-        out = final_refit(prob, kept, masks)
-        if out is None:
-            refit = {"taken": False, "reason": "no Gauss-Newton step lowered the residual"}
-        else:
-            stack, u, J = out
-            ho, per, diverged = held_out(prob, stack, u, J, masks)
-            r = prob.residual(stack.active(u))
-            unc = assess(stack, u, J, r, n_eff, n_rows)
-            _carry_no_effect(kept, unc)
-            why = ["diverged: the coupled run stopped at these parameters"] if diverged else []
-            why += [f"{key}: {q}" for key, e in unc["effects"].items() for q in e["reasons"]]
-            # the refit adds no effect: it is refused only if it fits worse, or if its
-            # held-out RMS is higher by more than the loop's own significant change
-            if float(r @ r) >= float(r_loop @ r_loop):
-                why.append("the residual is not lower")
-            if ho > (1 + gain_needed) * ho_cur:
-                why.append(f"held-out RMS {ho_cur:.2f} -> {ho:.2f} N: higher by more than "
-                           f"{100 * gain_needed:.1f} %")
-            refit = {"taken": not why, "held_out_rms_before_N": ho_cur,
-                     "held_out_rms_after_N": ho, "per_fold_after_N": dict(zip(labels, per)),
-                     "parameters": stack.active(u), "not_taken_because": why}
-            if not why:
-                for k, th in zip(kept, stack.split(u)):
-                    k.theta = th
-                    k.uncertainty = unc["effects"][k.spec.key]
-                correlations = unc["correlations"]
-                ho_cur, folds_cur = ho, per
+        kept, ho_cur, folds_cur, corr, refit = refit_kept(
+            prob, kept, masks, ho_cur, folds_cur, {"labels": labels, "n_eff": n_eff,
+                                                   "n_rows": n_rows, "gain_needed": gain_needed})
+        correlations = correlations if corr is None else corr
         refit["simulations"] = sim.n_runs - n0
-        say("final joint refit of " + ", ".join(k.spec.key for k in kept) + ": "
+        say("final joint refit of " + ", ".join(refit["effects"]) + ": "
             + (f"held-out RMS {refit['held_out_rms_before_N']:.2f} -> "
                f"{refit['held_out_rms_after_N']:.2f} N" if "parameters" in refit else "")
+            + (f"; {', '.join(refit['dropped'])} dropped (no longer an effect)"
+               if refit.get("dropped") else "")
             + ("" if refit["taken"] else
                f" not taken: {refit.get('reason') or '; '.join(refit['not_taken_because'])}")
             + f" ({refit['simulations']} simulations)")
