@@ -9,7 +9,10 @@ runs, else the two halves of the one record. Each round:
    screening point (the best of a scan, on the middle run, for a strongly nonlinear one);
    bounded linear least squares fits it on all data and on each leave-one-out training
    set, giving a predicted held-out RMS. Later rounds reuse these sensitivities around the
-   new residual (effects additive to first order): screening then costs no simulation;
+   new residual (effects additive to first order): screening then costs no simulation,
+   but for a scanned candidate (far from linear, so not additive), whose screening point
+   is re-simulated on the current model, and for the line candidates once a line effect
+   is kept (screened afresh on the new line);
 2. **fit** the best candidate together with the effects already kept:
    ``scipy.optimize.least_squares`` on the re-simulated residual, in coordinates scaled by
    each parameter's typical step, with the surrogate's Jacobian corrected by Broyden
@@ -23,7 +26,15 @@ runs, else the two halves of the one record. Each round:
    samples of the records, 2 x band x duration; 1/sqrt(2 N_eff) is the relative standard
    error of an RMS), it is lower in most folds (more than half), no run diverged, and every
    effect of the joint fit is an effect (:func:`orchestrator.workflows.calibration.
-   uncertainty.assess`: off its bounds, its 95 % interval clear of no effect, physical).
+   uncertainty.assess`: off its bounds, its 95 % interval clear of no effect, physical);
+5. **exchange** (:func:`exchange_sensor`): a kept sensor effect chosen on a model that
+   lacked the later effects is swapped for another sensor effect that now fits better on
+   held-out data (a channel low-pass kept for a lag, before the tension was in).
+
+After the last round every kept effect is refitted together from the point found, on fresh
+finite differences, verified and assessed (:func:`refit_kept`): each round's fit starts from
+the surrogate's Jacobian and stops after ``MAX_NFEV`` evaluations, short of the joint
+optimum when a later effect is correlated with an earlier one.
 
 The surrogate's best two are fitted and verified, and the better one that passes is kept
 (a linearisation can rank a cheap look-alike first: a channel lag mimics part of a head
@@ -268,8 +279,8 @@ def screen(prob: Problem, kept: list[Kept], spec: EffectSpec, base: dict,
     if spec.scan and spec.simulated and kept:
         # far from linear, so not additive either: a tension's contribution taken from the
         # plain model (its pattern shifted along the line) is not its contribution on top
-        # of a channel lag (x0.92 / x1.05 with a 15 ms lag: 18.0 N predicted from the
-        # first round's contribution, 8.9 N re-simulated). Its screening point is
+        # of a kept channel low-pass (x0.92 / x1.05 with a 15 ms lag: 18.0 N predicted from
+        # the first round's contribution, 14.3 N re-simulated, 6.4 N fitted). Its point is
         # re-simulated on the current model (one run per measured run; cached when the
         # kept effects act in the comparison only)
         r0 = prob.residual({**_active(kept), **stack.active(np.zeros(len(spec.fit)))})
@@ -877,5 +888,6 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
 
 
 __all__ = ["calibrate_series", "verify_candidate", "SerialRunner", "screen", "Problem",
+           "exchange_sensor", "final_refit", "refit_kept",
            "Kept", "decide", "no_effect_by_residual", "to_verify", "noise_gain", "n_effective",
            "make_folds", "fold_labels", "MIN_GAIN"]
