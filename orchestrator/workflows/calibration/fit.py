@@ -11,8 +11,7 @@ runs, else the two halves of the one record. Each round:
    set, giving a predicted held-out RMS. Later rounds reuse these sensitivities around the
    new residual (effects additive to first order): screening then costs no simulation,
    but for a scanned candidate (far from linear, so not additive), whose screening point
-   is re-simulated on the current model, and for the line candidates once a line effect
-   is kept (screened afresh on the new line);
+   is re-simulated on the current model;
 2. **fit** the best candidate together with the effects already kept:
    ``scipy.optimize.least_squares`` on the re-simulated residual, in coordinates scaled by
    each parameter's typical step, with the surrogate's Jacobian corrected by Broyden
@@ -57,7 +56,6 @@ from orchestrator.coupling.effects import (
     EffectSpec,
     is_on,
     library,
-    line_part,
     sensor_part,
     wavelength_of,
 )
@@ -802,6 +800,13 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
         todo = [sc for sc in to_verify(scored, ho_cur)
                 if sc["predicted_held_out_rms_N"] <= (1 - gain_needed) * ho_cur]
         # (a candidate the surrogate already says cannot pass is not verified)
+        if any(k.spec.port == "line" for k in kept):
+            # but the screen moves the candidate alone, the fit moves the kept line effect
+            # with it: a dropper pattern corrects the form of a kept tension (screened at
+            # 5.83 N with 4.49 N current; at the joint optimum 2.94 N held out), so every
+            # line candidate is verified once a line effect is kept
+            todo += [sc for sc in scored if sc["spec"].port == "line"
+                     and all(sc is not t for t in todo)]
         common = {"masks": masks, "ho_cur": ho_cur, "folds_cur": folds_cur, "labels": labels,
                   "gain_needed": gain_needed, "n_eff": n_eff, "n_rows": n_rows,
                   "round": _round + 1}
@@ -820,7 +825,6 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
         if best is None:
             break
         ho, gain, spec, sc, stack, u, rec, per, unc, J_kept = best
-        lines_before = set(line_part(_active(kept)))
         rec["kept"] = True
         thetas = stack.split(u)
         for k, th in zip(kept, thetas):
@@ -844,14 +848,6 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
             if out["taken"]:
                 kept, ho_cur, folds_cur = out["kept"], out["ho"], out["per"]
                 correlations = out["unc"]["correlations"]
-        if set(line_part(_active(kept))) != lines_before:
-            # a line effect came in: a line candidate's sensitivities taken on the old line
-            # (its force pattern elsewhere along the line) are not its sensitivities on the
-            # new one, so it is screened afresh (a dropper pattern after a tension: 6.05 N
-            # predicted from the plain line's, against 5.3 N current)
-            for sp in specs:
-                if sp.port == "line" and sp.name not in {k.spec.name for k in kept}:
-                    memo.pop(sp.key, None)
     refit = {"taken": False, "reason": "fewer than two effects kept, or none simulated"}
     if len(kept) >= 2 and any(k.spec.simulated for k in kept):
         n0 = sim.n_runs
