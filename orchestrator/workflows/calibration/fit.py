@@ -465,6 +465,17 @@ def verify_candidate(prob: Problem, kept: list[Kept], sc: dict, memo: dict,
     # ones reported (the polish step comes before the check, not after it)
     stack, u, J = fit_joint(prob, items, memo)
     u = _polish(prob, stack, u, J)
+    if spec.port == "line" and any(k.spec.port == "line" for k in kept):
+        # a line candidate on a kept line effect: the surrogate's Jacobians were taken on
+        # other lines (a dropper pattern on the plain one, the tension without the lag), and
+        # the fit above stops far from the joint optimum (tension, lag and pattern: 4.93 N
+        # held out, 2.94 N at the optimum). Gauss-Newton on fresh finite differences from
+        # the fitted point (final_refit), kept where it lowers the residual
+        th = stack.split(u)
+        out = final_refit(prob, [replace(k, theta=t) for k, t in zip(kept, th)]
+                          + [Kept(spec, th[-1], sc["base"], "", 0.0)], common["masks"])
+        if out is not None:
+            stack, u, J = out
     ho, per, diverged = held_out(prob, stack, u, J, masks)
     gain = (ho_cur - ho) / ho_cur
     r = prob.residual(stack.active(u))
