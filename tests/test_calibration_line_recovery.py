@@ -9,8 +9,8 @@ distance from 1 (the no-effect value), the held-out RMS halved, and no pantograp
 own tensions, the library's tension keeps the design's: the difference is a dropper-length
 pattern repeated in every span, which the calibration may add after the tension.
 
-Slow (not gated: it runs with PCSIM_RECOVERY=quick): 200 simulations, 88 lines built,
-calibrate 532 s on the 2-core machine loaded 8-17 times over (docs/calibration.md).
+Slow (not gated: it runs with PCSIM_RECOVERY=quick): 264 simulations, 120 lines built,
+calibrate 581 s on the loaded 2-core machine (docs/calibration.md).
 """
 
 from __future__ import annotations
