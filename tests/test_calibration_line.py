@@ -72,6 +72,45 @@ def test_support_offset_raises_that_support_by_the_offset(short_sc):
     assert 0.5 * 0.02 < dc < 0.02
 
 
+def test_support_stiffness_adds_the_factor_to_that_supports_springs_only(short_sc):
+    import scipy.sparse.linalg as spla
+
+    cat = short_sc.catenary
+    m0 = fx.line_model(cat, {})
+    m = fx.line_model(cat, {"support_stiffness": {"x_m": 148.0, "factor": 5.0}})
+    node = m.mesh.support_nodes[3]  # the support at 150 m, the nearest to 148 m
+    dm, dc = m.mesh.dof(node, W_M), m.mesh.dof(node, W_C)
+    for A, A0 in ((m.K, m0.K), (m.K_wires, m0.K_wires)):
+        D = (A - A0).tocoo()
+        D.eliminate_zeros()
+        got = dict(zip(zip(D.row.tolist(), D.col.tolist()), D.data.tolist()))
+        assert got == pytest.approx({(dm, dm): 4.0 * cat.messenger_support_stiffness_N_m,
+                                     (dc, dc): 4.0 * cat.registration_arm_stiffness_N_m})
+    # two springs added at two DOFs: Woodbury's closed form of the new flexibility at the
+    # arm's DOF, from the plain flexibility's 2x2 block G at (dm, dc): d' = d - g (D^-1 +
+    # G)^-1 g, D the added stiffnesses; almost all of it the arm's (1/d' = 1/d + 4 k_arm
+    # within 0.2 %: the bracket is rigid either way)
+    G = np.empty((2, 2))
+    for i, dof in enumerate((dm, dc)):
+        e = np.zeros(m.n_dof)
+        e[dof] = 1.0
+        G[:, i] = spla.spsolve(m0.K.tocsc(), e)[[dm, dc]]
+    Dk = 4.0 * np.array([cat.messenger_support_stiffness_N_m, cat.registration_arm_stiffness_N_m])
+    d_expect = G[1, 1] - G[1] @ np.linalg.solve(np.diag(1 / Dk) + G, G[:, 1])
+    e = np.zeros(m.n_dof)
+    e[dc] = 1.0
+    d1 = spla.spsolve(m.K.tocsc(), e)[dc]
+    assert d1 == pytest.approx(d_expect, rel=1e-9)
+    assert 1 / d1 - 1 / G[1, 1] == pytest.approx(Dk[1], rel=2e-3)
+    # fitted as log10 of the factor, whose 0 is no effect
+    spec = next(s for s in fx.located_specs([("support", 150.0)])
+                if s.name == "support_stiffness")
+    assert spec.params(np.array([math.log10(5.0)]))["factor"] == pytest.approx(5.0)
+    assert spec.theta({"factor": 0.01, "x_m": 150.0}) == pytest.approx([-2.0])
+    assert not fx.is_on("support_stiffness", {"x_m": 150.0, "factor": 1.0})
+    assert "support_stiffness" in fx.LINE_EFFECTS
+
+
 def test_dropper_errors_lower_the_wire_and_a_long_one_hangs_slack(short_sc):
     cat = short_sc.catenary
     m0, s0, _ = static_catenary(cat)

@@ -104,6 +104,26 @@ def test_a_support_20_mm_high_is_located_and_its_height_recovered(tmp_path):
 
 
 @recovery
+def test_a_stiffer_registration_arm_is_located_and_its_stiffness_recovered(tmp_path):
+    """A registration arm five times as stiff as designed (1065 N/m for 213), its messenger
+    bracket as designed: the library's form has one factor on both springs of a support,
+    the bracket rigid to the force either way. A realistic arm twice or half as stiff
+    changes the force by 1.5-1.8 N or 0.8-0.9 N RMS in the band (benchmarks/
+    line_effect_visibility.py), at or below the 2 N noise: not detectable by a held-out
+    test, so this truth is the visible one, five times (5.4-6.7 N)."""
+    _gate("support_stiffness")
+    truth, cal, names = _calibrated(
+        tmp_path, "support_stiffness:x_m=150,registration_arm_factor=5")
+    assert names[0] == "support_stiffness", names
+    eq = truth["library_equivalent"]["support_stiffness"]
+    p = cal["effects"][0]["parameters"]
+    print(f"support_stiffness at {p['x_m']:.2f} m, factor {p['factor']:.3f} (truth "
+          f"{eq['factor']:g} at {eq['x_m']:g} m)")
+    assert abs(p["x_m"] - eq["x_m"]) <= min(DROPPER_X_M[0], SPAN_M - DROPPER_X_M[-1]), (p, eq)
+    assert p["factor"] == pytest.approx(eq["factor"], rel=0.15), (p, eq)
+
+
+@recovery
 def test_a_line_effect_and_a_sensor_effect_at_once_are_both_found(tmp_path):
     """Two effects of different kinds: both tensions changed in the truth's line (as
     tests/test_calibration_line_recovery.py) and a 15 ms lag of the force channel. Both

@@ -69,12 +69,14 @@ EFFECTS = {
 }
 READ_NOT_FITTED = {"sampling_jitter"}
 PANTOGRAPH_EFFECTS = {"aero_uplift", "head_mode", "frame_friction", "head_stiffness_nonlinear"}
-LINE_EFFECTS = {"tension", "wire_mass", "dropper_pattern", "dropper_defect", "support_height"}
+LINE_EFFECTS = {"tension", "wire_mass", "dropper_pattern", "dropper_defect", "support_height",
+                "support_stiffness"}
 # the line truths built into the truth's own catenary: their located or per-dropper
 # parameters are compared in their own module
 ELSEWHERE = {"dropper_errors": "test_calibration_line_truths.py",
              "missing_dropper": "test_calibration_line_truths.py",
-             "support_height": "test_calibration_line_truths.py"}
+             "support_height": "test_calibration_line_truths.py",
+             "support_stiffness": "test_calibration_line_truths.py"}
 # the parameter compared for each effect, in order of preference (a library may give the
 # head mode as mass and stiffness or as its frequency)
 COMPARED = {

@@ -83,6 +83,32 @@ def test_raised_support_lifts_its_messenger_by_the_offset_and_no_other_support(s
     assert 0.5 * 0.02 < dc < 0.02, dc
 
 
+def test_a_stiffer_registration_arm_holds_its_support_nearer_its_anchor(sc, plain):
+    """The truth's support stiffness: each spring its own factor. The arm's spring pulls
+    the contact wire toward its anchor (u = 0): five times as stiff, the wire's static
+    deflection there shrinks, the other supports hardly move, and the model's K differs
+    by (f - 1) k at the arm's DOF alone."""
+    cat = sc.catenary
+    m0, s0 = plain
+    m, s, info = truth_line(cat, {"support_stiffness": {
+        "x_m": 152.0, "registration_arm_factor": 5.0, "messenger_support_factor": 1.0}})
+    assert info["support_stiffness"]["x_m"] == 150.0
+    sup = m.mesh.support_nodes
+    D = (m.K - m0.K).tocoo()
+    D.eliminate_zeros()
+    assert D.row.tolist() == D.col.tolist() == [m.mesh.dof(sup[3], W_C)]
+    assert D.data == pytest.approx([4.0 * cat.registration_arm_stiffness_N_m])
+    u0, u1 = _wire(m0, s0.u, W_C)[sup], _wire(m, s.u, W_C)[sup]
+    assert abs(u1[3]) < abs(u0[3])
+    assert np.max(np.abs(np.delete(u1 - u0, 3))) < 0.1 * abs(u1[3] - u0[3])
+    eq = line_equivalents({"support_stiffness": {"x_m": 152.0, "registration_arm_factor": 5.0,
+                                                 "messenger_support_factor": 1.0}},
+                          cat, (100.0, 200.0))["support_stiffness"]
+    assert eq == {"effect": "support_stiffness", "x_m": 150.0, "factor": 5.0}
+    assert check_line_truths({"support_stiffness": {"x_m": 2.0, "registration_arm_factor": 5.0,
+                                                    "messenger_support_factor": 1.0}}, cat)
+
+
 def test_dropper_errors_are_seeded_draws_about_the_per_position_bias(sc):
     cat = replace(sc.catenary, n_spans=2000)  # many spans: the distribution's moments
     p = {"sigma_m": 0.001, "bias_m": 0.006, "seed": 3}

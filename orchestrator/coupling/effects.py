@@ -264,6 +264,10 @@ class EffectSpec:
             # the filter's delay (sqrt(2) tau at low frequency) about linear in it
             tau = float(theta[0])
             out["cutoff_hz"] = 1.0 / (2 * math.pi * tau) if tau > 0 else 0.0
+        elif self.name == "support_stiffness":
+            # fitted as log10 of the factor: a support's springs matter over decades (the
+            # registration arm's 213 N/m against the messenger bracket's 1e7 N/m)
+            out["factor"] = 10.0 ** float(theta[0])
         elif self.name == "wire_irregularity":
             c, s = float(theta[0]), float(theta[1])  # e = c cos(kx) + s sin(kx)
             out["amplitude_m"] = math.hypot(c, s)
@@ -279,6 +283,8 @@ class EffectSpec:
             return np.array([a * math.cos(ph), -a * math.sin(ph)])
         if self.name == "dropper_pattern":
             return np.asarray(params["pattern_m"], dtype=float)
+        if self.name == "support_stiffness":
+            return np.array([math.log10(float(params["factor"]))])
         if self.name == "force_lowpass":
             fc = float(params.get("cutoff_hz", 0.0))
             return np.array([1.0 / (2 * math.pi * fc) if fc > 0 else 0.0])
@@ -299,12 +305,18 @@ DROPPER_BOUND_M = 0.05
 DEFECT_BOUNDS_M = (-0.05, 0.15)  # a broken dropper: longer by far more than its stretch
 DEFECT_SCAN_M = ((-0.003,), (0.002,), (0.005,), (0.01,), (0.03,))
 SUPPORT_BOUND_M = 0.1
+# a support's stiffness factor, fitted as its log10: from a bracket 10^4 times looser (the
+# messenger's 1e7 N/m down to 1e3) to a registration arm 20 times stiffer; screened on a
+# scan, the force being far from linear in it (benchmarks/line_effect_visibility.py)
+SUPPORT_LOG10_FACTOR_BOUNDS = (-4.0, math.log10(20.0))
+SUPPORT_STIFFNESS_SCAN = ((-3.0,), (-2.0,), (math.log10(2.0),), (math.log10(5.0),))
 LOWPASS_TAU_MAX_S = 1.0 / (2 * math.pi * 2.0)  # a force channel cut at 2 Hz at the lowest
 
 
 def located_specs(located: list[tuple[str, float]]) -> list[EffectSpec]:
     """Candidates at the positions the location proposes: ``("dropper", x)`` a dropper off
-    its length at x, ``("support", x)`` a support off its height at x."""
+    its length at x, ``("support", x)`` a support off its height and a support off its
+    stiffness at x."""
     out = []
     for kind, x in located:
         if kind == "dropper":
@@ -319,6 +331,11 @@ def located_specs(located: list[tuple[str, float]]) -> list[EffectSpec]:
                                   (0.0,), (0.005,), (-SUPPORT_BOUND_M,), (SUPPORT_BOUND_M,),
                                   "line", ("location",), variant=f"x {x:.2f} m",
                                   fixed=(("x_m", float(x)),)))
+            lo, hi = SUPPORT_LOG10_FACTOR_BOUNDS
+            out.append(EffectSpec("support_stiffness", P.SupportStiffnessParams,
+                                  ("log10_factor",), (0.0,), (0.1,), (lo,), (hi,), "line",
+                                  ("location",), variant=f"x {x:.2f} m",
+                                  scan=SUPPORT_STIFFNESS_SCAN, fixed=(("x_m", float(x)),)))
     return out
 
 
@@ -425,13 +442,15 @@ MAGNITUDE = {"aero_uplift": "coefficient_N_s2_m2", "time_offset": "offset_s",
              "dropper_defect": "length_error_m", "support_height": "offset_m",
              "force_lowpass": "cutoff_hz", "sampling_jitter": "rms_s"}
 # effects that change the catenary itself: the line is rebuilt (static state, factorisation)
-LINE_EFFECTS = ("tension", "wire_mass", "dropper_pattern", "dropper_defect", "support_height")
+LINE_EFFECTS = ("tension", "wire_mass", "dropper_pattern", "dropper_defect", "support_height",
+                "support_stiffness")
 # effects on the measured channels: they act in the comparison, a plain run is unchanged
 MEASUREMENT_EFFECTS = ("time_offset", "odometry", "force_channel", "force_lowpass",
                        "sampling_jitter")
 # each effect's no-effect values (the magnitudes' 0 where not listed)
 NO_EFFECT = {"tension": {"contact_factor": 1.0, "messenger_factor": 1.0},
              "wire_mass": {"contact_factor": 1.0},
+             "support_stiffness": {"factor": 1.0},
              "odometry": {"scale_error": 0.0, "offset_m": 0.0},
              "force_channel": {"gain_error": 0.0, "offset_N": 0.0}}
 
@@ -475,6 +494,8 @@ def line_model(cat, line: dict[str, dict], where: str = "effects"):
     tension or mass error changes the wires, not the droppers. Dropper errors add to those
     lengths; a support offset displaces the ground springs of that support's messenger
     support and registration arm, which is a load ``k * offset`` on each."""
+    import scipy.sparse as sp
+
     from catenary_fe.line import refuse_uneven
     from catenary_fe.mesh import W_C, W_M
     from catenary_fe.model import build_model
@@ -504,7 +525,18 @@ def line_model(cat, line: dict[str, dict], where: str = "effects"):
         f = f.copy()
         f[mesh.dof(node, W_M)] += cat.messenger_support_stiffness_N_m * float(d["offset_m"])
         f[mesh.dof(node, W_C)] += cat.registration_arm_stiffness_N_m * float(d["offset_m"])
-    return replace(model, dropper_length_m=full, f_gravity=f)
+    K, K_wires = model.K, model.K_wires
+    if "support_stiffness" in line:
+        d = line["support_stiffness"]
+        x_s = mesh.support_nodes * mesh.element_length_m
+        node = mesh.support_nodes[int(np.argmin(np.abs(x_s - float(d["x_m"]))))]
+        dk = (float(d["factor"]) - 1.0) * np.array([cat.messenger_support_stiffness_N_m,
+                                                    cat.registration_arm_stiffness_N_m])
+        dofs = [mesh.dof(node, W_M), mesh.dof(node, W_C)]
+        # the ground springs sit in K and in K_wires (whose rows carry the stiffness damping)
+        D = sp.csr_matrix((dk, (dofs, dofs)), shape=K.shape)
+        K, K_wires = (K + D).tocsr(), (K_wires + D).tocsr()
+    return replace(model, dropper_length_m=full, f_gravity=f, K=K, K_wires=K_wires)
 
 
 def sensor_part(active: dict[str, dict]) -> dict[str, dict]:

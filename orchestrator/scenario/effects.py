@@ -145,6 +145,19 @@ class SupportHeightParams:
 
 
 @dataclass(frozen=True)
+class SupportStiffnessParams:
+    """One support's vertical stiffness off the design, located: the ground springs of the
+    messenger support and the registration arm of the support nearest ``x_m`` are
+    ``factor`` times their design stiffness (a stiffer or looser registration arm, a
+    loose bracket). Their anchors stay where they were."""
+
+    x_m: float = field_spec(0.0, unit="m", doc="Position of the support along the line.",
+                            check="nonnegative")
+    factor: float = field_spec(1.0, unit="-", doc="Stiffness over the design value of both "
+                               "springs of that support (1 = off).", check="positive")
+
+
+@dataclass(frozen=True)
 class OdometryParams:
     """The position channel is off: the recorded position is
     ``x * (1 + scale_error) + offset_m`` for the true x. Applied when comparing with a
@@ -209,6 +222,9 @@ class EffectsSection:
                                                      "its length, located (line).")
     support_height: SupportHeightParams = field_spec(SupportHeightParams(), doc="One support off "
                                                      "its height, located (line).")
+    support_stiffness: SupportStiffnessParams = field_spec(
+        SupportStiffnessParams(), doc="One support's vertical stiffness off the design, "
+        "located (line).")
     odometry: OdometryParams = field_spec(OdometryParams(), doc="Position channel scale and "
                                           "offset (sensor).")
     force_channel: ForceChannelParams = field_spec(ForceChannelParams(), doc="Force channel gain "

@@ -189,6 +189,18 @@ EFFECTS: dict[str, EffectSpec] = {s.name: s for s in [
          "offset_m": Param(None, "m", "height error of the support (upward positive)",
                            "finite")},
         "that support's offset_m, located", line=True),
+    EffectSpec(
+        "support_stiffness",
+        "the support nearest x_m has a registration arm registration_arm_factor times as "
+        "stiff as designed and a messenger support messenger_support_factor times",
+        "the truth's own catenary (support springs)",
+        {"x_m": Param(None, "m", "position along the line (the nearest inner support)",
+                      "finite"),
+         "registration_arm_factor": Param(None, "-", "registration arm's vertical stiffness "
+                                          "over its design value", "positive"),
+         "messenger_support_factor": Param(1.0, "-", "messenger support's vertical "
+                                           "stiffness over its design value", "positive")},
+        "one factor on both springs of that support, located", line=True),
 ]}
 
 

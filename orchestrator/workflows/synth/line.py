@@ -15,7 +15,12 @@ ones on purpose:
   keeps its mass);
 - ``support_height``: the support nearest ``x_m`` stands ``offset_m`` higher: the rest
   heights of its messenger support and its registration arm (their ground springs' anchors)
-  are raised, on the truth's own mesh, with the droppers cut for the design.
+  are raised, on the truth's own mesh, with the droppers cut for the design;
+- ``support_stiffness``: the support nearest ``x_m`` has a registration arm of
+  ``registration_arm_factor`` times the design's stiffness and a messenger support of
+  ``messenger_support_factor`` times (each its own factor, where a plain form has one on
+  both); the droppers are cut for the design line, so the support's static height moves
+  with its stiffness.
 
 The droppers are otherwise the design's, cut by the truth for its own mesh
 (:func:`catenary_fe.static.corrected_dropper_lengths` of the truth's catenary).
@@ -34,7 +39,7 @@ from catenary_fe.model import CatenaryModel, build_model, dropper_stiffness
 from catenary_fe.params import CatenaryParams
 from catenary_fe.static import StaticState, corrected_dropper_lengths, solve_static
 
-LINE_TRUTHS = ("dropper_errors", "missing_dropper", "support_height")
+LINE_TRUTHS = ("dropper_errors", "missing_dropper", "support_height", "support_stiffness")
 
 
 def dropper_errors_m(params: dict[str, float], cat: CatenaryParams) -> np.ndarray:
@@ -70,17 +75,20 @@ def check_line_truths(effects: dict[str, dict[str, float]], cat: CatenaryParams)
     """Problems of the line truths against the line, one line each."""
     out = []
     length = cat.n_spans * cat.span_m
-    for name in ("missing_dropper", "support_height"):
+    for name in ("missing_dropper", "support_height", "support_stiffness"):
         p = effects.get(name)
         if p and not 0.0 <= p["x_m"] <= length:
             out.append(f"--effect {name}: x_m={p['x_m']:g} m lies off the line (0 to "
                        f"{length:g} m)")
+    for name in ("support_height", "support_stiffness"):
+        p = effects.get(name)
+        if p and 0.0 <= p["x_m"] <= length:
+            k, _ = nearest_support(cat, p["x_m"])
+            if k in (0, cat.n_spans):
+                out.append(f"--effect {name}: x_m={p['x_m']:g} m is nearest the line's "
+                           "end, where the wires are anchored: choose an inner support")
     p = effects.get("support_height")
     if p and 0.0 <= p["x_m"] <= length:
-        k, _ = nearest_support(cat, p["x_m"])
-        if k in (0, cat.n_spans):
-            out.append(f"--effect support_height: x_m={p['x_m']:g} m is nearest the line's "
-                       "end, where the wires are anchored: choose an inner support")
         if abs(p["offset_m"]) > 0.1:
             out.append(f"--effect support_height: offset_m={p['offset_m']:g} m is more than "
                        "0.1 m")
@@ -141,6 +149,16 @@ def truth_line(cat: CatenaryParams, effects: dict[str, dict[str, float]]
         f[model.mesh.dof(node, W_C)] += cat.registration_arm_stiffness_N_m * p["offset_m"]
         model = replace(model, f_gravity=f)
         info["support"] = {"index": k, "x_m": x}
+    p = effects.get("support_stiffness")
+    if p:
+        k, x = nearest_support(cat, p["x_m"])
+        node = model.mesh.support_nodes[k]
+        dofs = [model.mesh.dof(node, W_M), model.mesh.dof(node, W_C)]
+        dk = [(p["messenger_support_factor"] - 1.0) * cat.messenger_support_stiffness_N_m,
+              (p["registration_arm_factor"] - 1.0) * cat.registration_arm_stiffness_N_m]
+        D = sp.csr_matrix((dk, (dofs, dofs)), shape=model.K.shape)
+        model = replace(model, K=(model.K + D).tocsr(), K_wires=(model.K_wires + D).tocsr())
+        info["support_stiffness"] = {"index": k, "x_m": x}
     p = effects.get("missing_dropper")
     if p:
         j, x = nearest_dropper(cat, p["x_m"])
@@ -173,6 +191,15 @@ def line_equivalents(effects: dict[str, dict[str, float]], cat: CatenaryParams,
         _, x = nearest_support(cat, p["x_m"])
         out["support_height"] = {"effect": "support_height", "x_m": x,
                                  "offset_m": p["offset_m"]}
+    p = effects.get("support_stiffness")
+    if p:
+        _, x = nearest_support(cat, p["x_m"])
+        # the plain form has one factor on both springs: the one that is changed (the
+        # messenger's bracket, 1e7 N/m, is rigid to the force for any factor above about
+        # 0.1; the registration arm's 213 N/m matters from a factor of about 2 up)
+        f = p["messenger_support_factor"] if p["messenger_support_factor"] != 1.0 \
+            else p["registration_arm_factor"]
+        out["support_stiffness"] = {"effect": "support_stiffness", "x_m": x, "factor": f}
     return out
 
 
