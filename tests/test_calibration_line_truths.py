@@ -123,6 +123,39 @@ def test_a_stiffer_registration_arm_is_located_and_its_stiffness_recovered(tmp_p
     assert p["factor"] == pytest.approx(eq["factor"], rel=0.15), (p, eq)
 
 
+def _detrended(x: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """``e`` less its least-squares line over ``x``: a height offset or slope over the
+    stretch is all but invisible in the contact force (the pantograph follows it)."""
+    A = np.column_stack([np.ones_like(x), x - np.mean(x)])
+    return e - A @ np.linalg.lstsq(A, e, rcond=None)[0]
+
+
+@recovery
+def test_a_wire_height_profile_of_many_wavelengths_is_fitted_as_a_smooth_profile(tmp_path):
+    """A wire height profile of six wavelengths between 22 and 39 m (2.4 mm RMS over the
+    record; seed 1), none of them the span or the dropper spacing: the library's nearest
+    form is its smooth profile, a cubic B-spline of one coefficient per dropper spacing
+    (6.25 m) with a smoothness prior, tried last. Compared over the record less its line
+    (the part the force sees), in the 2-norm."""
+    from orchestrator.coupling.effects import profile_height
+
+    _gate("wire_profile")
+    truth, cal, names = _calibrated(
+        tmp_path, "wire_profile:rms_m=0.003,wavelength_min_m=20,wavelength_max_m=40,seed=1")
+    assert names[0] == "wire_irregularity", names
+    p = cal["effects"][0]["parameters"]
+    assert p["profile_m"] and p["amplitude_m"] == 0.0, p
+    eq = truth["library_equivalent"]["wire_profile"]
+    x, e_true = np.asarray(eq["x_m"]), np.asarray(eq["height_m"])
+    e_fit = np.array([profile_height(xi, p["profile_from_m"], p["profile_step_m"],
+                                     p["profile_m"])[0] for xi in x])
+    a, b = _detrended(x, e_fit), _detrended(x, e_true)
+    rel = float(np.linalg.norm(a - b) / np.linalg.norm(b))
+    print(f"profile: {len(p['profile_m'])} coefficients, {rel:.1%} off the truth's over the "
+          f"record (RMS {np.std(b) * 1e3:.2f} mm less its line)")
+    assert rel <= 0.15, rel
+
+
 @recovery
 def test_a_line_effect_and_a_sensor_effect_at_once_are_both_found(tmp_path):
     """Two effects of different kinds: both tensions changed in the truth's line (as

@@ -76,7 +76,8 @@ LINE_EFFECTS = {"tension", "wire_mass", "dropper_pattern", "dropper_defect", "su
 ELSEWHERE = {"dropper_errors": "test_calibration_line_truths.py",
              "missing_dropper": "test_calibration_line_truths.py",
              "support_height": "test_calibration_line_truths.py",
-             "support_stiffness": "test_calibration_line_truths.py"}
+             "support_stiffness": "test_calibration_line_truths.py",
+             "wire_profile": "test_calibration_line_truths.py"}
 # the parameter compared for each effect, in order of preference (a library may give the
 # head mode as mass and stiffness or as its frequency)
 COMPARED = {

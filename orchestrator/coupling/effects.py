@@ -228,6 +228,61 @@ class HeadModePort(_Wrapper):
         self.t_s, self._F_N, self.y, self.v = own
 
 
+# ---------------------------------------------------------------------------- profile
+
+def _bspline(t: float) -> tuple[float, float]:
+    """The uniform cubic B-spline centred at 0 (knot spacing 1) and its derivative at t."""
+    a = abs(t)
+    if a >= 2.0:
+        return 0.0, 0.0
+    if a < 1.0:
+        return 2.0 / 3.0 - a * a + 0.5 * a ** 3, -2.0 * t + 1.5 * t * a
+    b = 2.0 - a
+    return b ** 3 / 6.0, -math.copysign(0.5 * b * b, t)
+
+
+def profile_height(x_m: float, x_from_m: float, step_m: float, coefs) -> tuple[float, float]:
+    """The height profile's value (m) and slope at ``x_m``: ``sum_i c_i B((x - x_i)/h)``,
+    x_i = x_from + i h, B the uniform cubic B-spline (support 4 h, its values 1/6, 2/3, 1/6
+    at the knots, so the coefficients are about the heights, smoothed)."""
+    n = len(coefs)
+    if n == 0:
+        return 0.0, 0.0
+    q = (x_m - x_from_m) / step_m
+    e = de = 0.0
+    for i in range(max(int(math.floor(q)) - 1, 0), min(int(math.floor(q)) + 3, n)):
+        b, db = _bspline(q - i)
+        e += coefs[i] * b
+        de += coefs[i] * db
+    return e, de / step_m
+
+
+def profile_basis(x_m: np.ndarray, x_from_m: float, step_m: float, n: int) -> np.ndarray:
+    """The profile's basis on positions ``x_m``: (len(x), n), column i the i-th B-spline."""
+    q = (np.asarray(x_m, float)[:, None] - x_from_m) / step_m - np.arange(n)[None, :]
+    a = np.abs(q)
+    return np.where(a < 1.0, 2.0 / 3.0 - a * a + 0.5 * a ** 3,
+                    np.where(a < 2.0, np.clip(2.0 - a, 0.0, None) ** 3 / 6.0, 0.0))
+
+
+def profile_grid(x_lo_m: float, x_hi_m: float, step_m: float) -> tuple[float, int]:
+    """(position of the first coefficient, number of coefficients) of a profile whose
+    B-splines span ``[x_lo_m, x_hi_m]`` in full: one coefficient before the stretch and one
+    after it, so that every point of it lies under four."""
+    n = int(math.ceil((x_hi_m - x_lo_m) / step_m - 1e-9)) + 3
+    return x_lo_m - step_m, n
+
+
+def second_difference(n: int) -> np.ndarray:
+    """The (n-2, n) second-difference matrix: ``(D c)_i = c_i - 2 c_(i+1) + c_(i+2)``; its
+    null space the constant and linear sequences (a profile's smoothness prior leaves those
+    to the data)."""
+    D = np.zeros((max(n - 2, 0), n))
+    for i in range(n - 2):
+        D[i, i:i + 3] = (1.0, -2.0, 1.0)
+    return D
+
+
 # ---------------------------------------------------------------------------- library
 
 
@@ -253,6 +308,11 @@ class EffectSpec:
     variant: str = ""  # e.g. the wavelength a wire-irregularity candidate assumes
     scan: tuple[tuple[float, ...], ...] = ()  # other screening points (strongly nonlinear)
     fixed: tuple[tuple[str, float], ...] = ()  # parameters set, not fitted (a located x)
+    # a prior on the fitted coordinates (orchestrator.workflows.calibration.prior):
+    # "second_difference" (a smooth profile) or "ridge" (each toward no error), and its
+    # weight, chosen from the data when the candidate is screened
+    penalty: str = ""
+    penalty_weight: float = 0.0
 
     def params(self, theta, base: dict[str, float] | None = None) -> dict[str, float]:
         out = dict(base or {})
@@ -264,10 +324,15 @@ class EffectSpec:
             # the filter's delay (sqrt(2) tau at low frequency) about linear in it
             tau = float(theta[0])
             out["cutoff_hz"] = 1.0 / (2 * math.pi * tau) if tau > 0 else 0.0
+        elif self.name == "dropper_lengths":
+            out["errors_m"] = tuple(float(v) for v in theta)
         elif self.name == "support_stiffness":
             # fitted as log10 of the factor: a support's springs matter over decades (the
             # registration arm's 213 N/m against the messenger bracket's 1e7 N/m)
             out["factor"] = 10.0 ** float(theta[0])
+        elif self.name == "wire_irregularity" and self.variant.startswith("profile"):
+            out["profile_m"] = tuple(float(v) for v in theta)
+            out["amplitude_m"], out["phase_rad"] = 0.0, 0.0
         elif self.name == "wire_irregularity":
             c, s = float(theta[0]), float(theta[1])  # e = c cos(kx) + s sin(kx)
             out["amplitude_m"] = math.hypot(c, s)
@@ -278,11 +343,15 @@ class EffectSpec:
 
     def theta(self, params: dict[str, float]) -> np.ndarray:
         """The fitted coordinates of a parameter set (inverse of :meth:`params`)."""
+        if self.name == "wire_irregularity" and self.variant.startswith("profile"):
+            return np.asarray(params["profile_m"], dtype=float)
         if self.name == "wire_irregularity":
             a, ph = params.get("amplitude_m", 0.0), params.get("phase_rad", 0.0)
             return np.array([a * math.cos(ph), -a * math.sin(ph)])
         if self.name == "dropper_pattern":
             return np.asarray(params["pattern_m"], dtype=float)
+        if self.name == "dropper_lengths":
+            return np.asarray(params["errors_m"], dtype=float)
         if self.name == "support_stiffness":
             return np.array([math.log10(float(params["factor"]))])
         if self.name == "force_lowpass":
@@ -339,6 +408,39 @@ def located_specs(located: list[tuple[str, float]]) -> list[EffectSpec]:
     return out
 
 
+# the wire height profile: one B-spline coefficient per dropper spacing, within 50 mm
+PROFILE_BOUND_M = 0.05
+
+
+def profile_specs(x_lo_m: float, x_hi_m: float, step_m: float) -> list[EffectSpec]:
+    """A contact-wire height profile over the recorded stretch ``[x_lo_m, x_hi_m]``: a cubic
+    B-spline of coefficients ``step_m`` apart (:func:`profile_grid`), fitted with a
+    smoothness prior (second differences) whose weight the screening chooses."""
+    x_from, n = profile_grid(x_lo_m, x_hi_m, step_m)
+    return [EffectSpec("wire_irregularity", P.WireIrregularityParams,
+                       tuple(f"profile_{i}_m" for i in range(n)), (0.0,) * n, (1.0e-3,) * n,
+                       (-PROFILE_BOUND_M,) * n, (PROFILE_BOUND_M,) * n, "head position",
+                       ("location",), variant=f"profile {step_m:g} m",
+                       fixed=(("profile_from_m", x_from), ("profile_step_m", step_m)),
+                       penalty="second_difference")]
+
+
+def dropper_lengths_specs(x_droppers_m) -> list[EffectSpec]:
+    """Each dropper of ``x_droppers_m`` (the positions along the line of consecutive
+    droppers) its own length error, with a ridge prior toward no error of its own: toward
+    the pattern repeated in every span when one is kept (its weight chosen by the
+    screening)."""
+    x = np.sort(np.asarray(x_droppers_m, dtype=float))
+    n = len(x)
+    if n == 0:
+        return []
+    return [EffectSpec("dropper_lengths", P.DropperLengthsParams,
+                       tuple(f"error_{i}_m" for i in range(n)), (0.0,) * n, (0.002,) * n,
+                       (-DROPPER_BOUND_M,) * n, (DROPPER_BOUND_M,) * n, "line", ("location",),
+                       variant=f"{n} droppers {x[0]:.2f}-{x[-1]:.2f} m",
+                       fixed=(("from_m", float(x[0])),), penalty="ridge")]
+
+
 def line_and_sensor_specs(n_droppers: int) -> list[EffectSpec]:
     """The line effects that need no location, and the sensor effects."""
     nd = max(n_droppers, 1)
@@ -378,7 +480,9 @@ def library(span_m: float, n_droppers: int, peak_hz: float | None = None,
     """The candidates, with screening points for this line (the dropper-spacing wavelength
     is the span over the droppers), for the head mode the frequency the diagnosis found
     (or 20 Hz), the line and sensor effects, and the located candidates (``located``:
-    :func:`located_specs`)."""
+    :func:`located_specs`). The many-coordinate forms (:func:`profile_specs`,
+    :func:`dropper_lengths_specs`) are not among them: the selection tries them last
+    (``orchestrator.workflows.calibration.location.late_candidates``)."""
     # The head mode's response is far from linear in its stiffness: screen it on a scan of
     # collector frequencies (1 kg; sqrt(k/m) alone, the contact spring raises the coupled
     # mode), with the diagnosis' peak, then linearise at the best.
@@ -443,7 +547,7 @@ MAGNITUDE = {"aero_uplift": "coefficient_N_s2_m2", "time_offset": "offset_s",
              "force_lowpass": "cutoff_hz", "sampling_jitter": "rms_s"}
 # effects that change the catenary itself: the line is rebuilt (static state, factorisation)
 LINE_EFFECTS = ("tension", "wire_mass", "dropper_pattern", "dropper_defect", "support_height",
-                "support_stiffness")
+                "support_stiffness", "dropper_lengths")
 # effects on the measured channels: they act in the comparison, a plain run is unchanged
 MEASUREMENT_EFFECTS = ("time_offset", "odometry", "force_channel", "force_lowpass",
                        "sampling_jitter")
@@ -461,6 +565,10 @@ def is_on(name: str, d: dict[str, Any]) -> bool:
         return any(float(d[k]) != v for k, v in NO_EFFECT[name].items())
     if name == "dropper_pattern":
         return any(float(e) != 0.0 for e in d["pattern_m"])
+    if name == "dropper_lengths":
+        return any(float(e) != 0.0 for e in d["errors_m"])
+    if name == "wire_irregularity" and any(float(e) != 0.0 for e in d.get("profile_m", ())):
+        return True
     return float(d[MAGNITUDE[name]]) != 0.0
 
 
@@ -517,6 +625,15 @@ def line_model(cat, line: dict[str, dict], where: str = "effects"):
         d = line["dropper_defect"]
         j = int(np.argmin(np.abs(x_d - float(d["x_m"]))))
         full[j] += float(d["length_error_m"])
+    if "dropper_lengths" in line:
+        d = line["dropper_lengths"]
+        err = np.asarray(d["errors_m"], dtype=float)
+        j = int(np.argmin(np.abs(x_d - float(d["from_m"]))))
+        if j + len(err) > len(full):
+            raise InputError(f"{where}.dropper_lengths.errors_m: {len(err)} values from the "
+                             f"dropper at {x_d[j]:g} m, the line has {len(full) - j} from "
+                             "there on")
+        full[j:j + len(err)] += err
     f = model.f_gravity
     if "support_height" in line:
         d = line["support_height"]
@@ -683,10 +800,14 @@ def wrap(fmu, active: dict[str, dict[str, float]], ctx: PortContext, mapping):
         d = active["wire_irregularity"]
         a, lam, ph = d["amplitude_m"], d["wavelength_m"], d["phase_rad"]
         kw = 2 * math.pi / lam
-        e0 = a * math.cos(kw * ctx.x0_m + ph)
+        prof = tuple(float(c) for c in d.get("profile_m", ()))
+        xp, hp = float(d.get("profile_from_m", 0.0)), float(d.get("profile_step_m", 5.0))
+        e0 = a * math.cos(kw * ctx.x0_m + ph) + profile_height(ctx.x0_m, xp, hp, prof)[0]
 
         def e(x: float) -> tuple[float, float]:
-            return a * math.cos(kw * x + ph) - e0, -a * kw * math.sin(kw * x + ph)
+            ep, dep = profile_height(x, xp, hp, prof) if prof else (0.0, 0.0)
+            return (a * math.cos(kw * x + ph) + ep - e0,
+                    -a * kw * math.sin(kw * x + ph) + dep)
 
         port = GapPort(port, ctx, e)
     return port
@@ -711,7 +832,8 @@ def apply_time_offset(t_s: np.ndarray, force_N: np.ndarray, offset_s: float) -> 
 __all__ = ["PortContext", "EffectSpec", "library", "wrap", "active_effects", "is_on",
            "line_model", "line_part", "line_key", "sensor_part", "true_position",
            "recorded_force", "channel_lowpass", "LINE_EFFECTS", "MEASUREMENT_EFFECTS",
-           "located_specs",
+           "located_specs", "profile_specs", "dropper_lengths_specs", "profile_height",
+           "profile_basis", "profile_grid", "second_difference",
            "effects_section", "context_for", "apply_time_offset", "frame_force_setter",
            "EFFECT_NAMES", "HeadForcePort", "FrameForcePort", "GapPort", "HeadModePort"]
 

@@ -63,9 +63,11 @@ class FrameFrictionParams:
 
 @dataclass(frozen=True)
 class WireIrregularityParams:
-    """Contact-wire height error periodic in position,
-    ``amplitude_m * cos(2 pi x / wavelength_m + phase_rad)`` (relative to its value at the
-    start position); the gap the contact sees changes by it."""
+    """Contact-wire height error along the line: a periodic one,
+    ``amplitude_m * cos(2 pi x / wavelength_m + phase_rad)``, plus a profile, a uniform cubic
+    B-spline of coefficients ``profile_m`` (the i-th centred at ``profile_from_m + i *
+    profile_step_m``, zero two steps beyond the first and the last); both relative to their
+    value at the start position. The gap the contact sees changes by it."""
 
     amplitude_m: float = field_spec(0.0, unit="m", doc="Height error amplitude (0 = off).",
                                     check="nonnegative")
@@ -73,6 +75,13 @@ class WireIrregularityParams:
                                      "dropper spacing.", check="positive")
     phase_rad: float = field_spec(0.0, unit="rad", doc="Phase at x = 0 (a crest at the supports is "
                                   "0).")
+    profile_m: tuple[float, ...] = field_spec((), unit="m", doc="Height profile: the cubic "
+                                              "B-spline's coefficients, upward (empty = no "
+                                              "profile).", check="may_be_empty")
+    profile_from_m: float = field_spec(0.0, unit="m", doc="Position of the profile's first "
+                                       "coefficient (its B-spline's centre).")
+    profile_step_m: float = field_spec(5.0, unit="m", doc="Spacing of the profile's "
+                                       "coefficients.", check="positive")
 
 
 @dataclass(frozen=True)
@@ -132,6 +141,19 @@ class DropperDefectParams:
                             check="nonnegative")
     length_error_m: float = field_spec(0.0, unit="m", doc="Length error (0 = off; > 0 longer, "
                                        "slack beyond its static stretch).")
+
+
+@dataclass(frozen=True)
+class DropperLengthsParams:
+    """Each dropper its own length error, along a stretch: ``errors_m[i]`` adds to the
+    length of the i-th dropper from the one nearest ``from_m`` on (along the line; longer
+    lowers the contact wire there). On top of ``dropper_pattern`` when both are on."""
+
+    from_m: float = field_spec(0.0, unit="m", doc="Position of the first dropper of the "
+                               "stretch (the nearest is taken).", check="nonnegative")
+    errors_m: tuple[float, ...] = field_spec((), unit="m", doc="Length error of each dropper "
+                                             "from there on (empty = off).",
+                                             check="may_be_empty")
 
 
 @dataclass(frozen=True)
@@ -220,6 +242,9 @@ class EffectsSection:
                                                        "errors repeated in every span (line).")
     dropper_defect: DropperDefectParams = field_spec(DropperDefectParams(), doc="One dropper off "
                                                      "its length, located (line).")
+    dropper_lengths: DropperLengthsParams = field_spec(DropperLengthsParams(), doc="Each dropper "
+                                                       "its own length error, along a "
+                                                       "stretch (line).")
     support_height: SupportHeightParams = field_spec(SupportHeightParams(), doc="One support off "
                                                      "its height, located (line).")
     support_stiffness: SupportStiffnessParams = field_spec(

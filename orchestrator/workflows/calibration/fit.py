@@ -45,8 +45,15 @@ from catenary_fe.line import line_of
 from orchestrator.coupling.effects import EffectSpec, is_on, library, sensor_part, wavelength_of
 from orchestrator.workflows.calibration.diagnosis import diagnose, evidence_for
 from orchestrator.workflows.calibration.jitter import jitter_reading
-from orchestrator.workflows.calibration.location import locate
+from orchestrator.workflows.calibration.location import late_candidates, late_specs, locate
 from orchestrator.workflows.calibration.measured import MeasuredRun
+from orchestrator.workflows.calibration.prior import (
+    choose_weight,
+    penalised_step,
+    penalty_matrix,
+    prior_rows,
+    stack_prior,
+)
 from orchestrator.workflows.calibration.residual import Aligned, align, errors, rms_over, x_end_for
 from orchestrator.workflows.calibration.simulate import Simulator
 from orchestrator.workflows.calibration.uncertainty import assess
@@ -257,10 +264,19 @@ def screen(prob: Problem, kept: list[Kept], spec: EffectSpec, base: dict,
     start, d, J = hit
     stack = _Stack([(spec, start, base)], origin=start)
     r0 = r_cur + d  # the candidate at its screening point, on the current model
+    if spec.penalty:  # a prior's weight, chosen on this surrogate by the held-out folds
+        P, c = penalty_matrix(spec)
+        w, _ = choose_weight(J, r0, P * stack.step[None, :], P @ (stack.start - c), masks,
+                             stack.lo, stack.hi)
+        spec = replace(spec, penalty_weight=w)
+        stack = _Stack([(spec, start, base)], origin=start)
+    A, b = stack_prior(stack)  # no rows without a prior
 
     def solve(rows):
-        # the residual is measurement - model: minimise |r0 + J u| over the rows
-        res = lsq_linear(J[rows], -r0[rows], bounds=(stack.lo, stack.hi))
+        # the residual is measurement - model: minimise |r0 + J u| over the rows (and the
+        # prior's rows |A u + b|)
+        res = lsq_linear(np.vstack([J[rows], A]), -np.concatenate([r0[rows], b]),
+                         bounds=(stack.lo, stack.hi))
         return res.x
 
     u_all = solve(np.ones(len(r0), dtype=bool))
@@ -297,6 +313,8 @@ def fit_joint(prob: Problem, items: list[tuple[EffectSpec, np.ndarray, dict]],
     if all(c is not None for c in cols):
         state["J"] = np.column_stack([c[2] for c in cols])
 
+    A, _ = stack_prior(stack)  # the priors' rows, appended (none without a prior)
+
     def fun(u):
         r = prob.residual(stack.active(u))
         if state["u"] is not None and state["J"] is not None:
@@ -306,14 +324,14 @@ def fit_joint(prob: Problem, items: list[tuple[EffectSpec, np.ndarray, dict]],
                 J = state["J"]
                 J += np.outer((r - state["r"]) - J @ du, du) / n2
         state["u"], state["r"] = u.copy(), r
-        return r
+        return np.concatenate([r, prior_rows(stack, u)])
 
     def jac(u):
         if state["u"] is None or not np.array_equal(state["u"], u):
             fun(u)
         if state["J"] is None:  # no surrogate: finite differences of re-simulations
             state["J"] = _jacobian(prob, stack, u, state["r"])
-        return state["J"].copy()
+        return np.vstack([state["J"], A])
 
     # tolerances at 1e-3: the residual's noise makes finer steps meaningless
     res = least_squares(fun, u0, jac=jac, bounds=(stack.lo, stack.hi), method="trf",
@@ -335,7 +353,7 @@ def held_out(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray,
     ss, n, per = 0.0, 0, []
     for m in masks:
         tr = ~m
-        step = lsq_linear(J[tr], -r[tr], bounds=(stack.lo - u, stack.hi - u)).x
+        step = penalised_step(J, r, stack, u, tr)
         u_i = u + step
         r_i = prob.residual(stack.active(u_i))
         if plateau and float(np.sum(r_i[tr] ** 2)) > float(np.sum(r[tr] ** 2)):
@@ -351,9 +369,10 @@ def _polish(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray) -> np.nd
     """One more Gauss-Newton step on all rows (one run per measured run), kept if it
     lowers the residual: the fit stops at the noise's tolerance or its evaluation budget."""
     r = prob.residual(stack.active(u))
-    u1 = u + lsq_linear(J, -r, bounds=(stack.lo - u, stack.hi - u)).x
+    u1 = u + penalised_step(J, r, stack, u)
     r1 = prob.residual(stack.active(u1))
-    return u1 if float(r1 @ r1) < float(r @ r) else u
+    p, p1 = prior_rows(stack, u), prior_rows(stack, u1)  # empty without a prior
+    return u1 if float(r1 @ r1 + p1 @ p1) < float(r @ r + p @ p) else u
 
 
 # ---------------------------------------------------------------------------- the loop
@@ -515,6 +534,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                  cat.dropper_x_m, cat.n_spans, line=line_of(cat) if cat.spans else None)
     say(f"location: {loc['reading']}")
     specs = library(span, nd, diag["peak_hz"], located=loc["candidates"])
+    late = late_specs(runs, cat)  # the last-resort line forms (late_candidates)
     # a spectral peak that is one wavelength at every speed is tried as a wire height error
     # of that wavelength, before any frequency reading of it (diagnosis.spatial_peaks)
     wire = next((sp for sp in specs if sp.name == "wire_irregularity"), None)
@@ -528,13 +548,19 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
     for spec in specs:
         if spec.name == "frame_friction" and sim.frame_force_problem:
             untried.append({"name": spec.name, "reason": sim.frame_force_problem})
-    for _round in range(MAX_EFFECTS):
+    _round, last_resort = 0, False
+    while _round < MAX_EFFECTS:
         names = {k.spec.name for k in kept}
-        cands = [sp for sp in specs if sp.name not in names and not (
+        pool = late_candidates(late, kept) if last_resort else specs
+        cands = [sp for sp in pool if sp.name not in names and not (
             sp.name == "frame_friction" and sim.frame_force_problem)]
         if not cands:
+            if not last_resort and late_candidates(late, kept):
+                last_resort = True
+                continue
             break
-        say(f"round {_round + 1}: screening {len(cands)} candidates")
+        say(f"round {_round + 1}: screening {len(cands)} candidates"
+            + (" (the last-resort line forms: nothing else passed)" if last_resort else ""))
         scored = []
         # the first screening of a candidate simulates; the runner may do those in parallel
         runner.prescreen(prob, kept, [(sp, _base(sp, span, nd)) for sp in cands
@@ -570,7 +596,11 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
             if not why and (best is None or ho < best[0]):
                 best = (ho, v["gain"], spec, sc, v["stack"], v["u"], rec, v["per"], v["unc"])
         if best is None:
+            if not last_resort and late_candidates(late, kept):
+                last_resort = True  # the same round again, with the last-resort forms alone
+                continue
             break
+        last_resort = False
         ho, gain, spec, sc, stack, u, rec, per, unc = best
         rec["kept"] = True
         thetas = stack.split(u)
@@ -584,6 +614,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
         correlations = unc["correlations"]
         ho_cur, folds_cur = ho, per
         say(f"  kept {spec.key}")
+        _round += 1
     final = _active(kept)
     al1 = prob.aligned(final)
     left = unexplained(runs, al1, span, tried_residuals)

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from orchestrator.coupling.effects import dropper_lengths_specs, profile_specs
+
 MIN_COHERENCE = 0.5  # below it the residual is not locked to the position: no candidates
 MIN_CONCENTRATION = 1.5  # peak bay RMS over the stretch's RMS (of the mean profile)
 
@@ -177,6 +179,43 @@ def locate(runs: list[tuple[float, np.ndarray, np.ndarray]], span_m: float, drop
             "reading": _reading(coh, concentration, x_peak, worst, env_coh, env_bay)}
 
 
+def late_specs(runs, cat) -> dict[str, list]:
+    """The many-coordinate line forms of this record, tried last (:func:`late_candidates`):
+    a wire height profile over the recorded stretch, one coefficient per dropper spacing
+    (``orchestrator.coupling.effects.profile_specs``), and each recorded dropper's own
+    length error (``dropper_lengths_specs``). Both need two runs or more over the same
+    stretch: a position-locked form fitted on one half of a record says nothing of the
+    other half's positions."""
+    if len(runs) < 2:
+        return {}
+    x = np.concatenate([np.asarray(r.x_m, float) for r in runs])
+    x_lo, x_hi = float(np.min(x)), float(np.max(x))
+    x_drop = (np.arange(cat.n_spans)[:, None] * cat.span_m
+              + np.asarray(cat.dropper_x_m, float)[None, :]).ravel()
+    x_drop = x_drop[(x_drop >= x_lo) & (x_drop <= x_hi)]
+    return {"profile": profile_specs(x_lo, x_hi, cat.span_m / max(len(cat.dropper_x_m), 1)),
+            "droppers": dropper_lengths_specs(x_drop)}
+
+
+def late_candidates(late: dict[str, list], kept) -> list:
+    """The last-resort candidates, screened in a round only when no other candidate passed
+    (they are flexible: with many coordinates they would take up part of any residual that
+    repeats along the line, and they cost a re-simulation per coordinate to screen):
+
+    - the wire height profile, always;
+    - each dropper's own length error, only once the residual has said the droppers are
+      off: a ``dropper_pattern`` or a ``dropper_defect`` kept. The per-dropper form is then
+      the part no pattern repeated in every span holds, its ridge prior pulling each dropper
+      toward the kept pattern. (A statistic of the plain residual was tried instead: the
+      share of the RMS per dropper bay that differs from span to span. It was 0.22 for
+      dropper errors of sigma 1.5 mm, within the 0.09-0.28 of tension, wire mass, uplift,
+      channel and pattern truths: no signal.)"""
+    out = list(late.get("profile", []))
+    if any(k.spec.name in ("dropper_pattern", "dropper_defect") for k in kept):
+        out += late.get("droppers", [])
+    return out
+
+
 def _reading(coh, concentration, x_peak, worst, env_coh=None, env_bay=None) -> str:
     if coh is None:
         return "one run: whether the residual is locked to the position cannot be told"
@@ -195,4 +234,4 @@ def _reading(coh, concentration, x_peak, worst, env_coh=None, env_bay=None) -> s
     return f"the same residual at every speed (coherence {coh:.2f}): the line's{where}"
 
 
-__all__ = ["locate", "bays", "MIN_COHERENCE"]
+__all__ = ["locate", "bays", "MIN_COHERENCE", "late_specs", "late_candidates"]

@@ -27,6 +27,11 @@ not an identity:
   lower frame's velocity, not the head's;
 - ``wire_irregularity``: a contact-wire height error that is a fundamental plus a second
   harmonic (not a pure sinusoid), faded in over the first wavelength of the run;
+- ``wire_profile``: a contact-wire height profile of no one wavelength: six cosines of
+  wavelengths drawn (seeded) log-uniformly between ``wavelength_min_m`` and
+  ``wavelength_max_m``, amplitudes in proportion to their wavelengths, random phases, scaled
+  to ``rms_m``, faded in like ``wire_irregularity``; a plain form is a smooth profile (a
+  B-spline with a smoothness prior);
 - ``head_stiffness_nonlinear``: a head spring that hardens with its stroke, the extra force
   ``a*c*sqrt(c**2 + c_s**2)`` (rounded ``|c|``) of the true spring compression ``c`` between
   the head and the upper frame, where a plain form puts ``-a*s*|s|`` of the head's stroke on
@@ -43,6 +48,8 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from catenary_fe.errors import InputError
 
@@ -151,6 +158,17 @@ EFFECTS: dict[str, EffectSpec] = {s.name: s for s in [
                                   "detail a pure sinusoid lacks)", "finite"),
          "harmonic2_phase_rad": Param(0.7, "rad", "phi2: second-harmonic phase", "finite")},
         "amplitude_m * cos(2 pi x / wavelength_m + phase) on the gap"),
+    EffectSpec(
+        "wire_profile",
+        "contact-wire height profile e(x) = sum of 6 cosines a_k*cos(2 pi x/L_k + phi_k), L_k "
+        "log-uniform in [wavelength_min_m, wavelength_max_m], a_k in proportion to L_k, "
+        "phi_k uniform (seeded), scaled to rms_m; upward",
+        "the gap (head height seen by the contact shifted by -e(x))",
+        {"rms_m": Param(None, "m", "RMS of the profile along the line", "positive"),
+         "wavelength_min_m": Param(12.0, "m", "shortest wavelength of the draw", "positive"),
+         "wavelength_max_m": Param(40.0, "m", "longest wavelength of the draw", "positive"),
+         "seed": Param(0.0, "-", "seed of the draw (an integer)", "seed")},
+        "a smooth height profile along the recorded stretch (wire_irregularity's profile)"),
     EffectSpec(
         "head_stiffness_nonlinear",
         "head spring that hardens with its stroke: extra force a*c*sqrt(c**2 + c_s**2) "
@@ -307,6 +325,36 @@ def wire_error_m(params: dict[str, float], x_m: float, x_start_m: float) -> tupl
     return w * e, w * de + dw * e
 
 
+WIRE_PROFILE_TERMS = 6
+
+
+def wire_profile_terms(params: dict[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``wire_profile`` draw: (amplitudes m, wavenumbers rad/m, phases rad)."""
+    rng = np.random.default_rng(int(params["seed"]))
+    lo, hi = params["wavelength_min_m"], params["wavelength_max_m"]
+    lam = np.exp(rng.uniform(math.log(lo), math.log(hi), WIRE_PROFILE_TERMS))
+    ph = rng.uniform(0.0, 2 * math.pi, WIRE_PROFILE_TERMS)
+    a = lam * params["rms_m"] / math.sqrt(0.5 * float(np.sum(lam ** 2)))  # sum a^2/2 = rms^2
+    return a, 2 * math.pi / lam, ph
+
+
+def wire_profile_m(params: dict[str, float], x_m, x_start_m: float):
+    """The ``wire_profile`` height (m, upward) and slope at ``x_m`` (a float or an array),
+    faded in with a smoothstep over the longest wavelength after the start position."""
+    a, k, ph = wire_profile_terms(params)
+    x = np.asarray(x_m, dtype=float)
+    th = np.multiply.outer(x, k) + ph
+    e = np.cos(th) @ a
+    de = -np.sin(th) @ (a * k)
+    L = params["wavelength_max_m"]
+    s = np.clip((x - x_start_m) / L, 0.0, 1.0)
+    w, dw = s * s * (3 - 2 * s), np.where((s > 0) & (s < 1), 6 * s * (1 - s) / L, 0.0)
+    e_out, de_out = w * e, w * de + dw * e
+    if np.ndim(x_m) == 0:
+        return float(e_out), float(de_out)
+    return e_out, de_out
+
+
 def friction_force_N(params: dict[str, float], v_lower_m_s: float) -> float:
     """Friction on the lower frame (N, upward), against its velocity."""
     return -params["force_N"] * math.tanh(v_lower_m_s / params["smoothing_m_s"])
@@ -430,6 +478,11 @@ class TruthPort:
             e, de = wire_error_m(w, self.kin.position(self._t), self._x0)
             z -= e
             v -= de * self.kin.speed(self._t)
+        w = self.effects.get("wire_profile")
+        if w:
+            e, de = wire_profile_m(w, self.kin.position(self._t), self._x0)
+            z -= e
+            v -= de * self.kin.speed(self._t)
         return z, v
 
     def get_state(self) -> object:
@@ -451,6 +504,11 @@ def check_effects_fit(effects: dict[str, dict[str, float]], span_m: float) -> li
     """Problems of an effect set against the line (none so far but the irregularity's
     period, which must be resolvable: at least one metre)."""
     out = []
+    w = effects.get("wire_profile")
+    if w and not 1.0 <= w["wavelength_min_m"] <= w["wavelength_max_m"]:
+        out.append(f"--effect wire_profile: wavelengths {w['wavelength_min_m']:g} to "
+                   f"{w['wavelength_max_m']:g} m: the shortest must be at least 1 m and not "
+                   "above the longest")
     w = effects.get("wire_irregularity")
     if w and w["wavelength_m"] < 1.0:
         out.append(f"--effect wire_irregularity: wavelength_m={w['wavelength_m']:g} m is below "
@@ -459,4 +517,5 @@ def check_effects_fit(effects: dict[str, dict[str, float]], span_m: float) -> li
 
 
 __all__ = ["EFFECTS", "EffectSpec", "Param", "parse_effect", "parse_effects", "TruthPort",
-           "aero_force_N", "wire_error_m", "friction_force_N", "head_spring_extra_N"]
+           "aero_force_N", "wire_error_m", "wire_profile_m", "wire_profile_terms",
+           "friction_force_N", "head_spring_extra_N"]

@@ -35,7 +35,12 @@ from orchestrator.scenario import (
     toml_text,
 )
 from orchestrator.scenario.track import refuse_track
-from orchestrator.workflows.synth.effects import EFFECTS, TruthPort, check_effects_fit
+from orchestrator.workflows.synth.effects import (
+    EFFECTS,
+    TruthPort,
+    check_effects_fit,
+    wire_profile_m,
+)
 from orchestrator.workflows.synth.line import (
     LINE_TRUTHS,
     check_line_truths,
@@ -145,6 +150,11 @@ def library_equivalent(effects: dict[str, dict[str, float]], speeds_kmh: list[fl
             out[name] = {k: p[k] for k in ("amplitude_m", "wavelength_m", "phase_rad")}
         elif name == "head_stiffness_nonlinear":
             out[name] = {"coefficient_N_m2": p["coefficient_N_m2"]}
+        elif name == "wire_profile":
+            # the profile itself over the recorded stretch, on a 0.5 m grid
+            x = np.arange(record_m[0], record_m[1] + 1e-9, 0.5)
+            out[name] = {"x_m": x.tolist(),
+                         "height_m": np.asarray(wire_profile_m(p, x, -np.inf)[0]).tolist()}
     return out
 
 
