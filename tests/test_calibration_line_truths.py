@@ -157,6 +157,37 @@ def test_a_wire_height_profile_of_many_wavelengths_is_fitted_as_a_smooth_profile
 
 
 @recovery
+def test_each_droppers_own_error_is_fitted_after_the_pattern(tmp_path):
+    """Dropper errors of sigma 2 mm about a bias of -3.5 to +3.5 mm along the span: the
+    pattern repeated in every span holds their per-position mean over the recorded spans;
+    each dropper's own part (about sigma / sqrt(2) here, two spans recorded) is what the
+    per-dropper form, tried last once the pattern is kept, must add. Compared: every
+    recorded dropper's total fitted error (pattern plus its own), less the mean over them
+    (not identified, docs/calibration.md#line-effects), against the truth's, in the 2-norm."""
+    _gate("dropper_lengths")
+    truth, cal, names = _calibrated(tmp_path,
+                                    "dropper_errors:sigma_m=0.002,bias_m=0.004,seed=3")
+    assert "dropper_pattern" in names and "dropper_lengths" in names, names
+    err = np.asarray(truth["truth"]["line"]["dropper_errors_m"]).ravel()
+    x_all = (np.arange(len(err)) // len(DROPPER_X_M)) * SPAN_M + np.tile(
+        DROPPER_X_M, len(err) // len(DROPPER_X_M))
+    p_own = cal["effects"][names.index("dropper_lengths")]["parameters"]
+    pat = np.asarray(cal["effects"][names.index("dropper_pattern")]["parameters"]["pattern_m"])
+    j0 = int(np.argmin(np.abs(x_all - p_own["from_m"])))
+    own = np.asarray(p_own["errors_m"])
+    idx = np.arange(j0, j0 + len(own))
+    fitted = pat[idx % len(DROPPER_X_M)] + own
+    a, b = fitted - np.mean(fitted), err[idx] - np.mean(err[idx])
+    rel = float(np.linalg.norm(a - b) / np.linalg.norm(b))
+    # the pattern alone, for comparison: what the per-dropper form adds
+    rel_pat = float(np.linalg.norm(pat[idx % len(DROPPER_X_M)] - np.mean(
+        pat[idx % len(DROPPER_X_M)]) - b) / np.linalg.norm(b))
+    print(f"{len(own)} droppers from {p_own['from_m']:.2f} m: total {rel:.1%} off the truth's "
+          f"(the pattern alone {rel_pat:.1%})")
+    assert rel <= 0.15, rel
+
+
+@recovery
 def test_a_line_effect_and_a_sensor_effect_at_once_are_both_found(tmp_path):
     """Two effects of different kinds: both tensions changed in the truth's line (as
     tests/test_calibration_line_recovery.py) and a 15 ms lag of the force channel. Both

@@ -27,9 +27,13 @@ runs, else the two halves of the one record. Each round:
 
 The surrogate's best two are fitted and verified, and the better one that passes is kept
 (a linearisation can rank a cheap look-alike first: a channel lag mimics part of a head
-mode); the loop ends when none passes. A spectral peak that is one wavelength at every
-speed (:func:`orchestrator.workflows.calibration.diagnosis.spatial_peaks`) is screened as a
-wire height error of that wavelength, first.
+mode). When none passes, the round is screened again with the last-resort line forms alone
+(:func:`orchestrator.workflows.calibration.location.late_candidates`: a wire height profile,
+each dropper's own length error), whose priors (:mod:`orchestrator.workflows.calibration.
+prior`) add penalty rows to the fit; the loop ends when none of those passes either. A
+spectral peak that is one wavelength at every speed
+(:func:`orchestrator.workflows.calibration.diagnosis.spatial_peaks`) is screened as a wire
+height error of that wavelength, first.
 """
 
 from __future__ import annotations
