@@ -181,6 +181,12 @@ def test_each_droppers_own_error_adds_to_its_length_and_is_tried_after_the_patte
     (spec,) = late["droppers"]
     assert len(spec.fit) == 16 and spec.penalty == "ridge"  # 8 droppers in each of 2 spans
     assert dict(spec.fixed)["from_m"] == 104.5
+    # from the runs' start position: the droppers and the profile before the record too
+    early = late_specs(runs, cat, 0.0)
+    assert len(early["droppers"][0].fit) == 32 and dict(early["droppers"][0].fixed)[
+        "from_m"] == 4.5
+    assert dict(early["profile"][0].fixed)["profile_from_m"] == -6.25
+    assert len(early["profile"][0].fit) == 35
     p = spec.params(np.arange(16) * 1e-4, {})
     assert p["errors_m"][3] == pytest.approx(3e-4) and spec.theta(p)[3] == pytest.approx(3e-4)
     # the profile always, last; each dropper's own error only once droppers are seen off

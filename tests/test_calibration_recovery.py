@@ -70,7 +70,7 @@ EFFECTS = {
 READ_NOT_FITTED = {"sampling_jitter"}
 PANTOGRAPH_EFFECTS = {"aero_uplift", "head_mode", "frame_friction", "head_stiffness_nonlinear"}
 LINE_EFFECTS = {"tension", "wire_mass", "dropper_pattern", "dropper_defect", "support_height",
-                "support_stiffness"}
+                "support_stiffness", "dropper_lengths"}
 # the line truths built into the truth's own catenary: their located or per-dropper
 # parameters are compared in their own module
 ELSEWHERE = {"dropper_errors": "test_calibration_line_truths.py",

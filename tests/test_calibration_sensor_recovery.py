@@ -20,7 +20,7 @@ import pytest
 from tests.test_calibration_recovery import LINE, SENSOR, SPEEDS, _cli_json, _gate, recovery
 
 LINE_EFFECTS = {"tension", "wire_mass", "dropper_pattern", "dropper_defect", "support_height",
-                "support_stiffness"}
+                "support_stiffness", "dropper_lengths"}
 
 
 @recovery

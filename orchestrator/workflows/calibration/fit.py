@@ -538,7 +538,8 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                  cat.dropper_x_m, cat.n_spans, line=line_of(cat) if cat.spans else None)
     say(f"location: {loc['reading']}")
     specs = library(span, nd, diag["peak_hz"], located=loc["candidates"])
-    late = late_specs(runs, cat)  # the last-resort line forms (late_candidates)
+    # the last-resort line forms (late_candidates), from the runs' start position on
+    late = late_specs(runs, cat, sim.setup.kin.x0_m)
     # a spectral peak that is one wavelength at every speed is tried as a wire height error
     # of that wavelength, before any frequency reading of it (diagnosis.spatial_peaks)
     wire = next((sp for sp in specs if sp.name == "wire_irregularity"), None)

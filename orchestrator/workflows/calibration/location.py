@@ -179,17 +179,24 @@ def locate(runs: list[tuple[float, np.ndarray, np.ndarray]], span_m: float, drop
             "reading": _reading(coh, concentration, x_peak, worst, env_coh, env_bay)}
 
 
-def late_specs(runs, cat) -> dict[str, list]:
+def late_specs(runs, cat, x_start_m: float | None = None) -> dict[str, list]:
     """The many-coordinate line forms of this record, tried last (:func:`late_candidates`):
-    a wire height profile over the recorded stretch, one coefficient per dropper spacing
-    (``orchestrator.coupling.effects.profile_specs``), and each recorded dropper's own
-    length error (``dropper_lengths_specs``). Both need two runs or more over the same
-    stretch: a position-locked form fitted on one half of a record says nothing of the
-    other half's positions."""
+    a wire height profile, one coefficient per dropper spacing
+    (``orchestrator.coupling.effects.profile_specs``), and each dropper's own length error
+    (``dropper_lengths_specs``), both from the runs' start position ``x_start_m`` (default:
+    the record's start) to the record's end. Not the record alone: the waves the
+    pantograph sends ahead along the wires carry what it met before the record into it (on
+    a profile truth of 22-39 m wavelengths, the truth's own profile on a basis over the
+    record only left 6.5 / 8.0 N RMS at 250 / 305 km/h, over the record and 50 m before it
+    4.7 / 4.6 N, from the start position 2.0 / 2.1 N, the 2 N noise). Both need two runs or
+    more over the same stretch: a position-locked form fitted on one half of a record says
+    nothing of the other half's positions."""
     if len(runs) < 2:
         return {}
     x = np.concatenate([np.asarray(r.x_m, float) for r in runs])
     x_lo, x_hi = float(np.min(x)), float(np.max(x))
+    if x_start_m is not None:
+        x_lo = min(x_lo, float(x_start_m))
     x_drop = (np.arange(cat.n_spans)[:, None] * cat.span_m
               + np.asarray(cat.dropper_x_m, float)[None, :]).ravel()
     x_drop = x_drop[(x_drop >= x_lo) & (x_drop <= x_hi)]
