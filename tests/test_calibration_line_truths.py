@@ -104,6 +104,90 @@ def test_a_support_20_mm_high_is_located_and_its_height_recovered(tmp_path):
 
 
 @recovery
+def test_a_stiffer_registration_arm_is_located_and_its_stiffness_recovered(tmp_path):
+    """A registration arm five times as stiff as designed (1065 N/m for 213), its messenger
+    bracket as designed: the library's form has one factor on both springs of a support,
+    the bracket rigid to the force either way. A realistic arm twice or half as stiff
+    changes the force by 1.5-1.8 N or 0.8-0.9 N RMS in the band (benchmarks/
+    line_effect_visibility.py), at or below the 2 N noise: not detectable by a held-out
+    test, so this truth is the visible one, five times (5.4-6.7 N)."""
+    _gate("support_stiffness")
+    truth, cal, names = _calibrated(
+        tmp_path, "support_stiffness:x_m=150,registration_arm_factor=5")
+    assert names[0] == "support_stiffness", names
+    eq = truth["library_equivalent"]["support_stiffness"]
+    p = cal["effects"][0]["parameters"]
+    print(f"support_stiffness at {p['x_m']:.2f} m, factor {p['factor']:.3f} (truth "
+          f"{eq['factor']:g} at {eq['x_m']:g} m)")
+    assert abs(p["x_m"] - eq["x_m"]) <= min(DROPPER_X_M[0], SPAN_M - DROPPER_X_M[-1]), (p, eq)
+    assert p["factor"] == pytest.approx(eq["factor"], rel=0.15), (p, eq)
+
+
+def _detrended(x: np.ndarray, e: np.ndarray) -> np.ndarray:
+    """``e`` less its least-squares line over ``x``: a height offset or slope over the
+    stretch is all but invisible in the contact force (the pantograph follows it)."""
+    A = np.column_stack([np.ones_like(x), x - np.mean(x)])
+    return e - A @ np.linalg.lstsq(A, e, rcond=None)[0]
+
+
+@recovery
+def test_a_wire_height_profile_of_many_wavelengths_is_fitted_as_a_smooth_profile(tmp_path):
+    """A wire height profile of six wavelengths between 22 and 39 m (2.4 mm RMS over the
+    record; seed 1), none of them the span or the dropper spacing: the library's nearest
+    form is its smooth profile, a cubic B-spline of one coefficient per dropper spacing
+    (6.25 m) with a smoothness prior, tried last. Compared over the record less its line
+    (the part the force sees), in the 2-norm."""
+    from orchestrator.coupling.effects import profile_height
+
+    _gate("wire_profile")
+    truth, cal, names = _calibrated(
+        tmp_path, "wire_profile:rms_m=0.003,wavelength_min_m=20,wavelength_max_m=40,seed=1")
+    assert names[0] == "wire_irregularity", names
+    p = cal["effects"][0]["parameters"]
+    assert p["profile_m"] and p["amplitude_m"] == 0.0, p
+    eq = truth["library_equivalent"]["wire_profile"]
+    x, e_true = np.asarray(eq["x_m"]), np.asarray(eq["height_m"])
+    e_fit = np.array([profile_height(xi, p["profile_from_m"], p["profile_step_m"],
+                                     p["profile_m"])[0] for xi in x])
+    a, b = _detrended(x, e_fit), _detrended(x, e_true)
+    rel = float(np.linalg.norm(a - b) / np.linalg.norm(b))
+    print(f"profile: {len(p['profile_m'])} coefficients, {rel:.1%} off the truth's over the "
+          f"record (RMS {np.std(b) * 1e3:.2f} mm less its line)")
+    assert rel <= 0.15, rel
+
+
+@recovery
+def test_each_droppers_own_error_is_fitted_after_the_pattern(tmp_path):
+    """Dropper errors of sigma 2 mm about a bias of -3.5 to +3.5 mm along the span: the
+    pattern repeated in every span holds their per-position mean over the recorded spans;
+    each dropper's own part (about sigma / sqrt(2) here, two spans recorded) is what the
+    per-dropper form, tried last once the pattern is kept, must add. Compared: every
+    recorded dropper's total fitted error (pattern plus its own), less the mean over them
+    (not identified, docs/calibration.md#line-effects), against the truth's, in the 2-norm."""
+    _gate("dropper_lengths")
+    truth, cal, names = _calibrated(tmp_path,
+                                    "dropper_errors:sigma_m=0.002,bias_m=0.004,seed=3")
+    assert "dropper_pattern" in names and "dropper_lengths" in names, names
+    err = np.asarray(truth["truth"]["line"]["dropper_errors_m"]).ravel()
+    x_all = (np.arange(len(err)) // len(DROPPER_X_M)) * SPAN_M + np.tile(
+        DROPPER_X_M, len(err) // len(DROPPER_X_M))
+    p_own = cal["effects"][names.index("dropper_lengths")]["parameters"]
+    pat = np.asarray(cal["effects"][names.index("dropper_pattern")]["parameters"]["pattern_m"])
+    j0 = int(np.argmin(np.abs(x_all - p_own["from_m"])))
+    own = np.asarray(p_own["errors_m"])
+    idx = np.arange(j0, j0 + len(own))
+    fitted = pat[idx % len(DROPPER_X_M)] + own
+    a, b = fitted - np.mean(fitted), err[idx] - np.mean(err[idx])
+    rel = float(np.linalg.norm(a - b) / np.linalg.norm(b))
+    # the pattern alone, for comparison: what the per-dropper form adds
+    rel_pat = float(np.linalg.norm(pat[idx % len(DROPPER_X_M)] - np.mean(
+        pat[idx % len(DROPPER_X_M)]) - b) / np.linalg.norm(b))
+    print(f"{len(own)} droppers from {p_own['from_m']:.2f} m: total {rel:.1%} off the truth's "
+          f"(the pattern alone {rel_pat:.1%})")
+    assert rel <= 0.15, rel
+
+
+@recovery
 def test_a_line_effect_and_a_sensor_effect_at_once_are_both_found(tmp_path):
     """Two effects of different kinds: both tensions changed in the truth's line (as
     tests/test_calibration_line_recovery.py) and a 15 ms lag of the force channel. Both

@@ -37,9 +37,13 @@ optimum when a later effect is correlated with an earlier one.
 
 The surrogate's best two are fitted and verified, and the better one that passes is kept
 (a linearisation can rank a cheap look-alike first: a channel lag mimics part of a head
-mode); the loop ends when none passes. A spectral peak that is one wavelength at every
-speed (:func:`orchestrator.workflows.calibration.diagnosis.spatial_peaks`) is screened as a
-wire height error of that wavelength, first.
+mode). When none passes, the round is screened again with the last-resort line forms alone
+(:func:`orchestrator.workflows.calibration.location.late_candidates`: a wire height profile,
+each dropper's own length error), whose priors (:mod:`orchestrator.workflows.calibration.
+prior`) add penalty rows to the fit; the loop ends when none of those passes either. A
+spectral peak that is one wavelength at every speed
+(:func:`orchestrator.workflows.calibration.diagnosis.spatial_peaks`) is screened as a wire
+height error of that wavelength, first.
 """
 
 from __future__ import annotations
@@ -61,12 +65,19 @@ from orchestrator.coupling.effects import (
 )
 from orchestrator.workflows.calibration.diagnosis import diagnose, evidence_for
 from orchestrator.workflows.calibration.jitter import jitter_reading
-from orchestrator.workflows.calibration.location import locate
+from orchestrator.workflows.calibration.location import late_candidates, late_specs, locate
 from orchestrator.workflows.calibration.measured import MeasuredRun
+from orchestrator.workflows.calibration.prior import (
+    choose_weight,
+    penalised_step,
+    penalty_matrix,
+    prior_rows,
+    stack_prior,
+)
 from orchestrator.workflows.calibration.residual import Aligned, align, errors, rms_over, x_end_for
 from orchestrator.workflows.calibration.simulate import Simulator
 from orchestrator.workflows.calibration.uncertainty import assess
-from orchestrator.workflows.calibration.unexplained import unexplained
+from orchestrator.workflows.calibration.unexplained import AT_FLOOR, noise_floor, unexplained
 
 MIN_GAIN = 0.05  # smallest relative held-out RMS reduction that keeps an effect
 MAX_EFFECTS = 3
@@ -284,10 +295,19 @@ def screen(prob: Problem, kept: list[Kept], spec: EffectSpec, base: dict,
         r0 = prob.residual({**_active(kept), **stack.active(np.zeros(len(spec.fit)))})
     else:
         r0 = r_cur + d  # the candidate at its screening point, on the current model
+    if spec.penalty:  # a prior's weight, chosen on this surrogate by the held-out folds
+        P, c = penalty_matrix(spec)
+        w, _ = choose_weight(J, r0, P * stack.step[None, :], P @ (stack.start - c), masks,
+                             stack.lo, stack.hi)
+        spec = replace(spec, penalty_weight=w)
+        stack = _Stack([(spec, start, base)], origin=start)
+    A, b = stack_prior(stack)  # no rows without a prior
 
     def solve(rows):
-        # the residual is measurement - model: minimise |r0 + J u| over the rows
-        res = lsq_linear(J[rows], -r0[rows], bounds=(stack.lo, stack.hi))
+        # the residual is measurement - model: minimise |r0 + J u| over the rows (and the
+        # prior's rows |A u + b|)
+        res = lsq_linear(np.vstack([J[rows], A]), -np.concatenate([r0[rows], b]),
+                         bounds=(stack.lo, stack.hi))
         return res.x
 
     u_all = solve(np.ones(len(r0), dtype=bool))
@@ -324,6 +344,8 @@ def fit_joint(prob: Problem, items: list[tuple[EffectSpec, np.ndarray, dict]],
     if all(c is not None for c in cols):
         state["J"] = np.column_stack([c[2] for c in cols])
 
+    A, _ = stack_prior(stack)  # the priors' rows, appended (none without a prior)
+
     def fun(u):
         r = prob.residual(stack.active(u))
         if state["u"] is not None and state["J"] is not None:
@@ -333,14 +355,14 @@ def fit_joint(prob: Problem, items: list[tuple[EffectSpec, np.ndarray, dict]],
                 J = state["J"]
                 J += np.outer((r - state["r"]) - J @ du, du) / n2
         state["u"], state["r"] = u.copy(), r
-        return r
+        return np.concatenate([r, prior_rows(stack, u)])
 
     def jac(u):
         if state["u"] is None or not np.array_equal(state["u"], u):
             fun(u)
         if state["J"] is None:  # no surrogate: finite differences of re-simulations
             state["J"] = _jacobian(prob, stack, u, state["r"])
-        return state["J"].copy()
+        return np.vstack([state["J"], A])
 
     # tolerances at 1e-3: the residual's noise makes finer steps meaningless
     res = least_squares(fun, u0, jac=jac, bounds=(stack.lo, stack.hi), method="trf",
@@ -362,7 +384,7 @@ def held_out(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray,
     ss, n, per = 0.0, 0, []
     for m in masks:
         tr = ~m
-        step = lsq_linear(J[tr], -r[tr], bounds=(stack.lo - u, stack.hi - u)).x
+        step = penalised_step(J, r, stack, u, tr)
         u_i = u + step
         r_i = prob.residual(stack.active(u_i))
         if plateau and float(np.sum(r_i[tr] ** 2)) > float(np.sum(r[tr] ** 2)):
@@ -378,9 +400,10 @@ def _polish(prob: Problem, stack: _Stack, u: np.ndarray, J: np.ndarray) -> np.nd
     """One more Gauss-Newton step on all rows (one run per measured run), kept if it
     lowers the residual: the fit stops at the noise's tolerance or its evaluation budget."""
     r = prob.residual(stack.active(u))
-    u1 = u + lsq_linear(J, -r, bounds=(stack.lo - u, stack.hi - u)).x
+    u1 = u + penalised_step(J, r, stack, u)
     r1 = prob.residual(stack.active(u1))
-    return u1 if float(r1 @ r1) < float(r @ r) else u
+    p, p1 = prior_rows(stack, u), prior_rows(stack, u1)  # empty without a prior
+    return u1 if float(r1 @ r1 + p1 @ p1) < float(r @ r + p @ p) else u
 
 
 # ---------------------------------------------------------------------------- the loop
@@ -771,6 +794,22 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                  cat.dropper_x_m, cat.n_spans, line=line_of(cat) if cat.spans else None)
     say(f"location: {loc['reading']}")
     specs = library(span, nd, diag["peak_hz"], located=loc["candidates"])
+    # the last-resort line forms (late_candidates), from the runs' start position on
+    late = late_specs(runs, cat, sim.setup.kin.x0_m)
+    # they are tried only while the held-out error stands above the noise floor (read from
+    # the plain model's residual, an upper bound): a residual at the floor leaves nothing
+    # for a flexible form to explain but noise, and its screening costs a re-simulation per
+    # coordinate (about 70 on two runs)
+    floor0, _ = noise_floor([(run, a.residual_N) for run, a in zip(runs, al0)])
+
+    def late_worth(kept_now) -> bool:
+        if not late_candidates(late, kept_now):
+            return False
+        if ho_cur > AT_FLOOR * floor0:
+            return True
+        say(f"last-resort line forms not tried: held-out RMS {ho_cur:.2f} N is within "
+            f"{AT_FLOOR:g} times the noise floor {floor0:.2f} N")
+        return False
     # a spectral peak that is one wavelength at every speed is tried as a wire height error
     # of that wavelength, before any frequency reading of it (diagnosis.spatial_peaks)
     wire = next((sp for sp in specs if sp.name == "wire_irregularity"), None)
@@ -784,13 +823,19 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
     for spec in specs:
         if spec.name == "frame_friction" and sim.frame_force_problem:
             untried.append({"name": spec.name, "reason": sim.frame_force_problem})
-    for _round in range(MAX_EFFECTS):
+    _round, last_resort = 0, False
+    while _round < MAX_EFFECTS:
         names = {k.spec.name for k in kept}
-        cands = [sp for sp in specs if sp.name not in names and not (
+        pool = late_candidates(late, kept) if last_resort else specs
+        cands = [sp for sp in pool if sp.name not in names and not (
             sp.name == "frame_friction" and sim.frame_force_problem)]
         if not cands:
+            if not last_resort and late_worth(kept):
+                last_resort = True
+                continue
             break
-        say(f"round {_round + 1}: screening {len(cands)} candidates")
+        say(f"round {_round + 1}: screening {len(cands)} candidates"
+            + (" (the last-resort line forms: nothing else passed)" if last_resort else ""))
         scored = []
         # the first screening of a candidate simulates; the runner may do those in parallel
         runner.prescreen(prob, kept, [(sp, _base(sp, span, nd)) for sp in cands
@@ -834,7 +879,11 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
                 best = (ho, v["gain"], spec, sc, v["stack"], v["u"], rec, v["per"], v["unc"],
                         v["J"])
         if best is None:
+            if not last_resort and late_worth(kept):
+                last_resort = True  # the same round again, with the last-resort forms alone
+                continue
             break
+        last_resort = False
         ho, gain, spec, sc, stack, u, rec, per, unc, J_kept = best
         rec["kept"] = True
         thetas = stack.split(u)
@@ -859,6 +908,7 @@ def calibrate_series(sim: Simulator, runs: list[MeasuredRun],
             if out["taken"]:
                 kept, ho_cur, folds_cur = out["kept"], out["ho"], out["per"]
                 correlations = out["unc"]["correlations"]
+        _round += 1
     refit = {"taken": False, "reason": "fewer than two effects kept, or none simulated"}
     if len(kept) >= 2 and any(k.spec.simulated for k in kept):
         n0 = sim.n_runs
