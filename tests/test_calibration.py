@@ -452,7 +452,10 @@ class StandIn:
 
     def __init__(self):
         self.sc = load_scenario(None)
-        self.setup = type("S", (), {"window_m": (100.0, 400.0)})()
+        # the run setup the loop reads: the window and the start position (kin.x0_m), as
+        # _record starts every run
+        self.setup = type("S", (), {"window_m": (100.0, 400.0),
+                                    "kin": Kinematics(0.0, 305 / 3.6, 0.5, 0.5)})()
         self.frame_force_problem = "stand-in has no frame input"
         self.n_runs = 0
         self.wall_s = 0.0
