@@ -93,8 +93,11 @@ def test_check_convergence_rejects_a_bad_scenario_before_running(run_cli, tmp_pa
     assert not any(tmp_path.iterdir())
 
 
-def _reference_summary(sc, dt):
-    sc = replace(sc, simulation=replace(sc.simulation, time_step_s=dt, macro_step_s=dt))
+def _reference_summary(sc, dt, integrator="trapezoidal"):
+    # the trapezoidal rule by default: the test below is about its phase error (the default
+    # corrected mass has already converged at 1 ms -> 0.5 ms there)
+    sc = replace(sc, simulation=replace(sc.simulation, time_step_s=dt, macro_step_s=dt,
+                                        integrator=integrator))
     setup = prepare(sc)
     return summarize(setup, run_monolithic(setup, record_every_s=1e-3))
 

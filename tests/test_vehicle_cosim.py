@@ -150,7 +150,9 @@ def test_roof_sine_changes_the_force_std_converging_with_the_macro_step(quick_pa
     0.25 ms): each halving changes it less, as it does the std's rise (by < 0.1 %)."""
     rise, part = [], []
     for H in (1e-3, 5e-4, 2.5e-4):
-        sc = replace(quick_paper, simulation=replace(quick_paper.simulation, macro_step_s=H))
+        # the catenary's step fixed at 0.25 ms under every H: only the macro step changes
+        sc = replace(quick_paper, simulation=replace(quick_paper.simulation, macro_step_s=H,
+                                                     time_step_s=2.5e-4))
         every = int(round(1e-3 / H))
         runs = [run(sc), run(on_roof(sc, roof_fmu, amplitude_z_m=0.01, frequency_z_hz=2.0))]
         grid = [(s, replace(r, data=r.data[::every])) for s, r in runs]
