@@ -167,6 +167,38 @@ def test_roof_sine_changes_the_force_std_converging_with_the_macro_step(quick_pa
     assert abs(rise[2] - rise[1]) < abs(rise[1] - rise[0]) < 0.001 * rise[0], rise
 
 
+@pytest.mark.slow
+def test_track_irregularity_changes_the_force_std_converging_with_the_macro_step(quick_paper):
+    """The real vehicle FMU over a generated track irregularity (German high-speed, low
+    disturbance, seed 1, the reaction on, as scenarios/vehicle_track.toml): its part of the
+    contact force, run less fixed-base run on the common 1 ms grid, converges as the macro
+    step halves (1, 0.5, 0.25 ms; the catenary's step fixed at 0.25 ms), and so does the
+    rise of the std it makes (measured: 1.63 N on a 3.3 N RMS part; the part changes by
+    0.0087 N RMS from 1 to 0.5 ms and 0.0040 N from 0.5 to 0.25 ms, about first order)."""
+    change, part = [], []
+    for H in (1e-3, 5e-4, 2.5e-4):
+        sc = replace(quick_paper, simulation=replace(quick_paper.simulation, macro_step_s=H,
+                                                     time_step_s=2.5e-4))
+        car = on_roof(sc, "builtin:Vehicle", reaction=True, track_spectrum=1, track_seed=1,
+                      initial_speed_m_s=305 / 3.6)
+        every = int(round(1e-3 / H))
+        runs = [run(sc), run(car)]
+        grid = [(s, replace(r, data=r.data[::every])) for s, r in runs]
+        assert np.max(np.abs(grid[1][1].col("base_z_m"))) > 1e-3  # m: the roof moves
+        change.append(std_of(*grid[1]) - std_of(*grid[0]))
+        part.append(grid[1][1].col("contact_force_N") - grid[0][1].col("contact_force_N"))
+    n = min(len(p) for p in part)
+    size = float(np.sqrt(np.mean(part[2][:n] ** 2)))
+    e1 = float(np.sqrt(np.mean((part[0][:n] - part[1][:n]) ** 2)))
+    e2 = float(np.sqrt(np.mean((part[1][:n] - part[2][:n]) ** 2)))
+    print("std change (N):", change, " the vehicle's part (N RMS):", size,
+          " its change with H (N RMS):", e1, e2)
+    assert size > 0.1  # N: the track reaches the contact force
+    assert e2 < 0.5 * e1 < 0.05 * size, (e1, e2, size)
+    assert min(change) > 0.5  # N: the irregularity raises the std
+    assert abs(change[2] - change[1]) < abs(change[1] - change[0]), change
+
+
 # ---------------------------------------------------------------------------- errors
 
 def test_pantograph_without_base_inputs_is_a_clean_error_naming_the_variable(
