@@ -74,10 +74,8 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
                                             "n_samples")})
         if fig is not None and sc.catenary.spans:
             out["per_span"] = per_span_statistics(setup, t, x_lead, r.pcol(0, "contact_force_N"))
-        if fig is not None and sc.catenary.overlap is not None:
-            out["overlap"] = overlap_statistics(setup, r)
-            out["criteria"].append(pickup_criterion(out["overlap"]["pickup"]))
-            out["passed"] = criteria_passed(out["criteria"])
+        if fig is not None and "overlap" in fig:
+            out["overlap"] = fig["overlap"]
         out["warnings"] = run_warnings(setup, r, fig["n_samples"] if fig else None)
     else:
         figs = [_pantograph_figures(setup, r, i, speed_kmh, None) for i in range(len(names))]
@@ -92,10 +90,6 @@ def summarize(setup: RunSetup, r: RunResult) -> dict[str, Any]:
                 if sc.catenary.spans:
                     e["per_span"] = per_span_statistics(setup, t, r.pcol(i, "x_m"),
                                                         r.pcol(i, "contact_force_N"))
-                if sc.catenary.overlap is not None:
-                    e["overlap"] = overlap_statistics(setup, r, i)
-                    e["criteria"].append(pickup_criterion(e["overlap"]["pickup"]))
-                    e["passed"] = criteria_passed(e["criteria"])
             entries.append(e)
         out["pantographs"] = entries
         if up is not None:
@@ -228,7 +222,8 @@ def _pantograph_figures(setup: RunSetup, r: RunResult, i: int, speed_kmh: float,
                         uplift_max_mm: float | None) -> dict[str, Any] | None:
     """Pantograph ``i``'s statistics and criteria over the rows where it is in the window
     (its own position column); None when it did not reach the window's end. The uplift
-    criterion is among them only when ``uplift_max_mm`` is given (one pantograph)."""
+    criterion is among them only when ``uplift_max_mm`` is given (one pantograph); on a line
+    with an overlap, its statistics (``overlap``) and the hard-spot check among them."""
     sc = setup.scenario
     t, x, F = r.col("t_s"), r.pcol(i, "x_m"), r.pcol(i, "contact_force_N")
     if not _reached(x, setup):
@@ -240,6 +235,9 @@ def _pantograph_figures(setup: RunSetup, r: RunResult, i: int, speed_kmh: float,
     in_w = (x >= setup.window_m[0]) & (x <= setup.window_m[1])
     out["lateral_max_m"] = float(np.max(np.abs(r.pcol(i, "lateral_m")[in_w])))
     crit.append(lateral_criterion(out["lateral_max_m"], sc.contact.collector_half_width_m))
+    if sc.catenary.overlap is not None:  # the hard-spot check is one of its criteria
+        out["overlap"] = overlap_statistics(setup, r, i)
+        crit.append(pickup_criterion(out["overlap"]["pickup"]))
     out["criteria"] = crit
     out["passed"] = criteria_passed(crit)
     out["n_samples"] = st["n_samples"]
