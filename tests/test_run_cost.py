@@ -18,6 +18,16 @@ from orchestrator.results.stats import lowpass_zero_phase
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _fresh_python(code: str) -> subprocess.CompletedProcess:
+    """``code`` run in a fresh interpreter on the repository (as a `pcsim` process starts),
+    checked to exit 0."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
+    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return p
+
+
 @pytest.mark.parametrize("order", [1, 2, 3, 4, 5, 8])
 def test_sections_and_filter_equal_scipys_to_the_bit(order):
     """SciPy's butter and sosfiltfilt are the reference the restatement must match exactly
@@ -78,10 +88,7 @@ def test_a_runs_path_imports_no_plotting_signal_or_optimize_module():
         "bad = [m for m in ('matplotlib', 'scipy.signal', 'scipy.optimize', 'dask')\n"
         "       if m in sys.modules]\n"
         "print('LOADED', bad)\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
-    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                       cwd=ROOT, timeout=120)
-    assert p.returncode == 0, p.stderr[-2000:]
+    p = _fresh_python(code)
     assert "LOADED []" in p.stdout, p.stdout
 
 
@@ -119,10 +126,7 @@ def test_the_command_line_freezes_its_objects_before_exit_and_a_caller_keeps_its
             "    sys.argv[1:] = ['scenario-show']\n"
             "    rc = main()\n"
             "print(rc, gc.get_freeze_count() > 0, file=sys.stderr)\n")
-    env = dict(os.environ, PYTHONPATH=str(ROOT), OPENBLAS_NUM_THREADS="1")
-    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                       cwd=ROOT, timeout=120)
-    assert p.returncode == 0, p.stderr[-2000:]
+    p = _fresh_python(code)
     assert p.stderr.split("\n")[-3:-1] == ["0 0", "0 True"], p.stderr[-2000:]
 
 
