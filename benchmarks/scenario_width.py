@@ -1,4 +1,4 @@
-"""How long checking a scenario with N unknown keys takes (it was once quadratic).
+"""How long checking a scenario with N unknown keys takes (it should grow linearly in N).
 
     PYTHONPATH=. python3 benchmarks/scenario_width.py [N ...]
 
