@@ -16,7 +16,7 @@ one tension section: the 3 km line's cost without its overlap, same length and a
 
 The banded sweeps and right-hand side run by segments of rows, each at the width its rows
 need (catenary_fe/kernels.py, "variable band"); ``--whole-band`` adds, for every case
-with an overlap, a twin ``<case>/whole`` run the way it was before: one segment at the
+with an overlap, a twin ``<case>/whole`` run as one segment at the
 widest half-bandwidth over the whole line (the same numbers to round-off), so that one
 invocation measures both.
 
